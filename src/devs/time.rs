@@ -9,7 +9,7 @@ use std::cmp::Ordering;
 use std::fmt;
 
 /// An instant of simulated time. `Time::INFINITY` is later than every finite instant.
-#[derive(Clone, Copy, PartialEq, Default)]
+#[derive(Clone, Copy, PartialEq, Default, serde::Serialize, serde::Deserialize)]
 pub struct Time {
     epoch: i64,
     offset: f64,
@@ -130,6 +130,27 @@ impl Time {
             Time {
                 epoch: self.epoch + whole as i64,
                 offset,
+            }
+        }
+    }
+
+    /// The earliest instant after `self`: the boundary "just after" an instant, so that
+    /// "every event before `t.next_up()`" means "every event up to and including `t`".
+    pub fn next_up(self) -> Time {
+        if self.is_infinite() {
+            return self;
+        }
+        // The offset is finite and non-negative, so the next float is one more in its bits.
+        let next = f64::from_bits(self.offset.to_bits() + 1);
+        if next < 1.0 {
+            Time {
+                epoch: self.epoch,
+                offset: next,
+            }
+        } else {
+            Time {
+                epoch: self.epoch + 1,
+                offset: 0.0,
             }
         }
     }

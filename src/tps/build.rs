@@ -10,6 +10,7 @@ use glam::DVec3;
 use super::msg::{Msg, Response, Tether, TetherEnd, Trajectory};
 use super::responder::{port, Link, Particle, Responder};
 use super::ri::RandomImpulseGenerator;
+use super::state::TpsState;
 use super::subvolume::{Region, Subvolume};
 use super::tracker::{Lattice, Tracker};
 use super::world::World;
@@ -54,7 +55,9 @@ impl System {
         self.particles.len()
     }
 
-    fn responder(&self) -> Responder {
+    /// The particles as the responder starts them: at rest in their scene state, with the
+    /// scene's static tethers.
+    fn initial_particles(&self) -> Vec<Particle> {
         let w = &self.world;
         let mut parts: Vec<Particle> = self
             .particles
@@ -93,7 +96,37 @@ impl System {
                 parts[b as usize].links.push(link(TetherEnd::Particle(t.a)));
             }
         }
-        Responder::new(self.world.clone(), parts)
+        parts
+    }
+
+    /// Each particle's RI rate (0 = none).
+    fn ri_rates(&self) -> Vec<f64> {
+        self.particles
+            .iter()
+            .map(|p| {
+                self.world.species[p.species as usize]
+                    .ri
+                    .map_or(0.0, |r| r.rate)
+            })
+            .collect()
+    }
+
+    /// The system's state at its start time.
+    pub fn initial_state(&self) -> TpsState {
+        let rates = self.ri_rates();
+        let ri = if rates.iter().any(|&r| r > 0.0) {
+            RandomImpulseGenerator::new(self.world.seed, rates, self.world.start).streams()
+        } else {
+            Vec::new()
+        };
+        let parts = self.initial_particles();
+        let responder = Responder::new(self.world.clone(), parts).export();
+        TpsState {
+            t: self.world.start,
+            particles: responder.0,
+            responder: responder.1,
+            ri,
+        }
     }
 
     /// The TPS coupled model named `name`, with a detector of one subvolume.
@@ -108,7 +141,61 @@ impl System {
         name: &str,
         dims: [usize; 3],
     ) -> Result<Coupled<Msg>, String> {
-        let responder = self.responder();
+        let responder = Responder::new(self.world.clone(), self.initial_particles());
+        let rates = self.ri_rates();
+        let ri = rates
+            .iter()
+            .any(|&r| r > 0.0)
+            .then(|| RandomImpulseGenerator::new(self.world.seed, rates, self.world.start));
+        self.assemble(name, dims, self.world.clone(), responder, ri)
+    }
+
+    /// The TPS coupled model continuing from `state` at its boundary time. With a `mask`,
+    /// only the particles it marks are in the system (the others are absent, as removed
+    /// particles are), which is how a sector simulates its own particles and its halo.
+    pub fn build_from_state(
+        &self,
+        name: &str,
+        dims: [usize; 3],
+        state: &TpsState,
+        mask: Option<&[bool]>,
+    ) -> Result<Coupled<Msg>, String> {
+        if state.particles.len() != self.particles.len() {
+            return Err(format!(
+                "the state holds {} particles, the system {}",
+                state.particles.len(),
+                self.particles.len()
+            ));
+        }
+        let mut world = (*self.world).clone();
+        world.start = state.t;
+        let world = Arc::new(world);
+        let mut parts = state.particles.clone();
+        let mut streams = state.ri.clone();
+        if let Some(mask) = mask {
+            for (i, p) in parts.iter_mut().enumerate() {
+                if !mask[i] {
+                    p.present = false;
+                    if let Some(s) = streams.get_mut(i) {
+                        s.active = false;
+                    }
+                }
+            }
+        }
+        let responder = Responder::restore(world.clone(), parts, state.responder.clone());
+        let ri = (!streams.is_empty())
+            .then(|| RandomImpulseGenerator::restore(world.seed, self.ri_rates(), &streams));
+        self.assemble(name, dims, world, responder, ri)
+    }
+
+    fn assemble(
+        &self,
+        name: &str,
+        dims: [usize; 3],
+        world: Arc<World>,
+        responder: Responder,
+        ri: Option<RandomImpulseGenerator>,
+    ) -> Result<Coupled<Msg>, String> {
         let initial: Vec<(Response, Vec<Tether>)> = responder
             .particles()
             .iter()
@@ -126,8 +213,8 @@ impl System {
             })
             .collect();
         let species_of = Arc::new(self.particles.iter().map(|p| p.species).collect::<Vec<_>>());
-        let lattice = Lattice::new(&self.world, dims)?;
-        let tracker = Tracker::new(self.world.clone(), lattice.clone(), initial);
+        let lattice = Lattice::new(&world, dims)?;
+        let tracker = Tracker::new(world.clone(), lattice.clone(), initial);
         let members = tracker.initial_members();
         let mut detector = Coupled::new("detector");
         detector.input("response").output("collision");
@@ -148,7 +235,7 @@ impl System {
             let sub = format!("sub{k}");
             detector.add_atomic(
                 sub.clone(),
-                Subvolume::new(self.world.clone(), region, species_of.clone(), m),
+                Subvolume::new(world.clone(), region, species_of.clone(), m),
             );
             detector.ic("tracker", &sub, &sub, "in");
             detector.eoc(&sub, "collision", "collision");
@@ -164,20 +251,8 @@ impl System {
         }
         tps.add_atomic("responder", responder);
         tps.add_coupled(detector);
-        let rates: Vec<f64> = self
-            .particles
-            .iter()
-            .map(|p| {
-                self.world.species[p.species as usize]
-                    .ri
-                    .map_or(0.0, |r| r.rate)
-            })
-            .collect();
-        if rates.iter().any(|&r| r > 0.0) {
-            tps.add_atomic(
-                "RI",
-                RandomImpulseGenerator::new(self.world.seed, rates, self.world.start),
-            );
+        if let Some(ri) = ri {
+            tps.add_atomic("RI", ri);
             tps.ic("RI", "impulse", "responder", "impulse");
             tps.eic(tps_port::IN_REMOVE, "RI", "stop");
             tps.eic(tps_port::IN_INSERT, "RI", "start");

@@ -11,6 +11,8 @@ pub mod responder;
 pub mod ri;
 pub mod rng;
 pub mod run;
+pub mod sector;
+pub mod state;
 pub mod subvolume;
 pub mod theory;
 pub mod tracker;

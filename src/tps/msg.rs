@@ -6,7 +6,7 @@ use glam::DVec3;
 use crate::devs::{Fnv64, Time, TraceDigest};
 
 /// A particle's straight-line motion: position `x0` at time `t0`, velocity `v`.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Trajectory {
     pub x0: DVec3,
     pub v: DVec3,
@@ -26,7 +26,9 @@ pub const NONE: u32 = u32::MAX;
 
 /// What kind of physics event a record or a scheduled collision is. The order of the
 /// variants is the canonical order of the physics trace at one instant.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash)]
+#[derive(
+    Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash, serde::Serialize, serde::Deserialize,
+)]
 #[repr(u8)]
 pub enum EventKind {
     /// Blocking collision of two particles.
@@ -47,14 +49,14 @@ pub enum EventKind {
 }
 
 /// The other end of a tether: a particle, or a fixed point (a docking site on a wall).
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub enum TetherEnd {
     Particle(u32),
     Anchor(DVec3),
 }
 
 /// A tether of one particle, as the detector needs it for prediction.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Tether {
     pub other: TetherEnd,
     pub length: f64,
@@ -93,12 +95,19 @@ pub struct TetherChange {
 }
 
 /// One physics event as the physics trace records it: kind, particle ids (ascending,
-/// `NONE` where absent) and the post-event velocities of those particles.
-#[derive(Clone, Copy, Debug, PartialEq)]
+/// `NONE` where absent) and the post-event velocities of those particles. The two
+/// diagnostics ride along so that statistics are reduced from the committed records, in
+/// the trace's canonical order, whichever engine committed them; they are not hashed.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct PhysicsRecord {
     pub kind: EventKind,
     pub ids: [u32; 2],
     pub v: [DVec3; 2],
+    /// r_ij · Δp_i of a blocking collision's impulse (its collision-virial term), else 0.
+    pub virial: f64,
+    /// Penetration of a blocking collision relative to the blocking distance, or stretch
+    /// of a tethering collision beyond d_t relative to d_t; else 0.
+    pub strain: f64,
 }
 
 /// Signals from the layers above TPS (action potentials and the like).

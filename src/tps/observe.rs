@@ -13,11 +13,56 @@ use std::io::Write;
 use super::msg::{EventKind, Msg, PhysicsRecord};
 use crate::devs::{Fnv64, Observer, PortId, Time, TraceDigest};
 
+/// Physics counts and diagnostics of a statistics window, reduced from the records in the
+/// trace's canonical order, so that every engine that commits the same trace gets the same
+/// bits.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct PhysicsTally {
+    pub collisions: u64,
+    pub tether_collisions: u64,
+    pub wall_collisions: u64,
+    pub impulses: u64,
+    pub attachments: u64,
+    pub detachments: u64,
+    pub escapes: u64,
+    /// Σ r_ij · Δp_i over blocking collisions, for the collision virial.
+    pub virial: f64,
+    pub max_overlap: f64,
+    pub max_tether_excess: f64,
+}
+
+impl PhysicsTally {
+    fn add(&mut self, r: &PhysicsRecord) {
+        match r.kind {
+            EventKind::Collision => {
+                self.collisions += 1;
+                self.virial += r.virial;
+                self.max_overlap = self.max_overlap.max(r.strain);
+            }
+            EventKind::TetherCollision => {
+                self.tether_collisions += 1;
+                self.max_tether_excess = self.max_tether_excess.max(r.strain);
+            }
+            EventKind::WallCollision => self.wall_collisions += 1,
+            EventKind::Impulse => self.impulses += 1,
+            EventKind::Attachment => self.attachments += 1,
+            EventKind::Detachment => self.detachments += 1,
+            EventKind::Escape => self.escapes += 1,
+            _ => {}
+        }
+    }
+}
+
 /// Collects the physics trace (hash, optionally bytes) and counts physics events.
 pub struct PhysicsTrace {
     responder: u32,
     instant: Time,
-    pending: Vec<PhysicsRecord>,
+    /// Records of the current instant, with their arrival numbers.
+    pending: Vec<(PhysicsRecord, u64)>,
+    arrived: u64,
+    /// Records that arrived before this number belong to an earlier statistics window.
+    window_from: u64,
+    tally: PhysicsTally,
     hash: Fnv64,
     records: u64,
     physics_events: u64,
@@ -33,6 +78,9 @@ impl PhysicsTrace {
             responder: responder as u32,
             instant: Time::ZERO,
             pending: Vec::new(),
+            arrived: 0,
+            window_from: 0,
+            tally: PhysicsTally::default(),
             hash: Fnv64::new(),
             records: 0,
             physics_events: 0,
@@ -44,8 +92,11 @@ impl PhysicsTrace {
 
     fn flush(&mut self) {
         // Stable: equal keys keep their causal order.
-        self.pending.sort_by_key(|r| (r.kind, r.ids));
-        for r in self.pending.drain(..) {
+        self.pending.sort_by_key(|(r, _)| (r.kind, r.ids));
+        for (r, seq) in self.pending.drain(..) {
+            if seq >= self.window_from {
+                self.tally.add(&r);
+            }
             self.hash.write_time(self.instant);
             r.digest(&mut self.hash);
             if let Some(b) = &mut self.bytes {
@@ -61,6 +112,41 @@ impl PhysicsTrace {
             }
             self.records += 1;
         }
+    }
+
+    /// Starts a statistics window: the tally counts only records from now on.
+    pub fn begin_window(&mut self) {
+        self.window_from = self.arrived;
+        self.tally = PhysicsTally::default();
+    }
+
+    /// The window's tally so far (flushing the current instant).
+    pub fn tally(&mut self) -> PhysicsTally {
+        self.flush();
+        self.tally
+    }
+
+    /// Commits one record at `t` (times never decrease): what observing the responder's
+    /// output does, for engines that assemble the trace themselves.
+    pub fn commit(&mut self, t: Time, r: PhysicsRecord) {
+        if t != self.instant {
+            self.flush();
+            self.instant = t;
+            self.at_instant = 0;
+        }
+        if matches!(
+            r.kind,
+            EventKind::Collision
+                | EventKind::TetherCollision
+                | EventKind::WallCollision
+                | EventKind::Impulse
+        ) {
+            self.physics_events += 1;
+            self.at_instant += 1;
+            self.max_at_instant = self.max_at_instant.max(self.at_instant);
+        }
+        self.pending.push((r, self.arrived));
+        self.arrived += 1;
     }
 
     /// The trace hash so far (flushing the current instant).
@@ -99,25 +185,8 @@ impl Observer<Msg> for PhysicsTrace {
         if model != self.responder {
             return;
         }
-        let Msg::Physics(r) = msg else {
-            return;
-        };
-        if t != self.instant {
-            self.flush();
-            self.instant = t;
-            self.at_instant = 0;
+        if let Msg::Physics(r) = msg {
+            self.commit(t, *r);
         }
-        if matches!(
-            r.kind,
-            EventKind::Collision
-                | EventKind::TetherCollision
-                | EventKind::WallCollision
-                | EventKind::Impulse
-        ) {
-            self.physics_events += 1;
-            self.at_instant += 1;
-            self.max_at_instant = self.max_at_instant.max(self.at_instant);
-        }
-        self.pending.push(*r);
     }
 }

@@ -51,7 +51,7 @@ pub mod port {
 }
 
 /// A tether as the responder keeps it.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Link {
     pub tether: Tether,
     /// Identifies this tether among all ever made, so that a scheduled break of a tether
@@ -61,7 +61,7 @@ pub struct Link {
     pub dynamic: bool,
 }
 
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Particle {
     pub traj: Trajectory,
     pub counter: u32,
@@ -76,7 +76,7 @@ pub struct Particle {
 }
 
 /// Physics counters and diagnostics of the statistics window.
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct ResponderStats {
     pub collisions: u64,
     pub tether_collisions: u64,
@@ -109,7 +109,7 @@ impl ResponderStats {
 }
 
 /// One pending load: the collision it stands for and the relative motion it took away.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Load {
     pub a: u32,
     pub b: u32,
@@ -132,7 +132,7 @@ pub struct Load {
 /// inside one group (a chord, after a wall or impulse broke its common motion) joins
 /// nothing. Restitution undoes the loads in reverse order, each giving back exactly the
 /// velocities it took, and then applies that collision's impulse.
-#[derive(Clone, Debug, Default, PartialEq)]
+#[derive(Clone, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Group {
     pub members: Vec<u32>,
     pub loads: Vec<Load>,
@@ -177,6 +177,41 @@ pub struct Responder {
     actions: Vec<Action>,
 }
 
+/// The responder's state besides its particles, at an event boundary (nothing pending to
+/// emit): scheduled tether breaks and restitutions, loaded groups, serial counters, stats.
+#[derive(Clone, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct ResponderState {
+    pub breaks: Vec<(Time, u32, u64)>,
+    pub next_serial: u64,
+    pub groups: Vec<Group>,
+    pub group_of: Vec<u32>,
+    pub inserted_total: u64,
+    pub free_groups: Vec<u32>,
+    pub restitutions: Vec<(Time, u32, u64)>,
+    pub stats: ResponderStats,
+}
+
+impl ResponderState {
+    /// Whether the state holds anything a window over part of space could split: loaded
+    /// groups, pending restitutions or scheduled tether breaks.
+    pub fn has_shared_schedule(&self) -> bool {
+        !self.breaks.is_empty()
+            || !self.restitutions.is_empty()
+            || self.groups.iter().any(|g| !g.members.is_empty())
+    }
+}
+
+/// Unwrapped position of `p` at `t`: its trajectory plus the periodic images it crossed.
+pub fn unwrapped_position(world: &World, p: &Particle, t: Time) -> DVec3 {
+    let l = world.space.box_len();
+    p.traj.at(t)
+        + DVec3::new(
+            p.image[0] as f64 * l.x,
+            p.image[1] as f64 * l.y,
+            p.image[2] as f64 * l.z,
+        )
+}
+
 impl Responder {
     pub fn new(world: Arc<World>, parts: Vec<Particle>) -> Responder {
         let next_serial = parts.iter().map(|p| p.links.len() as u64).sum::<u64>() + 1;
@@ -201,6 +236,48 @@ impl Responder {
         &self.parts
     }
 
+    /// The responder's state at an event boundary: its particles and the rest.
+    pub fn export(&self) -> (Vec<Particle>, ResponderState) {
+        debug_assert!(
+            self.out.is_empty(),
+            "exported with output pending: not an event boundary"
+        );
+        let sorted = |h: &BinaryHeap<Reverse<(Time, u32, u64)>>| {
+            let mut v: Vec<_> = h.iter().map(|r| r.0).collect();
+            v.sort();
+            v
+        };
+        (
+            self.parts.clone(),
+            ResponderState {
+                breaks: sorted(&self.breaks),
+                next_serial: self.next_serial,
+                groups: self.groups.clone(),
+                group_of: self.group_of.clone(),
+                inserted_total: self.inserted_total,
+                free_groups: self.free_groups.clone(),
+                restitutions: sorted(&self.restitutions),
+                stats: self.stats,
+            },
+        )
+    }
+
+    /// A responder continuing from an exported state.
+    pub fn restore(world: Arc<World>, parts: Vec<Particle>, s: ResponderState) -> Responder {
+        let mut r = Responder::new(world, parts);
+        r.breaks = s.breaks.into_iter().map(Reverse).collect();
+        r.next_serial = s.next_serial;
+        r.groups = s.groups;
+        if s.group_of.len() == r.parts.len() {
+            r.group_of = s.group_of;
+        }
+        r.inserted_total = s.inserted_total;
+        r.free_groups = s.free_groups;
+        r.restitutions = s.restitutions.into_iter().map(Reverse).collect();
+        r.stats = s.stats;
+        r
+    }
+
     pub fn stats(&self) -> &ResponderStats {
         &self.stats
     }
@@ -220,14 +297,7 @@ impl Responder {
 
     /// Unwrapped position of particle `i` at `t` (periodic images added back).
     pub fn unwrapped(&self, i: usize, t: Time) -> DVec3 {
-        let p = &self.parts[i];
-        let l = self.world.space.box_len();
-        p.traj.at(t)
-            + DVec3::new(
-                p.image[0] as f64 * l.x,
-                p.image[1] as f64 * l.y,
-                p.image[2] as f64 * l.z,
-            )
+        unwrapped_position(&self.world, &self.parts[i], t)
     }
 
     fn respond(&mut self, i: u32, x: DVec3, v: DVec3, t: Time) {
@@ -250,6 +320,19 @@ impl Responder {
     }
 
     fn record(&mut self, port: PortId, kind: EventKind, a: u32, b: u32) {
+        self.record_with(port, kind, a, b, 0.0, 0.0);
+    }
+
+    /// A physics record with its diagnostics (see [`PhysicsRecord`]).
+    fn record_with(
+        &mut self,
+        port: PortId,
+        kind: EventKind,
+        a: u32,
+        b: u32,
+        virial: f64,
+        strain: f64,
+    ) {
         let (a, b) = if b != NONE && b < a { (b, a) } else { (a, b) };
         let v = |k: u32| {
             if k == NONE {
@@ -262,6 +345,8 @@ impl Responder {
             kind,
             ids: [a, b],
             v: [v(a), v(b)],
+            virial,
+            strain,
         };
         self.out.push(port, Msg::Physics(rec));
     }
@@ -297,13 +382,16 @@ impl Responder {
                 let approaching = dx.dot(dv) < 0.0;
                 let (mut vi, mut vj) = (self.parts[i].traj.v, self.parts[j].traj.v);
                 let mut loaded = false;
+                let mut virial = 0.0;
+                let strain;
                 let (inv_i, inv_j) = (self.parts[i].inv_mass, self.parts[j].inv_mass);
                 if c.kind == EventKind::Collision {
                     let d = self
                         .world
                         .pair(self.parts[i].species, self.parts[j].species)
                         .blocking;
-                    self.stats.max_overlap = self.stats.max_overlap.max((d - dist) / d);
+                    strain = (d - dist) / d;
+                    self.stats.max_overlap = self.stats.max_overlap.max(strain);
                     let loading = self.world.loading.filter(|l| l.restitution_time > 0.0);
                     if approaching && dist > 0.0 {
                         let n = dx / dist;
@@ -313,13 +401,15 @@ impl Responder {
                         } else {
                             let jimp = physics::collision_impulse(n, dv, inv_i, inv_j, e);
                             (vi, vj) = physics::apply_pair_impulse(vi, vj, inv_i, inv_j, jimp);
-                            self.stats.virial += (-dx).dot(jimp);
+                            virial = (-dx).dot(jimp);
+                            self.stats.virial += virial;
                         }
                     }
                     self.stats.collisions += 1;
                 } else {
                     let d = tethered.expect("checked");
-                    self.stats.max_tether_excess = self.stats.max_tether_excess.max((dist - d) / d);
+                    strain = (dist - d) / d;
+                    self.stats.max_tether_excess = self.stats.max_tether_excess.max(strain);
                     if !approaching && dist > 0.0 {
                         let n = dx / dist;
                         let jimp = physics::collision_impulse(n, dv, inv_i, inv_j, e);
@@ -332,7 +422,7 @@ impl Responder {
                     self.respond(c.i, xi, vi, t);
                     self.respond(c.j, xj, vj, t);
                 }
-                self.record(port::COLLISION, c.kind, c.i, c.j);
+                self.record_with(port::COLLISION, c.kind, c.i, c.j, virial, strain);
                 if loaded {
                     self.record(port::LOADING, EventKind::Loading, c.i, c.j);
                 }
@@ -354,10 +444,8 @@ impl Responder {
                 let dx = self.world.separation(x, p);
                 let dist = dx.length();
                 let mut v = self.parts[i].traj.v;
-                self.stats.max_tether_excess = self
-                    .stats
-                    .max_tether_excess
-                    .max((dist - link.tether.length) / link.tether.length);
+                let strain = (dist - link.tether.length) / link.tether.length;
+                self.stats.max_tether_excess = self.stats.max_tether_excess.max(strain);
                 // Δv = 0 − v; separating when Δx·Δv > 0.
                 if dx.dot(-v) > 0.0 && dist > 0.0 {
                     let jimp =
@@ -366,7 +454,14 @@ impl Responder {
                 }
                 self.stats.tether_collisions += 1;
                 self.respond(c.i, x, v, t);
-                self.record(port::COLLISION, EventKind::TetherCollision, c.i, NONE);
+                self.record_with(
+                    port::COLLISION,
+                    EventKind::TetherCollision,
+                    c.i,
+                    NONE,
+                    0.0,
+                    strain,
+                );
             }
             EventKind::WallCollision => {
                 let i = c.i as usize;

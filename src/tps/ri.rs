@@ -10,6 +10,15 @@ use super::msg::Msg;
 use super::rng::{exponential, keyed_rng, standard_normal3, DrawKind};
 use crate::devs::{Atomic, Bag, Outbox, Time};
 
+/// One particle's impulse stream at an event boundary: impulses drawn so far, whether the
+/// particle is in the system, and when its next impulse is due.
+#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct RiStream {
+    pub count: u64,
+    pub active: bool,
+    pub next: Option<Time>,
+}
+
 pub struct RandomImpulseGenerator {
     seed: u64,
     rates: Vec<f64>,
@@ -39,6 +48,48 @@ impl RandomImpulseGenerator {
         for i in 0..g.rates.len() as u32 {
             g.schedule(i, start);
         }
+        g.collect_due();
+        g
+    }
+
+    /// Every particle's stream, as of now.
+    pub fn streams(&self) -> Vec<RiStream> {
+        let mut s: Vec<RiStream> = (0..self.rates.len())
+            .map(|i| RiStream {
+                count: self.counts[i],
+                active: self.active[i],
+                next: None,
+            })
+            .collect();
+        let current = |i: u32, gen: u32| self.active[i as usize] && self.gen[i as usize] == gen;
+        for &Reverse((at, i, gen)) in self.fel.iter() {
+            if current(i, gen) {
+                s[i as usize].next = Some(at);
+            }
+        }
+        for &i in &self.due {
+            s[i as usize].next = Some(self.due_time);
+        }
+        s
+    }
+
+    /// A generator continuing from `streams` (one per particle, as [`Self::streams`] gives).
+    pub fn restore(seed: u64, rates: Vec<f64>, streams: &[RiStream]) -> Self {
+        let mut g = RandomImpulseGenerator {
+            seed,
+            counts: streams.iter().map(|s| s.count).collect(),
+            active: streams.iter().map(|s| s.active).collect(),
+            gen: vec![0; rates.len()],
+            fel: streams
+                .iter()
+                .enumerate()
+                .filter(|(_, s)| s.active)
+                .filter_map(|(i, s)| s.next.map(|t| Reverse((t, i as u32, 0))))
+                .collect(),
+            due: Vec::new(),
+            due_time: Time::INFINITY,
+            rates,
+        };
         g.collect_due();
         g
     }

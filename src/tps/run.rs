@@ -7,8 +7,11 @@ use glam::DVec3;
 use serde::Serialize;
 
 use super::msg::Msg;
-use super::observe::PhysicsTrace;
-use super::responder::Responder;
+use super::observe::{PhysicsTally, PhysicsTrace};
+use super::responder::{unwrapped_position, Particle, Responder};
+use super::ri::RandomImpulseGenerator;
+use super::state::TpsState;
+use super::world::World;
 use crate::devs::{hex16, Coupled, DevsError, Engine, Observer, Simulator, Time};
 
 /// Bound on transitions at one instant before a TPS run stops as a livelock.
@@ -16,21 +19,146 @@ pub const TPS_LIVELOCK_BOUND: u64 = 10_000_000;
 
 /// What the statistics window starts from.
 #[derive(Clone, Debug)]
-struct Window {
-    t: Time,
-    wall: Instant,
-    energy: f64,
-    momentum: DVec3,
-    momentum_scale: f64,
-    positions: Vec<Option<DVec3>>,
-    transitions: u64,
-    physics_events: u64,
+pub(crate) struct Window {
+    pub t: Time,
+    pub wall: Instant,
+    pub energy: f64,
+    pub momentum: DVec3,
+    pub momentum_scale: f64,
+    pub positions: Vec<Option<DVec3>>,
+    pub transitions: u64,
+    pub physics_events: u64,
+}
+
+impl Window {
+    /// A placeholder until the first `begin_window`.
+    pub(crate) fn empty() -> Window {
+        Window {
+            t: Time::ZERO,
+            wall: Instant::now(),
+            energy: 0.0,
+            momentum: DVec3::ZERO,
+            momentum_scale: 0.0,
+            positions: Vec::new(),
+            transitions: 0,
+            physics_events: 0,
+        }
+    }
+
+    /// A window starting at `t` from these particles.
+    pub(crate) fn start(
+        world: &World,
+        parts: &[Particle],
+        t: Time,
+        transitions: u64,
+        physics_events: u64,
+    ) -> Window {
+        let (energy, momentum, momentum_scale) = kinetics(parts);
+        let positions = parts
+            .iter()
+            .map(|p| (p.present && p.inv_mass > 0.0).then(|| unwrapped_position(world, p, t)))
+            .collect();
+        Window {
+            t,
+            wall: Instant::now(),
+            energy,
+            momentum,
+            momentum_scale,
+            positions,
+            transitions,
+            physics_events,
+        }
+    }
+}
+
+/// What a window's statistics are computed from, besides its start.
+pub(crate) struct WindowEnd<'a> {
+    pub world: &'a World,
+    pub parts: &'a [Particle],
+    pub t: Time,
+    pub tally: PhysicsTally,
+    pub trace_hash: u64,
+    pub max_events_at_one_instant: u64,
+    pub physics_events: u64,
+    pub transitions: u64,
+    pub stale: u64,
+    pub threads: usize,
+}
+
+/// The statistics of a window: one function for every engine, so that engines that commit
+/// the same trace and end in the same state report the same numbers.
+pub(crate) fn window_stats(w: &Window, end: WindowEnd<'_>, provenance: Provenance) -> RunStats {
+    let wall = w.wall.elapsed().as_secs_f64();
+    let t = end.t;
+    let s = end.tally;
+    let events = end.physics_events - w.physics_events;
+    let (energy, momentum, _) = kinetics(end.parts);
+    let mobile: Vec<usize> = (0..end.parts.len())
+        .filter(|&i| end.parts[i].present && end.parts[i].inv_mass > 0.0)
+        .collect();
+    let n_mobile = mobile.len() as f64;
+    let kinetic_temperature = if n_mobile > 0.0 {
+        2.0 * energy / (3.0 * n_mobile)
+    } else {
+        f64::NAN
+    };
+    let sim_time = t.since(w.t);
+    let mut msd = 0.0;
+    let mut msd_n = 0usize;
+    for &i in &mobile {
+        if let Some(x0) = w.positions.get(i).copied().flatten() {
+            msd += (unwrapped_position(end.world, &end.parts[i], t) - x0).length_squared();
+            msd_n += 1;
+        }
+    }
+    let compressibility_z = end
+        .world
+        .space
+        .is_periodic()
+        .then(|| 1.0 + s.virial / (3.0 * sim_time * n_mobile * kinetic_temperature));
+    let finite = |x: f64| x.is_finite().then_some(x);
+    RunStats {
+        events,
+        transitions: end.transitions - w.transitions,
+        collisions: s.collisions,
+        tether_collisions: s.tether_collisions,
+        wall_collisions: s.wall_collisions,
+        impulses: s.impulses,
+        attachments: s.attachments,
+        detachments: s.detachments,
+        escapes: s.escapes,
+        sim_time: finite(sim_time),
+        wall_seconds: wall,
+        events_per_second: finite(events as f64 / wall),
+        particles: end.parts.len(),
+        kinetic_energy: finite(energy),
+        kinetic_temperature: finite(kinetic_temperature),
+        momentum: [finite(momentum.x), finite(momentum.y), finite(momentum.z)],
+        energy_drift: finite((energy - w.energy) / w.energy),
+        momentum_drift: finite((momentum - w.momentum).length() / w.momentum_scale),
+        mean_free_time: finite(n_mobile * sim_time / (2.0 * s.collisions as f64)),
+        compressibility_z: compressibility_z.and_then(finite),
+        mean_squared_displacement: finite(msd / msd_n as f64),
+        max_overlap: s.max_overlap.max(0.0),
+        max_tether_excess: s.max_tether_excess.max(0.0),
+        max_events_at_one_instant: end.max_events_at_one_instant,
+        stale_collisions: end.stale,
+        trace_hash: hex16(end.trace_hash),
+        version: env!("CARGO_PKG_VERSION").to_string(),
+        scene_hash: provenance.scene_hash,
+        seed: end.world.seed,
+        engine: provenance.engine,
+        threads: end.threads,
+        parallel: None,
+    }
 }
 
 /// A TPS (or PNT) simulation with its physics trace and statistics window.
 pub struct TpsRun {
     pub sim: Simulator<Msg>,
     pub responder: usize,
+    /// The RI model's flattened index, if the system has one.
+    ri: Option<usize>,
     pub trace: PhysicsTrace,
     window: Window,
     /// Extra observers that see every output (PNT series and the like).
@@ -69,6 +197,7 @@ impl TpsRun {
                 coupled: "root".into(),
                 model: "responder".into(),
             })?;
+        let ri = (0..flat.len()).find(|&i| flat.name(i).ends_with(".RI"));
         let start = {
             let m: &dyn crate::devs::Atomic<Msg> = flat.models[responder].as_ref();
             m.as_any()
@@ -80,17 +209,9 @@ impl TpsRun {
         let mut run = TpsRun {
             sim,
             responder,
+            ri,
             trace: PhysicsTrace::new(responder, keep_trace),
-            window: Window {
-                t: Time::ZERO,
-                wall: Instant::now(),
-                energy: 0.0,
-                momentum: DVec3::ZERO,
-                momentum_scale: 0.0,
-                positions: Vec::new(),
-                transitions: 0,
-                physics_events: 0,
-            },
+            window: Window::empty(),
             extra: None,
             horizon: start,
         };
@@ -109,6 +230,31 @@ impl TpsRun {
         self.sim
             .model_mut::<Responder>(i)
             .expect("responder index is checked at construction")
+    }
+
+    /// The TPS state at boundary `t`. Only meaningful when every event before `t` has
+    /// happened and none at or after it, which [`TpsRun::run_before`] leaves.
+    pub fn export_state(&self, t: Time) -> TpsState {
+        let (particles, responder) = self.responder().export();
+        let ri = self
+            .ri
+            .and_then(|i| self.sim.model::<RandomImpulseGenerator>(i))
+            .map_or_else(Vec::new, |g| g.streams());
+        TpsState {
+            t,
+            particles,
+            responder,
+            ri,
+        }
+    }
+
+    /// Runs every step before `t` (none at `t`): afterwards the run is at boundary `t`.
+    pub fn run_before(&mut self, t: Time) -> Result<(), DevsError> {
+        while self.sim.next_time() < t {
+            self.step()?;
+        }
+        self.horizon = self.horizon.max(t);
+        Ok(())
     }
 
     /// Current time of the run: the later of the last transition and the time it was run
@@ -130,7 +276,8 @@ impl TpsRun {
         Ok(self.sim.step(&mut obs)?.is_some())
     }
 
-    /// Runs until `n` more physics events have happened (or nothing is left).
+    /// Runs until `n` more physics events have happened (or nothing is left), finishing the
+    /// instant of the last one.
     pub fn run_events(
         &mut self,
         n: u64,
@@ -146,6 +293,12 @@ impl TpsRun {
             if k % 65536 == 0 {
                 progress(self);
             }
+        }
+        // Finish the instant: a run then ends at an event boundary, which every engine can
+        // reach (and a state can be taken at).
+        let t = self.sim.now();
+        while n > 0 && self.sim.next_time() == t {
+            self.step()?;
         }
         Ok(())
     }
@@ -175,105 +328,46 @@ impl TpsRun {
         let transitions = self.sim.stats().transitions();
         let physics_events = self.physics_events();
         self.responder_mut().reset_stats();
+        self.trace.begin_window();
         let r = self.responder();
-        let (energy, momentum, scale) = kinetics(r);
-        let positions = (0..r.particles().len())
-            .map(|i| {
-                let p = &r.particles()[i];
-                (p.present && p.inv_mass > 0.0).then(|| r.unwrapped(i, t))
-            })
-            .collect();
-        self.window = Window {
-            t,
-            wall: Instant::now(),
-            energy,
-            momentum,
-            momentum_scale: scale,
-            positions,
-            transitions,
-            physics_events,
-        };
+        self.window = Window::start(r.world(), r.particles(), t, transitions, physics_events);
     }
 
     /// The statistics of the window so far.
     pub fn stats(&mut self, provenance: Provenance) -> RunStats {
-        let wall = self.window.wall.elapsed().as_secs_f64();
         let t = self.now();
-        let trace_hash = hex16(self.trace.hash());
-        let kernel = *self.sim.stats();
-        let max_at_instant = self.trace.max_events_at_one_instant();
-        let events = self.physics_events() - self.window.physics_events;
+        let trace_hash = self.trace.hash();
+        let tally = self.trace.tally();
+        let transitions = self.sim.stats().transitions();
+        let max_at = self.trace.max_events_at_one_instant();
+        let physics_events = self.physics_events();
+        let threads = self.sim.threads();
         let r = self.responder();
-        let s = *r.stats();
-        let w = r.world();
-        let (energy, momentum, _) = kinetics(r);
-        let mobile: Vec<usize> = (0..r.particles().len())
-            .filter(|&i| r.particles()[i].present && r.particles()[i].inv_mass > 0.0)
-            .collect();
-        let n_mobile = mobile.len() as f64;
-        let kinetic_temperature = if n_mobile > 0.0 {
-            2.0 * energy / (3.0 * n_mobile)
-        } else {
-            f64::NAN
-        };
-        let sim_time = t.since(self.window.t);
-        let mut msd = 0.0;
-        let mut msd_n = 0usize;
-        for &i in &mobile {
-            if let Some(x0) = self.window.positions.get(i).copied().flatten() {
-                msd += (r.unwrapped(i, t) - x0).length_squared();
-                msd_n += 1;
-            }
-        }
-        let compressibility_z = w
-            .space
-            .is_periodic()
-            .then(|| 1.0 + s.virial / (3.0 * sim_time * n_mobile * kinetic_temperature));
-        let finite = |x: f64| x.is_finite().then_some(x);
-        RunStats {
-            events,
-            transitions: kernel.transitions() - self.window.transitions,
-            collisions: s.collisions,
-            tether_collisions: s.tether_collisions,
-            wall_collisions: s.wall_collisions,
-            impulses: s.impulses,
-            attachments: s.attachments,
-            detachments: s.detachments,
-            escapes: s.escapes,
-            sim_time: finite(sim_time),
-            wall_seconds: wall,
-            events_per_second: finite(events as f64 / wall),
-            particles: r.particles().len(),
-            kinetic_energy: finite(energy),
-            kinetic_temperature: finite(kinetic_temperature),
-            momentum: [finite(momentum.x), finite(momentum.y), finite(momentum.z)],
-            energy_drift: finite((energy - self.window.energy) / self.window.energy),
-            momentum_drift: finite(
-                (momentum - self.window.momentum).length() / self.window.momentum_scale,
-            ),
-            mean_free_time: finite(n_mobile * sim_time / (2.0 * s.collisions as f64)),
-            compressibility_z: compressibility_z.and_then(finite),
-            mean_squared_displacement: finite(msd / msd_n as f64),
-            max_overlap: s.max_overlap.max(0.0),
-            max_tether_excess: s.max_tether_excess.max(0.0),
-            max_events_at_one_instant: max_at_instant,
-            stale_collisions: s.stale,
-            trace_hash,
-            version: env!("CARGO_PKG_VERSION").to_string(),
-            scene_hash: provenance.scene_hash,
-            seed: w.seed,
-            engine: provenance.engine,
-            threads: self.sim.threads(),
-        }
+        window_stats(
+            &self.window,
+            WindowEnd {
+                world: r.world(),
+                parts: r.particles(),
+                t,
+                tally,
+                trace_hash,
+                max_events_at_one_instant: max_at,
+                physics_events,
+                transitions,
+                stale: r.stats().stale,
+                threads,
+            },
+            provenance,
+        )
     }
 }
 
 /// Kinetic energy, momentum and Σ m|v| (the scale momentum drift is relative to).
-fn kinetics(r: &Responder) -> (f64, DVec3, f64) {
+fn kinetics(parts: &[Particle]) -> (f64, DVec3, f64) {
     let mut e = 0.0;
     let mut p = DVec3::ZERO;
     let mut scale = 0.0;
-    for q in r.particles() {
+    for q in parts {
         if q.present && q.inv_mass > 0.0 {
             e += 0.5 * q.mass * q.traj.v.length_squared();
             p += q.mass * q.traj.v;
@@ -324,4 +418,7 @@ pub struct RunStats {
     pub seed: u64,
     pub engine: String,
     pub threads: usize,
+    /// The sector-parallel engine's own figures; absent for sequential runs.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub parallel: Option<super::sector::SectorStats>,
 }

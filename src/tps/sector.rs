@@ -1,0 +1,876 @@
+//! The sector-parallel TPS engine (DESIGN, "Parallel execution", 2): events at different
+//! times in distant regions run at once on worker threads, and the run commits exactly the
+//! physics trace the sequential simulator commits.
+//!
+//! Space is cut into slabs along the longest axis, one sector each. A *round* starts from the
+//! committed state at boundary `t_w` and speculates a window `[t_w, t_e)`: every sector builds
+//! the TPS models (responder, tracker, subvolumes, RI) over its own particles plus a halo of
+//! its neighbours', and runs them on its own thread. Then each sector validates what it relied
+//! on; `t*`, the earliest failure over all sectors, bounds the commit: every event before `t*`
+//! is committed, by the sector owning its lowest particle id, in the trace's canonical order,
+//! and the state at `t*` is assembled from each sector's own particles. `docs/parallel.md`
+//! gives the argument that this is the sequential trace, bit for bit.
+//!
+//! What a sector relies on, and how it is checked:
+//! - **Halo copies.** Wherever an own particle meets a halo particle at `t`, the halo copy's
+//!   trajectory history up to `t` must equal its owner's; else the sector fails at `t`.
+//! - **Reach.** No own particle may meet a particle the sector does not simulate. The halo
+//!   holds every particle within `h = reach + 2δ` of the slab, and each particle's
+//!   displacement during the window is bounded by its allowance `δ + max(0, d − h)` (d: its
+//!   depth in its own slab), checked on the owner's piecewise-linear trajectory; a pair whose
+//!   allowances both hold stays more than `reach` apart. The first excess fails the owner's
+//!   sector at the exact time it happens.
+//!
+//! What the windows cannot split (loaded groups, dynamic binding, docking) runs in serial
+//! rounds, and the stats say so.
+
+use glam::DVec3;
+use serde::Serialize;
+
+use super::build::System;
+use super::msg::{EventKind, Msg, PhysicsRecord, Trajectory, NONE};
+use super::observe::PhysicsTrace;
+use super::responder::Responder;
+use super::ri::RandomImpulseGenerator;
+use super::run::{window_stats, Provenance, RunStats, Window, WindowEnd, TPS_LIVELOCK_BOUND};
+use super::state::TpsState;
+use super::world::World;
+use crate::devs::{DevsError, Engine, Observer, PortId, Simulator, Time};
+
+/// How the sector engine is set up. `None` fields take their defaults.
+#[derive(Clone, Debug, Default)]
+pub struct SectorOptions {
+    /// Worker threads (default: the machine's available parallelism).
+    pub threads: Option<usize>,
+    /// Sectors (default: one per thread).
+    pub sectors: Option<usize>,
+    /// Displacement allowance δ near sector boundaries, in units of the reach (default 0.5).
+    pub delta: Option<f64>,
+    /// A fixed window length in simulated time; adaptive when `None`.
+    pub window: Option<f64>,
+}
+
+/// The sector engine's own figures, reported in stats beside the physics.
+#[derive(Clone, Debug, Default, Serialize, PartialEq)]
+pub struct SectorStats {
+    /// `sectors`, or `serial: <why>` when the scene needs what windows cannot split.
+    pub mode: String,
+    pub sectors: usize,
+    pub halo_width: f64,
+    /// Rounds that speculated a window over the sectors.
+    pub windows: u64,
+    /// Windows whose commit stopped short of their end.
+    pub failed_windows: u64,
+    /// Rounds that ran one instant on the whole system, because a window failed at once.
+    pub serial_rounds: u64,
+    /// failed windows / windows.
+    pub validation_failure_rate: Option<f64>,
+    /// Physics events simulated on halo copies (redundantly) / committed events.
+    pub halo_fraction: Option<f64>,
+    /// Events committed outside parallel phases / all committed events.
+    pub serial_fraction: Option<f64>,
+    /// Speculated events thrown away after a failure / committed events.
+    pub discarded_fraction: Option<f64>,
+    /// Mean simulated length of a committed window.
+    pub mean_window: Option<f64>,
+    pub committed_events: u64,
+}
+
+/// Slabs along one axis: sector k holds `[lo + k w, lo + (k + 1) w)`.
+#[derive(Clone, Copy, Debug)]
+struct Slabs {
+    axis: usize,
+    lo: f64,
+    len: f64,
+    periodic: bool,
+    count: usize,
+}
+
+impl Slabs {
+    fn new(world: &World, count: usize) -> Slabs {
+        let l = world.space.box_len();
+        let axis = (0..3)
+            .max_by(|&a, &b| l[a].partial_cmp(&l[b]).expect("finite box"))
+            .expect("three axes");
+        Slabs {
+            axis,
+            lo: world.space.lo()[axis],
+            len: l[axis],
+            periodic: world.space.periodic()[axis],
+            count: count.max(1),
+        }
+    }
+
+    fn width(&self) -> f64 {
+        self.len / self.count as f64
+    }
+
+    /// Coordinate along the axis, relative to `lo` (wrapped on a periodic axis).
+    fn coord(&self, x: DVec3) -> f64 {
+        let u = x[self.axis] - self.lo;
+        if self.periodic {
+            u.rem_euclid(self.len)
+        } else {
+            u
+        }
+    }
+
+    fn owner(&self, u: f64) -> usize {
+        ((u / self.width()).floor().max(0.0) as usize).min(self.count - 1)
+    }
+
+    /// Distance from `u` (inside slab `k`) to the nearest boundary that has a neighbour.
+    fn depth(&self, u: f64, k: usize) -> f64 {
+        if self.count == 1 {
+            return f64::INFINITY;
+        }
+        let (a, b) = (k as f64 * self.width(), (k + 1) as f64 * self.width());
+        let lower = if self.periodic || k > 0 {
+            u - a
+        } else {
+            f64::INFINITY
+        };
+        let upper = if self.periodic || k + 1 < self.count {
+            b - u
+        } else {
+            f64::INFINITY
+        };
+        lower.min(upper).max(0.0)
+    }
+
+    /// Distance from `u` to slab `k` (0 inside).
+    fn distance_to(&self, u: f64, k: usize) -> f64 {
+        let (a, b) = (k as f64 * self.width(), (k + 1) as f64 * self.width());
+        if u >= a && u < b {
+            return 0.0;
+        }
+        if self.periodic {
+            (a - u)
+                .rem_euclid(self.len)
+                .min((u - b).rem_euclid(self.len))
+        } else if u < a {
+            a - u
+        } else {
+            u - b
+        }
+    }
+}
+
+/// One sector's part of a round: whom it simulates and what each own particle may move.
+struct Plan {
+    own: Vec<u32>,
+    /// Own and halo particles.
+    mask: Vec<bool>,
+    /// Displacement allowance of each own particle (same order as `own`).
+    allowance: Vec<f64>,
+}
+
+/// A trajectory update: particle, time, new trajectory, still present.
+type Update = (u32, Time, Trajectory, bool);
+
+/// What the responder of a sector's models told the world during a window.
+#[derive(Default)]
+struct Recorder {
+    responder: u32,
+    records: Vec<(Time, PhysicsRecord)>,
+    /// Trajectory updates (particle, time, new trajectory, still present), in order.
+    updates: Vec<Update>,
+}
+
+impl Observer<Msg> for Recorder {
+    fn on_output(&mut self, t: Time, model: u32, _port: PortId, msg: &Msg) {
+        if model != self.responder {
+            return;
+        }
+        match msg {
+            Msg::Physics(r) => self.records.push((t, *r)),
+            Msg::Response(r) => self.updates.push((r.id, t, r.traj, r.present)),
+            _ => {}
+        }
+    }
+}
+
+/// One sector's TPS models, built from the committed state.
+struct SectorSim {
+    sim: Simulator<Msg>,
+    responder: usize,
+    ri: Option<usize>,
+    rec: Recorder,
+}
+
+impl SectorSim {
+    fn build(system: &System, state: &TpsState, mask: Option<&[bool]>) -> Result<Self, String> {
+        let root = system.build_from_state("TPS", [1, 1, 1], state, mask)?;
+        let flat = root.flatten().map_err(|e| e.to_string())?;
+        let responder = (0..flat.len())
+            .find(|&i| flat.name(i).ends_with(".responder"))
+            .ok_or("no responder")?;
+        let ri = (0..flat.len()).find(|&i| flat.name(i).ends_with(".RI"));
+        let mut sim =
+            Simulator::from_flat(flat, Engine::Sequential, state.t).map_err(|e| e.to_string())?;
+        sim.set_livelock_bound(TPS_LIVELOCK_BOUND);
+        Ok(SectorSim {
+            sim,
+            responder,
+            ri,
+            rec: Recorder {
+                responder: responder as u32,
+                ..Recorder::default()
+            },
+        })
+    }
+
+    /// Runs every step before `t`.
+    fn run_before(&mut self, t: Time) -> Result<(), DevsError> {
+        while self.sim.next_time() < t {
+            self.sim.step(&mut self.rec)?;
+        }
+        Ok(())
+    }
+
+    fn responder(&self) -> &Responder {
+        self.sim
+            .model::<Responder>(self.responder)
+            .expect("responder index")
+    }
+
+    fn export(&self, t: Time) -> TpsState {
+        let (particles, responder) = self.responder().export();
+        let ri = self
+            .ri
+            .and_then(|i| self.sim.model::<RandomImpulseGenerator>(i))
+            .map_or_else(Vec::new, |g| g.streams());
+        TpsState {
+            t,
+            particles,
+            responder,
+            ri,
+        }
+    }
+}
+
+fn is_physics(kind: EventKind) -> bool {
+    matches!(
+        kind,
+        EventKind::Collision
+            | EventKind::TetherCollision
+            | EventKind::WallCollision
+            | EventKind::Impulse
+    )
+}
+
+/// Earliest time at which the displacement of a particle that started the window at
+/// `start` (boundary `t_w`) along `segments` (its trajectories in order, the first one in
+/// force at `t_w`, each with the time it took over) exceeds `allowance`, checked up to `t_e`.
+fn displacement_failure(
+    world: &World,
+    start: DVec3,
+    t_w: Time,
+    t_e: Time,
+    segments: &[(Time, Trajectory)],
+    allowance: f64,
+) -> Option<Time> {
+    for (k, &(from, traj)) in segments.iter().enumerate() {
+        let from = from.max(t_w);
+        let to = segments.get(k + 1).map_or(t_e, |s| s.0);
+        let end = world.separation(start, traj.at(to));
+        if end.length_squared() <= allowance * allowance {
+            continue;
+        }
+        // |a + v s| = allowance on this segment; the distance is convex in s, within the
+        // allowance at the segment's start and beyond it at its end: one root in between.
+        let a = world.separation(start, traj.at(from));
+        let v = traj.v;
+        let vv = v.length_squared();
+        let av = a.dot(v);
+        let c = a.length_squared() - allowance * allowance;
+        let s = if vv > 0.0 && c < 0.0 {
+            let disc = (av * av - vv * c).max(0.0);
+            // c < 0: the larger root is positive; written without cancellation.
+            let q = -av - disc.sqrt().copysign(av);
+            let r1 = q / vv;
+            let r2 = c / q;
+            r1.max(r2).max(0.0)
+        } else {
+            0.0
+        };
+        return Some(from.plus(s).min(to));
+    }
+    None
+}
+
+/// What one sector found in a window.
+struct Speculation {
+    sim: SectorSim,
+    /// Update indices of each simulated particle: `updates[first[i]..first[i + 1]]` in the
+    /// log sorted by particle.
+    by_particle: Vec<Update>,
+    first: Vec<u32>,
+    failure: Time,
+}
+
+impl Speculation {
+    fn history(&self, i: u32) -> &[Update] {
+        let (a, b) = (self.first[i as usize], self.first[i as usize + 1]);
+        &self.by_particle[a as usize..b as usize]
+    }
+}
+
+/// Sorts a sector's update log by particle (stably, so each particle's updates stay in
+/// order) and indexes it.
+fn index_updates(n: usize, mut log: Vec<Update>) -> (Vec<Update>, Vec<u32>) {
+    log.sort_by_key(|u| u.0);
+    let mut first = vec![0u32; n + 1];
+    for u in &log {
+        first[u.0 as usize + 1] += 1;
+    }
+    for i in 0..n {
+        first[i + 1] += first[i];
+    }
+    (log, first)
+}
+
+/// The first time two histories of one particle differ (`INFINITY` if they agree).
+fn divergence(a: &[Update], b: &[Update]) -> Time {
+    let same = |x: &Update, y: &Update| {
+        x.1 == y.1
+            && x.3 == y.3
+            && x.2.t0 == y.2.t0
+            && x.2.x0.to_array().map(f64::to_bits) == y.2.x0.to_array().map(f64::to_bits)
+            && x.2.v.to_array().map(f64::to_bits) == y.2.v.to_array().map(f64::to_bits)
+    };
+    for k in 0..a.len().max(b.len()) {
+        match (a.get(k), b.get(k)) {
+            (Some(x), Some(y)) if same(x, y) => continue,
+            (Some(x), Some(y)) => return x.1.min(y.1),
+            (Some(x), None) | (None, Some(x)) => return x.1,
+            (None, None) => unreachable!(),
+        }
+    }
+    Time::INFINITY
+}
+
+/// A TPS run on the sector engine.
+pub struct SectorRun {
+    system: System,
+    state: TpsState,
+    pub trace: PhysicsTrace,
+    slabs: Slabs,
+    delta: f64,
+    halo: f64,
+    window_len: f64,
+    adaptive: bool,
+    pool: rayon::ThreadPool,
+    threads: usize,
+    /// Why the scene runs in serial rounds only, if it does.
+    serial_reason: Option<String>,
+    stats: SectorStats,
+    committed_sim_time: f64,
+    halo_events: u64,
+    discarded_events: u64,
+    serial_events: u64,
+    transitions: u64,
+    stale: u64,
+    /// The instant the run was last taken to, for the stats window.
+    horizon: Time,
+    window: Window,
+}
+
+impl SectorRun {
+    pub fn new(system: &System, opts: &SectorOptions, keep_trace: bool) -> Result<Self, String> {
+        Self::from_state(system, system.initial_state(), opts, keep_trace)
+    }
+
+    /// A run continuing from `state`.
+    pub fn from_state(
+        system: &System,
+        state: TpsState,
+        opts: &SectorOptions,
+        keep_trace: bool,
+    ) -> Result<Self, String> {
+        let threads = opts
+            .threads
+            .unwrap_or_else(devs_sync::default_threads)
+            .max(1);
+        let sectors = opts.sectors.unwrap_or(threads).max(1);
+        let world = &system.world;
+        let delta = opts.delta.unwrap_or(0.5) * world.reach;
+        if !(delta > 0.0 && delta.is_finite()) {
+            return Err(format!(
+                "sector engine: the displacement allowance must be positive (reach {}, delta {:?})",
+                world.reach, opts.delta
+            ));
+        }
+        let slabs = Slabs::new(world, sectors);
+        // A little more than reach + 2δ, so rounding in the checks cannot eat the margin.
+        let halo = world.reach + 2.0 * delta * (1.0 + 1e-9) + 1e-12 * slabs.len;
+        let serial_reason = if world.loading.is_some_and(|l| l.restitution_time > 0.0) {
+            Some("loading (groups span sectors)".to_string())
+        } else if world.has_binding() {
+            Some("dynamic binding or docking".to_string())
+        } else if state.responder.has_shared_schedule() {
+            Some("scheduled restitutions or tether breaks".to_string())
+        } else {
+            None
+        };
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .thread_name(|k| format!("tps-sector-{k}"))
+            .build()
+            .map_err(|e| format!("sector engine: cannot start {threads} threads: {e}"))?;
+        let v_rms = {
+            let (mut s, mut n) = (0.0, 0usize);
+            for p in &state.particles {
+                if p.present && p.inv_mass > 0.0 {
+                    s += p.traj.v.length_squared();
+                    n += 1;
+                }
+            }
+            (s / n.max(1) as f64).sqrt()
+        };
+        let window_len = opts
+            .window
+            .unwrap_or(if v_rms > 0.0 { delta / v_rms } else { 1.0 });
+        let mut run = SectorRun {
+            system: system.clone(),
+            horizon: state.t,
+            state,
+            trace: PhysicsTrace::new(0, keep_trace),
+            slabs,
+            delta,
+            halo,
+            window_len,
+            adaptive: opts.window.is_none(),
+            pool,
+            threads,
+            stats: SectorStats {
+                mode: serial_reason
+                    .as_ref()
+                    .map_or_else(|| "sectors".to_string(), |r| format!("serial: {r}")),
+                sectors: if serial_reason.is_some() { 1 } else { sectors },
+                halo_width: halo,
+                ..SectorStats::default()
+            },
+            serial_reason,
+            committed_sim_time: 0.0,
+            halo_events: 0,
+            discarded_events: 0,
+            serial_events: 0,
+            transitions: 0,
+            stale: 0,
+            window: Window::empty(),
+        };
+        run.begin_window();
+        Ok(run)
+    }
+
+    pub fn state(&self) -> &TpsState {
+        &self.state
+    }
+
+    pub fn threads(&self) -> usize {
+        self.threads
+    }
+
+    /// The latest instant the run has been taken to.
+    pub fn now(&self) -> Time {
+        self.horizon
+    }
+
+    pub fn physics_events(&self) -> u64 {
+        self.trace.physics_events()
+    }
+
+    /// Runs until at least `n` more physics events are committed, finishing the instant of
+    /// the last one (as [`super::run::TpsRun::run_events`] does).
+    pub fn run_events(
+        &mut self,
+        n: u64,
+        mut progress: impl FnMut(&SectorRun),
+    ) -> Result<(), String> {
+        let target = self.physics_events() + n;
+        while self.physics_events() < target {
+            if !self.round(Time::INFINITY, Some(target))? {
+                break;
+            }
+            progress(self);
+        }
+        Ok(())
+    }
+
+    /// Runs every event up to and including `until`.
+    pub fn run_until(
+        &mut self,
+        until: Time,
+        mut progress: impl FnMut(&SectorRun),
+    ) -> Result<(), String> {
+        let limit = until.next_up();
+        while self.state.t < limit {
+            if !self.round(limit, None)? {
+                break;
+            }
+            progress(self);
+        }
+        self.horizon = self.horizon.max(until);
+        Ok(())
+    }
+
+    /// Particles of sector `k` and their allowances, from the positions at `t_w`.
+    fn plans(&self) -> Vec<Plan> {
+        let n = self.state.particles.len();
+        let t_w = self.state.t;
+        let s = self.slabs;
+        let coords: Vec<Option<f64>> = self
+            .state
+            .particles
+            .iter()
+            .map(|p| p.present.then(|| s.coord(p.traj.at(t_w))))
+            .collect();
+        (0..s.count)
+            .map(|k| {
+                let mut plan = Plan {
+                    own: Vec::new(),
+                    mask: vec![false; n],
+                    allowance: Vec::new(),
+                };
+                for (i, u) in coords.iter().enumerate() {
+                    let Some(u) = *u else { continue };
+                    if s.owner(u) == k {
+                        plan.own.push(i as u32);
+                        plan.mask[i] = true;
+                        let d = s.depth(u, k);
+                        plan.allowance.push(self.delta + (d - self.halo).max(0.0));
+                    } else if s.distance_to(u, k) <= self.halo {
+                        plan.mask[i] = true;
+                    }
+                }
+                // Tether partners always come along, however far a tether stretched.
+                for &i in &plan.own {
+                    for l in &self.state.particles[i as usize].links {
+                        if let super::msg::TetherEnd::Particle(j) = l.tether.other {
+                            plan.mask[j as usize] = true;
+                        }
+                    }
+                }
+                plan
+            })
+            .collect()
+    }
+
+    /// One round: speculate, validate, commit. False when nothing is left to simulate.
+    fn round(&mut self, limit: Time, target: Option<u64>) -> Result<bool, String> {
+        if self.serial_reason.is_some() {
+            return self.serial_round(limit, target, true);
+        }
+        let t_w = self.state.t;
+        let t_e = t_w.plus(self.window_len).min(limit);
+        if t_e <= t_w {
+            return Ok(false);
+        }
+        let plans = self.plans();
+        let specs = self.speculate(&plans, t_e)?;
+        let mut t_star = specs.iter().map(|s| s.failure).min().expect("a sector");
+        // Dependencies on halo copies, against their owners.
+        let owner = self.owners(&plans);
+        for (k, spec) in specs.iter().enumerate() {
+            let plan = &plans[k];
+            let mut div_cache: std::collections::HashMap<u32, Time> = Default::default();
+            for &(t, rec) in &spec.sim.rec.records {
+                if t >= t_star {
+                    break;
+                }
+                let [a, b] = rec.ids;
+                if b == NONE {
+                    continue;
+                }
+                let (own_a, own_b) = (owner[a as usize] == k as u32, owner[b as usize] == k as u32);
+                let halo = match (own_a, own_b) {
+                    (true, false) => b,
+                    (false, true) => a,
+                    _ => continue,
+                };
+                debug_assert!(plan.mask[halo as usize]);
+                let div = *div_cache.entry(halo).or_insert_with(|| {
+                    let o = owner[halo as usize] as usize;
+                    divergence(spec.history(halo), specs[o].history(halo))
+                });
+                if div <= t {
+                    t_star = t_star.min(t);
+                    break;
+                }
+            }
+        }
+        // A target event count ends the commit at the instant that reaches it.
+        if let Some(target) = target {
+            let mut times: Vec<Time> = Vec::new();
+            for (k, spec) in specs.iter().enumerate() {
+                for &(t, rec) in &spec.sim.rec.records {
+                    if t < t_star && owner[rec.ids[0] as usize] == k as u32 && is_physics(rec.kind)
+                    {
+                        times.push(t);
+                    }
+                }
+            }
+            let need = target.saturating_sub(self.physics_events()) as usize;
+            if need > 0 && times.len() >= need {
+                times.sort();
+                t_star = t_star.min(times[need - 1].next_up());
+            }
+        }
+        self.stats.windows += 1;
+        if t_star <= t_w {
+            self.stats.failed_windows += 1;
+            self.discarded_events += specs
+                .iter()
+                .map(|s| s.sim.rec.records.len() as u64)
+                .sum::<u64>();
+            self.adapt(t_w, t_star, t_e);
+            return self.serial_round(limit, target, false);
+        }
+        let specs = if t_star < t_e {
+            self.stats.failed_windows += 1;
+            self.discarded_events += specs
+                .iter()
+                .map(|s| s.sim.rec.records.iter().filter(|r| r.0 >= t_star).count() as u64)
+                .sum::<u64>();
+            drop(specs);
+            self.rerun(&plans, t_star)?
+        } else {
+            specs
+        };
+        self.adapt(t_w, t_star, t_e);
+        self.commit(&plans, &owner, specs, t_star);
+        Ok(true)
+    }
+
+    fn owners(&self, plans: &[Plan]) -> Vec<u32> {
+        let mut owner = vec![NONE; self.state.particles.len()];
+        for (k, p) in plans.iter().enumerate() {
+            for &i in &p.own {
+                owner[i as usize] = k as u32;
+            }
+        }
+        owner
+    }
+
+    fn adapt(&mut self, t_w: Time, t_star: Time, t_e: Time) {
+        if !self.adaptive {
+            return;
+        }
+        if t_star >= t_e {
+            self.window_len *= 1.25;
+        } else {
+            // Aim a little short of where this one failed.
+            self.window_len = (0.8 * t_star.since(t_w)).max(self.window_len * 0.25);
+        }
+        // Keep a window's logs bounded: about 4 events per particle at the recent rate.
+        let n = self.state.particles.len().max(1) as f64;
+        if self.committed_sim_time > 0.0 {
+            let rate = self.stats.committed_events as f64 / self.committed_sim_time;
+            if rate > 0.0 {
+                self.window_len = self.window_len.min(4.0 * n / rate);
+            }
+        }
+    }
+
+    /// Every sector simulates `[t_w, t_e)` on its thread and checks its own particles'
+    /// displacements.
+    fn speculate(&mut self, plans: &[Plan], t_e: Time) -> Result<Vec<Speculation>, String> {
+        use rayon::prelude::*;
+        let (system, state) = (&self.system, &self.state);
+        let n = state.particles.len();
+        let results: Vec<Result<Speculation, String>> = self.pool.install(|| {
+            plans
+                .par_iter()
+                .map(|plan| {
+                    let mut sim = SectorSim::build(system, state, Some(&plan.mask))?;
+                    sim.run_before(t_e).map_err(|e| e.to_string())?;
+                    let log = std::mem::take(&mut sim.rec.updates);
+                    let (by_particle, first) = index_updates(n, log);
+                    let mut spec = Speculation {
+                        sim,
+                        by_particle,
+                        first,
+                        failure: t_e,
+                    };
+                    let world = &system.world;
+                    let t_w = state.t;
+                    for (&i, &allow) in plan.own.iter().zip(&plan.allowance) {
+                        let p = &state.particles[i as usize];
+                        let mut segs = vec![(p.traj.t0, p.traj)];
+                        segs.extend(spec.history(i).iter().filter(|u| u.3).map(|u| (u.1, u.2)));
+                        if let Some(f) =
+                            displacement_failure(world, p.traj.at(t_w), t_w, t_e, &segs, allow)
+                        {
+                            spec.failure = spec.failure.min(f);
+                        }
+                    }
+                    Ok(spec)
+                })
+                .collect()
+        });
+        results.into_iter().collect()
+    }
+
+    /// Runs the same sectors again, up to `t_star`, for the state there.
+    fn rerun(&mut self, plans: &[Plan], t_star: Time) -> Result<Vec<Speculation>, String> {
+        use rayon::prelude::*;
+        let (system, state) = (&self.system, &self.state);
+        let n = state.particles.len();
+        let results: Vec<Result<Speculation, String>> = self.pool.install(|| {
+            plans
+                .par_iter()
+                .map(|plan| {
+                    let mut sim = SectorSim::build(system, state, Some(&plan.mask))?;
+                    sim.run_before(t_star).map_err(|e| e.to_string())?;
+                    let log = std::mem::take(&mut sim.rec.updates);
+                    let (by_particle, first) = index_updates(n, log);
+                    Ok(Speculation {
+                        sim,
+                        by_particle,
+                        first,
+                        failure: t_star,
+                    })
+                })
+                .collect()
+        });
+        results.into_iter().collect()
+    }
+
+    /// Commits every event before `t_star` and the state there.
+    fn commit(&mut self, plans: &[Plan], owner: &[u32], specs: Vec<Speculation>, t_star: Time) {
+        let mut records: Vec<(Time, PhysicsRecord)> = Vec::new();
+        let mut next = self.state.clone();
+        next.t = t_star;
+        for (k, spec) in specs.iter().enumerate() {
+            for &(t, rec) in &spec.sim.rec.records {
+                debug_assert!(t < t_star);
+                if owner[rec.ids[0] as usize] == k as u32 {
+                    records.push((t, rec));
+                } else if is_physics(rec.kind) {
+                    self.halo_events += 1;
+                }
+            }
+            let exported = spec.sim.export(t_star);
+            for &i in &plans[k].own {
+                next.particles[i as usize] = exported.particles[i as usize].clone();
+                if !next.ri.is_empty() {
+                    next.ri[i as usize] = exported.ri[i as usize];
+                }
+            }
+            self.transitions += spec.sim.sim.stats().transitions();
+            self.stale += spec.sim.responder().stats().stale;
+        }
+        // Canonical order; a stable sort keeps the causal order of records with equal keys,
+        // which all come from one sector (the owner of their lowest id).
+        records.sort_by_key(|(t, r)| (*t, r.kind, r.ids));
+        let before = self.physics_events();
+        let last = records.last().map(|r| r.0);
+        for (t, r) in records {
+            self.trace.commit(t, r);
+        }
+        self.stats.committed_events += self.physics_events() - before;
+        self.committed_sim_time += t_star.since(self.state.t);
+        if let Some(t) = last {
+            self.horizon = self.horizon.max(t);
+        }
+        self.state = next;
+    }
+
+    /// Runs the whole system sequentially from the committed state: one instant after a
+    /// window that failed at its start (`whole` false), or, for a scene the windows cannot
+    /// split, everything before `limit` (or up to `target` events) in slices.
+    fn serial_round(
+        &mut self,
+        limit: Time,
+        target: Option<u64>,
+        whole: bool,
+    ) -> Result<bool, String> {
+        let mut sim = SectorSim::build(&self.system, &self.state, None)?;
+        let before = self.physics_events();
+        let mut boundary = self.state.t;
+        loop {
+            let t = sim.sim.next_time();
+            if !t.is_finite() || t >= limit {
+                if limit.is_finite() {
+                    boundary = limit;
+                }
+                break;
+            }
+            sim.run_before(t.next_up()).map_err(|e| e.to_string())?;
+            boundary = t.next_up();
+            self.horizon = self.horizon.max(t);
+            for (rt, r) in sim.rec.records.drain(..) {
+                self.trace.commit(rt, r);
+            }
+            let done = self.physics_events() - before;
+            if !whole || target.is_some_and(|n| self.physics_events() >= n) || done >= 1 << 20 {
+                break;
+            }
+        }
+        if !whole {
+            self.stats.serial_rounds += 1;
+        }
+        self.serial_events += self.physics_events() - before;
+        self.transitions += sim.sim.stats().transitions();
+        self.stale += sim.responder().stats().stale;
+        if boundary <= self.state.t {
+            return Ok(false);
+        }
+        self.committed_sim_time += boundary.since(self.state.t);
+        self.state = sim.export(boundary);
+        Ok(true)
+    }
+
+    /// Starts the statistics window now.
+    pub fn begin_window(&mut self) {
+        self.trace.begin_window();
+        let t = self.horizon;
+        self.window = Window::start(
+            &self.system.world,
+            &self.state.particles,
+            t,
+            self.transitions,
+            self.physics_events(),
+        );
+    }
+
+    fn sector_stats(&self) -> SectorStats {
+        let mut s = self.stats.clone();
+        let committed = self.stats.committed_events + self.serial_events;
+        let ratio = |a: u64, b: u64| (b > 0).then(|| a as f64 / b as f64);
+        s.committed_events = committed;
+        s.validation_failure_rate = ratio(s.failed_windows, s.windows);
+        s.halo_fraction = ratio(self.halo_events, committed);
+        s.serial_fraction = ratio(self.serial_events, committed);
+        s.discarded_fraction = ratio(self.discarded_events, committed);
+        s.mean_window = (s.windows > s.failed_windows || s.windows > 0)
+            .then(|| self.committed_sim_time / s.windows.max(1) as f64);
+        s
+    }
+
+    /// The statistics of the window so far, with the sector engine's figures.
+    pub fn stats(&mut self, provenance: Provenance) -> RunStats {
+        let trace_hash = self.trace.hash();
+        let tally = self.trace.tally();
+        let max_at = self.trace.max_events_at_one_instant();
+        let mut s = window_stats(
+            &self.window,
+            WindowEnd {
+                world: &self.system.world,
+                parts: &self.state.particles,
+                t: self.horizon,
+                tally,
+                trace_hash,
+                max_events_at_one_instant: max_at,
+                physics_events: self.physics_events(),
+                transitions: self.transitions,
+                stale: self.stale,
+                threads: self.threads,
+            },
+            provenance,
+        );
+        s.parallel = Some(self.sector_stats());
+        s
+    }
+}
