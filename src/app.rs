@@ -12,6 +12,7 @@ use crate::pnt::{Pnt, DEFAULT_SCENE};
 use crate::scene::gas::{gas_scene, GasOptions};
 use crate::scene::{load_scene, parse_scene, Scene};
 use crate::tps::run::{Provenance, TpsRun};
+use crate::tps::sector::{AnyTpsRun, SectorOptions, SectorRun};
 
 pub type AppResult<T> = Result<T, Box<dyn std::error::Error>>;
 
@@ -92,8 +93,13 @@ pub fn run_file(path: &Path, args: &RunArgs) -> AppResult<()> {
 }
 
 fn run_loaded(scene: Scene, args: &RunArgs) -> AppResult<()> {
-    let eng = engine(&args.engine, args.threads)?;
     if scene.spec.pnt.is_some() {
+        // PNT scenes run on the kernel's engines; the sector windows do not yet reach the
+        // upper hierarchy (docs/parallel.md).
+        let eng = engine(
+            if args.engine == "auto" { "sequential" } else { &args.engine },
+            args.threads,
+        )?;
         let pnt = Pnt::from_scene(scene)?;
         let res = run_pnt(
             &pnt,
@@ -137,15 +143,16 @@ fn run_loaded(scene: Scene, args: &RunArgs) -> AppResult<()> {
         )
         .into());
     }
-    let mut run = TpsRun::new(scene.system.build("TPS"), eng, args.trace.is_some())?;
+    let (mut run, engine_label) = AnyTpsRun::new(
+        &scene.system,
+        &args.engine,
+        args.threads,
+        args.trace.is_some(),
+    )?;
     let bar = (!args.quiet).then(indicatif::ProgressBar::new_spinner);
-    let progress = |r: &TpsRun| {
+    let progress = |t: Time, events: u64| {
         if let Some(b) = &bar {
-            b.set_message(format!(
-                "t = {:.4}, {} physics events",
-                r.now().as_f64(),
-                r.physics_events()
-            ));
+            b.set_message(format!("t = {:.4}, {events} physics events", t.as_f64()));
             b.tick();
         }
     };
@@ -167,7 +174,7 @@ fn run_loaded(scene: Scene, args: &RunArgs) -> AppResult<()> {
     }
     let stats = run.stats(Provenance {
         scene_hash: scene.hash.clone(),
-        engine: args.engine.clone(),
+        engine: engine_label,
     });
     let text = serde_json::to_string_pretty(&stats)? + "\n";
     std::fs::create_dir_all(&args.out).map_err(|e| format!("{}: {e}", args.out.display()))?;
@@ -177,7 +184,7 @@ fn run_loaded(scene: Scene, args: &RunArgs) -> AppResult<()> {
     }
     if let Some(p) = &args.trace {
         let mut bytes = Vec::new();
-        run.trace.write_bytes(&mut bytes)?;
+        run.trace().write_bytes(&mut bytes)?;
         output::write_atomic_bytes(p, &bytes)?;
     }
     println!("{}", serde_json::to_string(&stats)?);
@@ -189,22 +196,30 @@ pub fn scene_gas(o: &GasOptions) -> AppResult<String> {
     Ok(gas_scene(o)?)
 }
 
-/// `bench gas`: one JSON line of throughput and memory.
+/// `bench gas`: one JSON line of throughput and memory; with `--engine both`, sequential
+/// and parallel on the same scene in one process, with the speed-up and whether the traces
+/// agree.
 pub fn bench_gas(
     o: &GasOptions,
     events: u64,
     engine_name: &str,
-    threads: Option<usize>,
+    sector: &SectorOptions,
 ) -> AppResult<String> {
     let scene = parse_scene(&gas_scene(o)?, "<gas>")?;
-    let eng = engine(engine_name, threads)?;
+    let threads = sector.threads;
+    if engine_name == "both" {
+        return bench_both(&scene, events, sector);
+    }
     let rss0 = peak_rss();
-    let mut run = TpsRun::new(scene.system.build("TPS"), eng, false)?;
+    let (mut run, label) = AnyTpsRun::new(&scene.system, engine_name, threads, false)?;
     // Melt and equilibrate a little before timing.
-    run.run_events(scene.system.n() as u64, |_| {})?;
+    run.run_events(scene.system.n() as u64, |_, _| {})?;
     run.begin_window();
-    run.run_events(events, |_| {})?;
-    let s = run.stats(Provenance::default());
+    run.run_events(events, |_, _| {})?;
+    let s = run.stats(Provenance {
+        engine: label,
+        ..Provenance::default()
+    });
     let peak = peak_rss();
     Ok(json!({
         "events_per_second": s.events_per_second,
@@ -212,11 +227,51 @@ pub fn bench_gas(
         "transitions": s.transitions,
         "particles": s.particles,
         "seconds": s.wall_seconds,
-        "engine": engine_name,
+        "engine": s.engine,
         "threads": s.threads,
         "peak_rss_bytes": peak,
         "bytes_per_particle": peak.zip(rss0).map(|(p, b)| (p.saturating_sub(b)) as f64 / s.particles as f64),
         "trace_hash": s.trace_hash,
+        "parallel": s.parallel,
+    })
+    .to_string())
+}
+
+/// Sequential, then the sector engine, on the same scene from the same warmed-up state.
+fn bench_both(scene: &Scene, events: u64, opts: &SectorOptions) -> AppResult<String> {
+    let warm = scene.system.n() as u64;
+    let mut seq = TpsRun::new(scene.system.build("TPS"), Engine::Sequential, false)?;
+    seq.run_events(warm, |_| {})?;
+    let t = seq.now().next_up();
+    seq.run_before(t)?;
+    let state = seq.export_state(t);
+    // Both traces cover the same events: those after warm-up.
+    seq.trace = crate::tps::observe::PhysicsTrace::new(seq.responder, false);
+    seq.begin_window();
+    seq.run_events(events, |_| {})?;
+    let s = seq.stats(Provenance::default());
+    let mut par = SectorRun::from_state(&scene.system, state, opts, false)?;
+    par.run_events(events, |_| {})?;
+    let p = par.stats(Provenance::default());
+    let ps = p.parallel.clone().unwrap_or_default();
+    Ok(json!({
+        "particles": s.particles,
+        "events": p.events,
+        "sequential_events_per_second": s.events_per_second,
+        "parallel_events_per_second": p.events_per_second,
+        "speedup": s.wall_seconds / p.wall_seconds,
+        "hashes_match": s.trace_hash == p.trace_hash,
+        "sequential_trace_hash": s.trace_hash,
+        "parallel_trace_hash": p.trace_hash,
+        "threads": p.threads,
+        "sectors": ps.sectors,
+        "windows": ps.windows,
+        "validation_failure_rate": ps.validation_failure_rate,
+        "halo_fraction": ps.halo_fraction,
+        "serial_fraction": ps.serial_fraction,
+        "discarded_fraction": ps.discarded_fraction,
+        "mode": ps.mode,
+        "sector_stats": ps,
     })
     .to_string())
 }

@@ -186,10 +186,13 @@ enum BenchCmd {
         /// Physics events to time.
         #[arg(long, default_value_t = 1_000_000)]
         events: u64,
+        /// sequential, parallel, auto, or both (sequential then parallel, compared).
         #[arg(long, default_value = "sequential")]
         engine: String,
         #[arg(long)]
         threads: Option<usize>,
+        #[command(flatten)]
+        sector: SectorCli,
     },
     /// A PNT scene (the default one unless --scene).
     Pnt {
@@ -200,6 +203,31 @@ enum BenchCmd {
         #[arg(long)]
         threads: Option<usize>,
     },
+}
+
+/// Knobs of the sector-parallel engine (defaults are adaptive).
+#[derive(Args)]
+struct SectorCli {
+    /// Sectors (slabs) [default: one per thread].
+    #[arg(long)]
+    sectors: Option<usize>,
+    /// Displacement allowance near sector boundaries, in units of the reach [default: 0.5].
+    #[arg(long)]
+    sector_delta: Option<f64>,
+    /// A fixed window length in simulated time [default: adaptive].
+    #[arg(long)]
+    sector_window: Option<f64>,
+}
+
+impl SectorCli {
+    fn options(&self, threads: Option<usize>) -> tps_devs::tps::sector::SectorOptions {
+        tps_devs::tps::sector::SectorOptions {
+            threads,
+            sectors: self.sectors,
+            delta: self.sector_delta,
+            window: self.sector_window,
+        }
+    }
 }
 
 #[derive(Args)]
@@ -263,10 +291,11 @@ fn run(command: Option<Command>) -> Result<(), Box<dyn std::error::Error>> {
             events,
             engine,
             threads,
+            sector,
         })) => {
             println!(
                 "{}",
-                app::bench_gas(&gas.options()?, events, &engine, threads)?
+                app::bench_gas(&gas.options()?, events, &engine, &sector.options(threads))?
             )
         }
         Some(Command::Bench(BenchCmd::Pnt {

@@ -74,6 +74,16 @@ pub struct SectorStats {
     /// Mean simulated length of a committed window.
     pub mean_window: Option<f64>,
     pub committed_events: u64,
+    /// Where the wall time went (coordinator's view, seconds): speculating windows
+    /// (building and running the sectors' models), validating, re-running failed windows
+    /// up to their t*, committing, and serial rounds.
+    pub seconds_speculate: f64,
+    pub seconds_validate: f64,
+    pub seconds_rerun: f64,
+    pub seconds_commit: f64,
+    pub seconds_serial: f64,
+    /// Of the speculation, the time spent building sector models (summed over sectors).
+    pub seconds_build: f64,
 }
 
 /// Slabs along one axis: sector k holds `[lo + k w, lo + (k + 1) w)`.
@@ -307,6 +317,8 @@ struct Speculation {
     by_particle: Vec<Update>,
     first: Vec<u32>,
     failure: Time,
+    /// Seconds spent building the models.
+    built: f64,
 }
 
 impl Speculation {
@@ -404,15 +416,12 @@ impl SectorRun {
         let slabs = Slabs::new(world, sectors);
         // A little more than reach + 2δ, so rounding in the checks cannot eat the margin.
         let halo = world.reach + 2.0 * delta * (1.0 + 1e-9) + 1e-12 * slabs.len;
-        let serial_reason = if world.loading.is_some_and(|l| l.restitution_time > 0.0) {
-            Some("loading (groups span sectors)".to_string())
-        } else if world.has_binding() {
-            Some("dynamic binding or docking".to_string())
-        } else if state.responder.has_shared_schedule() {
-            Some("scheduled restitutions or tether breaks".to_string())
-        } else {
-            None
-        };
+        let serial_reason = serial_reason(world).or_else(|| {
+            state
+                .responder
+                .has_shared_schedule()
+                .then(|| "scheduled restitutions or tether breaks".to_string())
+        });
         let pool = rayon::ThreadPoolBuilder::new()
             .num_threads(threads)
             .thread_name(|k| format!("tps-sector-{k}"))
@@ -567,8 +576,11 @@ impl SectorRun {
         if t_e <= t_w {
             return Ok(false);
         }
+        let clock = std::time::Instant::now();
         let plans = self.plans();
         let specs = self.speculate(&plans, t_e)?;
+        self.stats.seconds_speculate += clock.elapsed().as_secs_f64();
+        let clock = std::time::Instant::now();
         let mut t_star = specs.iter().map(|s| s.failure).min().expect("a sector");
         // Dependencies on halo copies, against their owners.
         let owner = self.owners(&plans);
@@ -618,6 +630,7 @@ impl SectorRun {
             }
         }
         self.stats.windows += 1;
+        self.stats.seconds_validate += clock.elapsed().as_secs_f64();
         if t_star <= t_w {
             self.stats.failed_windows += 1;
             self.discarded_events += specs
@@ -634,12 +647,17 @@ impl SectorRun {
                 .map(|s| s.sim.rec.records.iter().filter(|r| r.0 >= t_star).count() as u64)
                 .sum::<u64>();
             drop(specs);
-            self.rerun(&plans, t_star)?
+            let clock = std::time::Instant::now();
+            let specs = self.rerun(&plans, t_star)?;
+            self.stats.seconds_rerun += clock.elapsed().as_secs_f64();
+            specs
         } else {
             specs
         };
         self.adapt(t_w, t_star, t_e);
+        let clock = std::time::Instant::now();
         self.commit(&plans, &owner, specs, t_star);
+        self.stats.seconds_commit += clock.elapsed().as_secs_f64();
         Ok(true)
     }
 
@@ -683,7 +701,9 @@ impl SectorRun {
             plans
                 .par_iter()
                 .map(|plan| {
+                    let clock = std::time::Instant::now();
                     let mut sim = SectorSim::build(system, state, Some(&plan.mask))?;
+                    let built = clock.elapsed().as_secs_f64();
                     sim.run_before(t_e).map_err(|e| e.to_string())?;
                     let log = std::mem::take(&mut sim.rec.updates);
                     let (by_particle, first) = index_updates(n, log);
@@ -692,6 +712,7 @@ impl SectorRun {
                         by_particle,
                         first,
                         failure: t_e,
+                        built,
                     };
                     let world = &system.world;
                     let t_w = state.t;
@@ -709,7 +730,9 @@ impl SectorRun {
                 })
                 .collect()
         });
-        results.into_iter().collect()
+        let specs: Vec<Speculation> = results.into_iter().collect::<Result<_, _>>()?;
+        self.stats.seconds_build += specs.iter().map(|s| s.built).sum::<f64>();
+        Ok(specs)
     }
 
     /// Runs the same sectors again, up to `t_star`, for the state there.
@@ -730,6 +753,7 @@ impl SectorRun {
                         by_particle,
                         first,
                         failure: t_star,
+                        built: 0.0,
                     })
                 })
                 .collect()
@@ -872,5 +896,121 @@ impl SectorRun {
         );
         s.parallel = Some(self.sector_stats());
         s
+    }
+}
+
+/// A TPS run on either engine, for callers that choose at run time (the command line).
+pub enum AnyTpsRun {
+    Sequential(super::run::TpsRun),
+    Sectors(Box<SectorRun>),
+}
+
+/// Below this many particles `--engine auto` runs sequentially: the halos and rebuilds of
+/// the windows cost more than a second core gives back (see docs/parallel.md).
+pub const AUTO_MIN_PARTICLES: usize = 20_000;
+
+impl AnyTpsRun {
+    /// The run `engine` names: `sequential`, `parallel` (always the sector engine) or `auto`
+    /// (the sector engine where it pays: enough particles, more than one thread, a scene
+    /// the windows can split). Returns the run and the engine label its stats carry.
+    pub fn new(
+        system: &System,
+        engine: &str,
+        threads: Option<usize>,
+        keep_trace: bool,
+    ) -> Result<(AnyTpsRun, String), String> {
+        let opts = SectorOptions {
+            threads,
+            ..SectorOptions::default()
+        };
+        let seq = || -> Result<AnyTpsRun, String> {
+            super::run::TpsRun::new(system.build("TPS"), Engine::Sequential, keep_trace)
+                .map(AnyTpsRun::Sequential)
+                .map_err(|e| e.to_string())
+        };
+        match engine {
+            "sequential" => Ok((seq()?, "sequential".into())),
+            "parallel" => Ok((
+                AnyTpsRun::Sectors(Box::new(SectorRun::new(system, &opts, keep_trace)?)),
+                "parallel".into(),
+            )),
+            "auto" => {
+                let threads = threads.unwrap_or_else(devs_sync::default_threads);
+                let why_not = if threads < 2 {
+                    Some("one thread".to_string())
+                } else if system.n() < AUTO_MIN_PARTICLES {
+                    Some(format!("{} particles < {AUTO_MIN_PARTICLES}", system.n()))
+                } else {
+                    serial_reason(&system.world)
+                };
+                match why_not {
+                    Some(r) => Ok((seq()?, format!("auto: sequential ({r})"))),
+                    None => Ok((
+                        AnyTpsRun::Sectors(Box::new(SectorRun::new(system, &opts, keep_trace)?)),
+                        "auto: parallel".into(),
+                    )),
+                }
+            }
+            other => Err(format!(
+                "unknown engine '{other}': use sequential, parallel or auto"
+            )),
+        }
+    }
+
+    pub fn run_events(&mut self, n: u64, mut progress: impl FnMut(Time, u64)) -> Result<(), String> {
+        match self {
+            AnyTpsRun::Sequential(r) => r
+                .run_events(n, |r| progress(r.now(), r.physics_events()))
+                .map_err(|e| e.to_string()),
+            AnyTpsRun::Sectors(r) => r.run_events(n, |r| progress(r.now(), r.physics_events())),
+        }
+    }
+
+    pub fn run_until(&mut self, until: Time, mut progress: impl FnMut(Time, u64)) -> Result<(), String> {
+        match self {
+            AnyTpsRun::Sequential(r) => r
+                .run_until(until, |r| progress(r.now(), r.physics_events()))
+                .map_err(|e| e.to_string()),
+            AnyTpsRun::Sectors(r) => r.run_until(until, |r| progress(r.now(), r.physics_events())),
+        }
+    }
+
+    pub fn begin_window(&mut self) {
+        match self {
+            AnyTpsRun::Sequential(r) => r.begin_window(),
+            AnyTpsRun::Sectors(r) => r.begin_window(),
+        }
+    }
+
+    pub fn now(&self) -> Time {
+        match self {
+            AnyTpsRun::Sequential(r) => r.now(),
+            AnyTpsRun::Sectors(r) => r.now(),
+        }
+    }
+
+    pub fn stats(&mut self, provenance: Provenance) -> RunStats {
+        match self {
+            AnyTpsRun::Sequential(r) => r.stats(provenance),
+            AnyTpsRun::Sectors(r) => r.stats(provenance),
+        }
+    }
+
+    pub fn trace(&mut self) -> &mut PhysicsTrace {
+        match self {
+            AnyTpsRun::Sequential(r) => &mut r.trace,
+            AnyTpsRun::Sectors(r) => &mut r.trace,
+        }
+    }
+}
+
+/// Why a scene runs in serial rounds only on the sector engine, if it does.
+fn serial_reason(world: &World) -> Option<String> {
+    if world.loading.is_some_and(|l| l.restitution_time > 0.0) {
+        Some("loading (groups span sectors)".to_string())
+    } else if world.has_binding() {
+        Some("dynamic binding or docking".to_string())
+    } else {
+        None
     }
 }
