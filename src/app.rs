@@ -97,7 +97,11 @@ fn run_loaded(scene: Scene, args: &RunArgs) -> AppResult<()> {
         // PNT scenes run on the kernel's engines; the sector windows do not yet reach the
         // upper hierarchy (docs/parallel.md).
         let eng = engine(
-            if args.engine == "auto" { "sequential" } else { &args.engine },
+            if args.engine == "auto" {
+                "sequential"
+            } else {
+                &args.engine
+            },
             args.threads,
         )?;
         let pnt = Pnt::from_scene(scene)?;

@@ -65,20 +65,157 @@ fn assert_same(seq: &RunStats, par: &RunStats, what: &str) {
     );
 }
 
+fn opts(threads: usize) -> SectorOptions {
+    SectorOptions {
+        threads: Some(threads),
+        ..Default::default()
+    }
+}
+
+/// Runs `scene` on both engines and checks the parallel run against the sequential one.
+fn check(scene: &Scene, events: u64, o: SectorOptions, what: &str) -> RunStats {
+    let seq = sequential(scene, events);
+    let par = sectors(scene, events, o);
+    assert_same(&seq, &par, what);
+    par
+}
+
 #[test]
 fn gas_two_threads_matches_sequential() {
     let s = gas(4000, 0.3, 1, Lattice::Fcc, None);
-    let seq = sequential(&s, 40_000);
-    let par = sectors(
-        &s,
-        40_000,
-        SectorOptions {
-            threads: Some(2),
-            ..Default::default()
-        },
-    );
-    eprintln!("{:?}", par.parallel);
-    assert_same(&seq, &par, "gas 2 threads");
+    let par = check(&s, 40_000, opts(2), "gas 2 threads");
     let p = par.parallel.unwrap();
     assert!(p.windows > 0 && p.mode == "sectors", "{p:?}");
+    assert_eq!(p.sectors, 2);
+    // The sectors did run in parallel phases, and halos did redundant work.
+    assert!(p.serial_fraction.unwrap() < 0.5, "{p:?}");
+    assert!(p.halo_fraction.unwrap() > 0.0, "{p:?}");
+}
+
+#[test]
+fn gases_across_densities_and_thread_counts() {
+    for (k, (eta, lattice)) in [
+        (0.05, Lattice::Random),
+        (0.2, Lattice::Random),
+        (0.4, Lattice::Fcc),
+        (0.5, Lattice::Fcc),
+    ]
+    .into_iter()
+    .enumerate()
+    {
+        let n = if lattice == Lattice::Fcc { 2048 } else { 1500 };
+        let s = gas(n, eta, 10 + k as u64, lattice, None);
+        let seq = sequential(&s, 12_000);
+        for threads in [1, 2, 3, 4, 8] {
+            let par = sectors(&s, 12_000, opts(threads));
+            assert_same(&seq, &par, &format!("eta {eta}, {threads} threads"));
+            assert_eq!(par.parallel.unwrap().sectors, threads);
+        }
+    }
+}
+
+#[test]
+fn random_impulses_match_sequential() {
+    let s = gas(2000, 0.2, 3, Lattice::Random, Some(5.0));
+    let par = check(&s, 20_000, opts(2), "RI gas");
+    assert!(par.impulses > 1000, "impulses {}", par.impulses);
+    check(&s, 20_000, opts(3), "RI gas, 3 threads");
+}
+
+#[test]
+fn many_seeds_match_sequential() {
+    for seed in 0..6 {
+        let s = gas(1372, 0.3, 100 + seed, Lattice::Random, None);
+        check(&s, 8_000, opts(2), &format!("seed {seed}"));
+    }
+}
+
+/// Tiny allowances and long fixed windows make windows fail all the time; the trace must
+/// not change, and failures must have happened.
+#[test]
+fn forced_validation_failures_keep_the_trace() {
+    let s = gas(864, 0.4, 7, Lattice::Fcc, None);
+    let par = check(
+        &s,
+        5_000,
+        SectorOptions {
+            threads: Some(2),
+            sectors: Some(4),
+            delta: Some(0.02),
+            window: Some(0.5),
+        },
+        "forced failures",
+    );
+    let p = par.parallel.unwrap();
+    assert!(p.failed_windows > 0, "{p:?}");
+    assert!(p.validation_failure_rate.unwrap() > 0.5, "{p:?}");
+}
+
+/// The stiff scenes of the stability suite: walls, spheres, tethers, mass and size ratios,
+/// grazing and lattice starts, times around 1e9, coordinates around 1e6.
+#[test]
+fn stiff_scenes_match_sequential() {
+    let dir = concat!(env!("CARGO_MANIFEST_DIR"), "/scenes/stiff");
+    let mut checked = 0;
+    for name in [
+        "mass_ratio",
+        "size_ratio",
+        "taut_chains",
+        "grazing",
+        "lattice_rows",
+        "time_offset_1e9",
+        "far_corner",
+        "far_sphere",
+        "ri_high_rate",
+        "inelastic_loading",
+    ] {
+        let path = format!("{dir}/{name}.toml");
+        let s = tps_devs::scene::load_scene(std::path::Path::new(&path)).unwrap();
+        for threads in [2, 3] {
+            let par = check(
+                &s,
+                3_000,
+                opts(threads),
+                &format!("{name}, {threads} threads"),
+            );
+            let p = par.parallel.unwrap();
+            if name == "inelastic_loading" {
+                // Loaded groups span sectors: serial rounds, and the stats say so.
+                assert!(p.mode.starts_with("serial"), "{p:?}");
+                assert_eq!(p.serial_fraction, Some(1.0));
+            } else {
+                assert_eq!(p.mode, "sectors");
+            }
+        }
+        checked += 1;
+    }
+    assert_eq!(checked, 10);
+}
+
+/// Known failure (issue 5 note): the lattice start with exactly simultaneous collisions
+/// across sector boundaries commits a different trace on two sectors.
+#[test]
+#[ignore]
+fn lattice_cross_matches_sequential() {
+    let path = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/scenes/stiff/lattice_cross.toml"
+    );
+    let s = tps_devs::scene::load_scene(std::path::Path::new(path)).unwrap();
+    check(&s, 3_000, opts(2), "lattice_cross, 2 threads");
+}
+
+/// `run_until` on both engines ends at the same instant with the same trace.
+#[test]
+fn run_until_matches_sequential() {
+    let s = gas(1500, 0.3, 5, Lattice::Random, Some(2.0));
+    let until = tps_devs::devs::Time::new(0.8).unwrap();
+    let mut seq = TpsRun::new(s.system.build("TPS"), Engine::Sequential, false).unwrap();
+    seq.run_until(until, |_| {}).unwrap();
+    let a = seq.stats(Provenance::default());
+    let mut par = SectorRun::new(&s.system, &opts(2), false).unwrap();
+    par.run_until(until, |_| {}).unwrap();
+    let b = par.stats(Provenance::default());
+    assert_same(&a, &b, "run_until");
+    assert!(a.events > 1000);
 }

@@ -46,6 +46,9 @@ pub mod tps_port {
     pub const IN_TRANSITION: &str = "transition";
     pub const IN_REMOVE: &str = "remove";
     pub const IN_INSERT: &str = "insert";
+    /// Halo re-synchronisation by the sector engine (input port 4 of the TPS model).
+    pub const IN_SYNC: &str = "sync";
+    pub const IN_SYNC_PORT: crate::devs::PortId = 4;
     /// Output ports: the responder's, less `response` (which stays inside TPS).
     pub const OUTPUTS: &[&str] = super::port::NAMES.split_at(1).1;
 }
@@ -72,6 +75,7 @@ impl System {
                         t0: w.start,
                     },
                     counter: 0,
+                    tick: 0,
                     species: p.species,
                     inv_mass: sp.inv_mass(),
                     mass: sp.mass,
@@ -205,7 +209,7 @@ impl System {
                     Response {
                         id: i as u32,
                         traj: p.traj,
-                        counter: p.counter,
+                        counter: p.tick,
                         present: p.present,
                     },
                     p.links.iter().map(|l| l.tether).collect(),
@@ -245,7 +249,8 @@ impl System {
         tps.input(tps_port::IN_IMPULSE)
             .input(tps_port::IN_TRANSITION)
             .input(tps_port::IN_REMOVE)
-            .input(tps_port::IN_INSERT);
+            .input(tps_port::IN_INSERT)
+            .input(tps_port::IN_SYNC);
         for o in tps_port::OUTPUTS {
             tps.output(*o);
         }
@@ -263,6 +268,7 @@ impl System {
         tps.eic(tps_port::IN_TRANSITION, "responder", "transition");
         tps.eic(tps_port::IN_REMOVE, "responder", "remove");
         tps.eic(tps_port::IN_INSERT, "responder", "insert");
+        tps.eic(tps_port::IN_SYNC, "responder", "sync");
         for (k, o) in tps_port::OUTPUTS.iter().enumerate() {
             tps.eoc("responder", port::NAMES[k + 1], o);
         }

@@ -154,6 +154,17 @@ pub enum Msg {
     },
     Physics(PhysicsRecord),
     Signal(Signal),
+    /// Set a halo copy to its owner's trajectory (sector engine, at a window boundary).
+    Sync(SyncState),
+}
+
+/// A particle's trajectory, event count and periodic image, as its owner has them.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SyncState {
+    pub id: u32,
+    pub traj: Trajectory,
+    pub counter: u32,
+    pub image: [i32; 3],
 }
 
 impl TraceDigest for Msg {
@@ -201,6 +212,13 @@ impl TraceDigest for Msg {
             Msg::Physics(p) => {
                 h.write_u8(6);
                 p.digest(h);
+            }
+            Msg::Sync(s) => {
+                h.write_u8(9);
+                h.write_u32(s.id);
+                write_vec(h, s.traj.x0);
+                write_vec(h, s.traj.v);
+                h.write_time(s.traj.t0);
             }
             Msg::Signal(s) => {
                 h.write_u8(7);

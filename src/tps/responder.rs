@@ -10,8 +10,8 @@ use std::sync::Arc;
 use glam::DVec3;
 
 use super::msg::{
-    Collision, EventKind, Msg, PhysicsRecord, Response, Signal, Tether, TetherChange, TetherEnd,
-    Trajectory, NONE,
+    Collision, EventKind, Msg, PhysicsRecord, Response, Signal, SyncState, Tether, TetherChange,
+    TetherEnd, Trajectory, NONE,
 };
 use super::physics;
 use super::rng::{exponential, keyed_rng, standard_normal3, uniform01, DrawKind};
@@ -47,7 +47,15 @@ pub mod port {
     pub const IN_TRANSITION: PortId = 2;
     pub const IN_REMOVE: PortId = 3;
     pub const IN_INSERT: PortId = 4;
-    pub const IN_NAMES: [&str; 5] = ["collision", "impulse", "transition", "remove", "insert"];
+    pub const IN_SYNC: PortId = 5;
+    pub const IN_NAMES: [&str; 6] = [
+        "collision",
+        "impulse",
+        "transition",
+        "remove",
+        "insert",
+        "sync",
+    ];
 }
 
 /// A tether as the responder keeps it.
@@ -64,7 +72,14 @@ pub struct Link {
 #[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Particle {
     pub traj: Trajectory,
+    /// The particle's event count: it keys the particle's random draws, so it is the same
+    /// in every engine.
     pub counter: u32,
+    /// Validity token of the trajectory within one set of models: bumped by every new
+    /// trajectory, and by a sector's re-synchronisation of a halo copy, so that predictions
+    /// made from an older trajectory are recognised as stale.
+    #[serde(default)]
+    pub tick: u32,
     pub species: u16,
     pub inv_mass: f64,
     pub mass: f64,
@@ -308,15 +323,34 @@ impl Responder {
         }
         p.traj = Trajectory { x0, v, t0: t };
         p.counter = p.counter.wrapping_add(1);
+        self.announce(i);
+    }
+
+    /// Sends particle `i`'s trajectory to the detector under a fresh validity token.
+    fn announce(&mut self, i: u32) {
+        let p = &mut self.parts[i as usize];
+        p.tick = p.tick.wrapping_add(1);
         self.out.push(
             port::RESPONSE,
             Msg::Response(Response {
                 id: i,
                 traj: p.traj,
-                counter: p.counter,
+                counter: p.tick,
                 present: p.present,
             }),
         );
+    }
+
+    /// Sets a halo copy to its owner's trajectory (the sector engine, between windows).
+    fn sync(&mut self, s: &SyncState) {
+        let p = &mut self.parts[s.id as usize];
+        if !p.present {
+            return;
+        }
+        p.traj = s.traj;
+        p.counter = s.counter;
+        p.image = s.image;
+        self.announce(s.id);
     }
 
     fn record(&mut self, port: PortId, kind: EventKind, a: u32, b: u32) {
@@ -351,9 +385,9 @@ impl Responder {
         self.out.push(port, Msg::Physics(rec));
     }
 
-    fn valid(&self, id: u32, counter: u32) -> bool {
+    fn valid(&self, id: u32, tick: u32) -> bool {
         let p = &self.parts[id as usize];
-        p.present && p.counter == counter
+        p.present && p.tick == tick
     }
 
     fn collide(&mut self, c: Collision, t: Time) {
@@ -1013,6 +1047,7 @@ impl Atomic<Msg> for Responder {
         actions.clear();
         for (_, m) in bag {
             match m {
+                Msg::Sync(s) => self.sync(s),
                 Msg::Collision(c) => actions.push(Action::Collision(*c)),
                 Msg::Impulse { id, xi } => actions.push(Action::Impulse(*id, *xi)),
                 Msg::Remove { id, kind } => actions.push(Action::Remove(*id, *kind)),

@@ -61,6 +61,10 @@ pub struct SectorStats {
     pub windows: u64,
     /// Windows whose commit stopped short of their end.
     pub failed_windows: u64,
+    /// Of those, the ones a halo copy failed (the rest: a displacement allowance).
+    pub halo_failures: u64,
+    /// Windows that built their sectors' models afresh (the first, and after failures).
+    pub rebuilds: u64,
     /// Rounds that ran one instant on the whole system, because a window failed at once.
     pub serial_rounds: u64,
     /// failed windows / windows.
@@ -169,8 +173,11 @@ impl Slabs {
 /// One sector's part of a round: whom it simulates and what each own particle may move.
 struct Plan {
     own: Vec<u32>,
-    /// Own and halo particles.
+    /// Own and halo particles: what the sector must simulate.
     mask: Vec<bool>,
+    /// What a fresh build of the sector simulates: the halo and a margin, so that the
+    /// models can be kept across windows while particles drift.
+    build_mask: Vec<bool>,
     /// Displacement allowance of each own particle (same order as `own`).
     allowance: Vec<f64>,
 }
@@ -206,6 +213,10 @@ struct SectorSim {
     responder: usize,
     ri: Option<usize>,
     rec: Recorder,
+    /// Halo copies re-synchronised at `synced_at`; their trajectory updates there are the
+    /// engine's, not physics, and stay out of the histories.
+    synced: Vec<u32>,
+    synced_at: Time,
 }
 
 impl SectorSim {
@@ -227,7 +238,61 @@ impl SectorSim {
                 responder: responder as u32,
                 ..Recorder::default()
             },
+            synced: Vec::new(),
+            synced_at: Time::INFINITY,
         })
+    }
+
+    /// Whether every particle `mask` marks is in these models.
+    fn holds(&self, mask: &[bool]) -> bool {
+        let parts = self.responder().particles();
+        mask.iter().zip(parts).all(|(&m, p)| !m || p.present)
+    }
+
+    /// Sets every present copy that differs from `state` to it, at boundary `state.t`.
+    fn sync_to(&mut self, state: &TpsState) -> Result<(), String> {
+        let mut msgs = Vec::new();
+        for (i, (mine, truth)) in self
+            .responder()
+            .particles()
+            .iter()
+            .zip(&state.particles)
+            .enumerate()
+        {
+            if !mine.present {
+                continue;
+            }
+            let same = mine.counter == truth.counter
+                && mine.image == truth.image
+                && same_trajectory(&mine.traj, &truth.traj);
+            if !same {
+                msgs.push(super::msg::SyncState {
+                    id: i as u32,
+                    traj: truth.traj,
+                    counter: truth.counter,
+                    image: truth.image,
+                });
+            }
+        }
+        self.synced = msgs.iter().map(|m| m.id).collect();
+        self.synced_at = state.t;
+        for m in msgs {
+            self.sim
+                .inject(state.t, super::build::tps_port::IN_SYNC_PORT, Msg::Sync(m))
+                .map_err(|e| e.to_string())?;
+        }
+        Ok(())
+    }
+
+    /// This window's trajectory updates, without the engine's re-synchronisations.
+    fn take_updates(&mut self) -> Vec<Update> {
+        let mut log = std::mem::take(&mut self.rec.updates);
+        if !self.synced.is_empty() {
+            let (at, synced) = (self.synced_at, &self.synced);
+            log.retain(|u| !(u.1 == at && synced.binary_search(&u.0).is_ok()));
+        }
+        self.synced.clear();
+        log
     }
 
     /// Runs every step before `t`.
@@ -319,6 +384,9 @@ struct Speculation {
     failure: Time,
     /// Seconds spent building the models.
     built: f64,
+    rebuilt: bool,
+    /// The particles the models held at the window's start.
+    present: Vec<bool>,
 }
 
 impl Speculation {
@@ -342,15 +410,16 @@ fn index_updates(n: usize, mut log: Vec<Update>) -> (Vec<Update>, Vec<u32>) {
     (log, first)
 }
 
+/// Bit-for-bit equality of two trajectories.
+fn same_trajectory(a: &Trajectory, b: &Trajectory) -> bool {
+    a.t0 == b.t0
+        && a.x0.to_array().map(f64::to_bits) == b.x0.to_array().map(f64::to_bits)
+        && a.v.to_array().map(f64::to_bits) == b.v.to_array().map(f64::to_bits)
+}
+
 /// The first time two histories of one particle differ (`INFINITY` if they agree).
 fn divergence(a: &[Update], b: &[Update]) -> Time {
-    let same = |x: &Update, y: &Update| {
-        x.1 == y.1
-            && x.3 == y.3
-            && x.2.t0 == y.2.t0
-            && x.2.x0.to_array().map(f64::to_bits) == y.2.x0.to_array().map(f64::to_bits)
-            && x.2.v.to_array().map(f64::to_bits) == y.2.v.to_array().map(f64::to_bits)
-    };
+    let same = |x: &Update, y: &Update| x.1 == y.1 && x.3 == y.3 && same_trajectory(&x.2, &y.2);
     for k in 0..a.len().max(b.len()) {
         match (a.get(k), b.get(k)) {
             (Some(x), Some(y)) if same(x, y) => continue,
@@ -386,6 +455,8 @@ pub struct SectorRun {
     /// The instant the run was last taken to, for the stats window.
     horizon: Time,
     window: Window,
+    /// The sectors' models, kept from the last window.
+    live: Option<Vec<SectorSim>>,
 }
 
 impl SectorRun {
@@ -468,6 +539,7 @@ impl SectorRun {
             transitions: 0,
             stale: 0,
             window: Window::empty(),
+            live: None,
         };
         run.begin_window();
         Ok(run)
@@ -540,6 +612,7 @@ impl SectorRun {
                 let mut plan = Plan {
                     own: Vec::new(),
                     mask: vec![false; n],
+                    build_mask: vec![false; n],
                     allowance: Vec::new(),
                 };
                 for (i, u) in coords.iter().enumerate() {
@@ -549,8 +622,10 @@ impl SectorRun {
                         plan.mask[i] = true;
                         let d = s.depth(u, k);
                         plan.allowance.push(self.delta + (d - self.halo).max(0.0));
-                    } else if s.distance_to(u, k) <= self.halo {
-                        plan.mask[i] = true;
+                    } else {
+                        let d = s.distance_to(u, k);
+                        plan.mask[i] = d <= self.halo;
+                        plan.build_mask[i] = d <= 1.5 * self.halo;
                     }
                 }
                 // Tether partners always come along, however far a tether stretched.
@@ -560,6 +635,9 @@ impl SectorRun {
                             plan.mask[j as usize] = true;
                         }
                     }
+                }
+                for (b, &m) in plan.build_mask.iter_mut().zip(&plan.mask) {
+                    *b |= m;
                 }
                 plan
             })
@@ -578,10 +656,12 @@ impl SectorRun {
         }
         let clock = std::time::Instant::now();
         let plans = self.plans();
-        let specs = self.speculate(&plans, t_e)?;
+        let live = self.live.take();
+        let specs = self.speculate(&plans, live, None, t_e, true)?;
         self.stats.seconds_speculate += clock.elapsed().as_secs_f64();
         let clock = std::time::Instant::now();
-        let mut t_star = specs.iter().map(|s| s.failure).min().expect("a sector");
+        let t_disp = specs.iter().map(|s| s.failure).min().expect("a sector");
+        let mut t_star = t_disp;
         // Dependencies on halo copies, against their owners.
         let owner = self.owners(&plans);
         for (k, spec) in specs.iter().enumerate() {
@@ -629,7 +709,20 @@ impl SectorRun {
                 t_star = t_star.min(times[need - 1].next_up());
             }
         }
+        if std::env::var_os("TPS_SECTOR_DEBUG").is_some() {
+            eprintln!(
+                "round t_w {} t_e {} t_disp {} t* {} live {}",
+                t_w.as_f64(),
+                t_e.as_f64(),
+                t_disp.as_f64(),
+                t_star.as_f64(),
+                specs.iter().map(|s| !s.rebuilt as u8).sum::<u8>()
+            );
+        }
         self.stats.windows += 1;
+        if t_star < t_disp {
+            self.stats.halo_failures += 1;
+        }
         self.stats.seconds_validate += clock.elapsed().as_secs_f64();
         if t_star <= t_w {
             self.stats.failed_windows += 1;
@@ -646,9 +739,11 @@ impl SectorRun {
                 .iter()
                 .map(|s| s.sim.rec.records.iter().filter(|r| r.0 >= t_star).count() as u64)
                 .sum::<u64>();
-            drop(specs);
+            // The very models that were validated, rebuilt from the committed state: they
+            // commit the same events before t*.
+            let present: Vec<Vec<bool>> = specs.into_iter().map(|s| s.present).collect();
             let clock = std::time::Instant::now();
-            let specs = self.rerun(&plans, t_star)?;
+            let specs = self.speculate(&plans, None, Some(&present), t_star, false)?;
             self.stats.seconds_rerun += clock.elapsed().as_secs_f64();
             specs
         } else {
@@ -656,7 +751,8 @@ impl SectorRun {
         };
         self.adapt(t_w, t_star, t_e);
         let clock = std::time::Instant::now();
-        self.commit(&plans, &owner, specs, t_star);
+        let sims = self.commit(&plans, &owner, specs, t_star);
+        self.keep(sims)?;
         self.stats.seconds_commit += clock.elapsed().as_secs_f64();
         Ok(true)
     }
@@ -675,11 +771,12 @@ impl SectorRun {
         if !self.adaptive {
             return;
         }
+        // A failed window costs a rebuild and a re-run, a successful one only its halo:
+        // grow slowly, and shrink well below where a window failed.
         if t_star >= t_e {
-            self.window_len *= 1.25;
+            self.window_len *= 1.1;
         } else {
-            // Aim a little short of where this one failed.
-            self.window_len = (0.8 * t_star.since(t_w)).max(self.window_len * 0.25);
+            self.window_len = (0.6 * t_star.since(t_w)).max(self.window_len * 0.25);
         }
         // Keep a window's logs bounded: about 4 events per particle at the recent rate.
         let n = self.state.particles.len().max(1) as f64;
@@ -691,21 +788,48 @@ impl SectorRun {
         }
     }
 
-    /// Every sector simulates `[t_w, t_e)` on its thread and checks its own particles'
-    /// displacements.
-    fn speculate(&mut self, plans: &[Plan], t_e: Time) -> Result<Vec<Speculation>, String> {
+    /// Every sector simulates `[t_w, t_e)` on its thread, in the models kept from the last
+    /// window where they hold what the plan needs (else built afresh from the committed
+    /// state), and checks its own particles' displacements when `check`.
+    fn speculate(
+        &mut self,
+        plans: &[Plan],
+        live: Option<Vec<SectorSim>>,
+        replay: Option<&[Vec<bool>]>,
+        t_e: Time,
+        check: bool,
+    ) -> Result<Vec<Speculation>, String> {
         use rayon::prelude::*;
         let (system, state) = (&self.system, &self.state);
         let n = state.particles.len();
+        let mut live: Vec<Option<SectorSim>> = match live {
+            Some(v) => v.into_iter().map(Some).collect(),
+            None => plans.iter().map(|_| None).collect(),
+        };
+        let masks: Vec<&[bool]> = match replay {
+            Some(m) => m.iter().map(|v| v.as_slice()).collect(),
+            None => plans.iter().map(|p| p.build_mask.as_slice()).collect(),
+        };
         let results: Vec<Result<Speculation, String>> = self.pool.install(|| {
-            plans
-                .par_iter()
-                .map(|plan| {
+            live.par_iter_mut()
+                .zip(plans.par_iter())
+                .zip(masks.par_iter())
+                .map(|((slot, plan), mask)| {
                     let clock = std::time::Instant::now();
-                    let mut sim = SectorSim::build(system, state, Some(&plan.mask))?;
+                    let (mut sim, rebuilt) = match slot.take() {
+                        Some(sim) if sim.holds(&plan.mask) => (sim, false),
+                        _ => (SectorSim::build(system, state, Some(mask))?, true),
+                    };
+                    // Who is in these models: a re-run to t* must simulate exactly these.
+                    let present: Vec<bool> = sim
+                        .responder()
+                        .particles()
+                        .iter()
+                        .map(|p| p.present)
+                        .collect();
                     let built = clock.elapsed().as_secs_f64();
                     sim.run_before(t_e).map_err(|e| e.to_string())?;
-                    let log = std::mem::take(&mut sim.rec.updates);
+                    let log = sim.take_updates();
                     let (by_particle, first) = index_updates(n, log);
                     let mut spec = Speculation {
                         sim,
@@ -713,7 +837,12 @@ impl SectorRun {
                         first,
                         failure: t_e,
                         built,
+                        rebuilt,
+                        present,
                     };
+                    if !check {
+                        return Ok(spec);
+                    }
                     let world = &system.world;
                     let t_w = state.t;
                     for (&i, &allow) in plan.own.iter().zip(&plan.allowance) {
@@ -732,42 +861,25 @@ impl SectorRun {
         });
         let specs: Vec<Speculation> = results.into_iter().collect::<Result<_, _>>()?;
         self.stats.seconds_build += specs.iter().map(|s| s.built).sum::<f64>();
+        self.stats.rebuilds += specs.iter().any(|s| s.rebuilt) as u64;
         Ok(specs)
     }
 
-    /// Runs the same sectors again, up to `t_star`, for the state there.
-    fn rerun(&mut self, plans: &[Plan], t_star: Time) -> Result<Vec<Speculation>, String> {
-        use rayon::prelude::*;
-        let (system, state) = (&self.system, &self.state);
-        let n = state.particles.len();
-        let results: Vec<Result<Speculation, String>> = self.pool.install(|| {
-            plans
-                .par_iter()
-                .map(|plan| {
-                    let mut sim = SectorSim::build(system, state, Some(&plan.mask))?;
-                    sim.run_before(t_star).map_err(|e| e.to_string())?;
-                    let log = std::mem::take(&mut sim.rec.updates);
-                    let (by_particle, first) = index_updates(n, log);
-                    Ok(Speculation {
-                        sim,
-                        by_particle,
-                        first,
-                        failure: t_star,
-                        built: 0.0,
-                    })
-                })
-                .collect()
-        });
-        results.into_iter().collect()
-    }
-
-    /// Commits every event before `t_star` and the state there.
-    fn commit(&mut self, plans: &[Plan], owner: &[u32], specs: Vec<Speculation>, t_star: Time) {
+    /// Commits every event before `t_star` and the state there; gives the models back.
+    fn commit(
+        &mut self,
+        plans: &[Plan],
+        owner: &[u32],
+        specs: Vec<Speculation>,
+        t_star: Time,
+    ) -> Vec<SectorSim> {
         let mut records: Vec<(Time, PhysicsRecord)> = Vec::new();
-        let mut next = self.state.clone();
-        next.t = t_star;
-        for (k, spec) in specs.iter().enumerate() {
-            for &(t, rec) in &spec.sim.rec.records {
+        let mut sims = Vec::with_capacity(specs.len());
+        let t_w = self.state.t;
+        self.state.t = t_star;
+        for (k, spec) in specs.into_iter().enumerate() {
+            let mut sim = spec.sim;
+            for (t, rec) in sim.rec.records.drain(..) {
                 debug_assert!(t < t_star);
                 if owner[rec.ids[0] as usize] == k as u32 {
                     records.push((t, rec));
@@ -775,15 +887,24 @@ impl SectorRun {
                     self.halo_events += 1;
                 }
             }
-            let exported = spec.sim.export(t_star);
+            let parts = sim.responder().particles();
+            let streams = sim
+                .ri
+                .and_then(|i| sim.sim.model::<RandomImpulseGenerator>(i))
+                .map(|g| g.streams());
             for &i in &plans[k].own {
-                next.particles[i as usize] = exported.particles[i as usize].clone();
-                if !next.ri.is_empty() {
-                    next.ri[i as usize] = exported.ri[i as usize];
+                let i = i as usize;
+                let mut p = parts[i].clone();
+                // The validity token belongs to these models, not to the state.
+                p.tick = self.state.particles[i].tick;
+                self.state.particles[i] = p;
+                if let Some(st) = &streams {
+                    self.state.ri[i] = st[i];
                 }
             }
-            self.transitions += spec.sim.sim.stats().transitions();
-            self.stale += spec.sim.responder().stats().stale;
+            self.transitions += sim.sim.stats().transitions();
+            self.stale += sim.responder().stats().stale;
+            sims.push(sim);
         }
         // Canonical order; a stable sort keeps the causal order of records with equal keys,
         // which all come from one sector (the owner of their lowest id).
@@ -794,11 +915,31 @@ impl SectorRun {
             self.trace.commit(t, r);
         }
         self.stats.committed_events += self.physics_events() - before;
-        self.committed_sim_time += t_star.since(self.state.t);
+        self.committed_sim_time += t_star.since(t_w);
         if let Some(t) = last {
             self.horizon = self.horizon.max(t);
         }
-        self.state = next;
+        sims
+    }
+
+    /// Keeps the sectors' models for the next window, their halo copies set to the
+    /// committed state, unless an event is due exactly at the boundary (its order against
+    /// the re-synchronisation would differ from the sequential run's): then the next window
+    /// builds afresh.
+    fn keep(&mut self, mut sims: Vec<SectorSim>) -> Result<(), String> {
+        use rayon::prelude::*;
+        let b = self.state.t;
+        if sims.iter().any(|s| s.sim.next_time() <= b) {
+            self.live = None;
+            return Ok(());
+        }
+        let state = &self.state;
+        let res: Result<Vec<()>, String> = self
+            .pool
+            .install(|| sims.par_iter_mut().map(|s| s.sync_to(state)).collect());
+        res?;
+        self.live = Some(sims);
+        Ok(())
     }
 
     /// Runs the whole system sequentially from the committed state: one instant after a
@@ -810,6 +951,7 @@ impl SectorRun {
         target: Option<u64>,
         whole: bool,
     ) -> Result<bool, String> {
+        self.live = None;
         let mut sim = SectorSim::build(&self.system, &self.state, None)?;
         let before = self.physics_events();
         let mut boundary = self.state.t;
@@ -957,7 +1099,11 @@ impl AnyTpsRun {
         }
     }
 
-    pub fn run_events(&mut self, n: u64, mut progress: impl FnMut(Time, u64)) -> Result<(), String> {
+    pub fn run_events(
+        &mut self,
+        n: u64,
+        mut progress: impl FnMut(Time, u64),
+    ) -> Result<(), String> {
         match self {
             AnyTpsRun::Sequential(r) => r
                 .run_events(n, |r| progress(r.now(), r.physics_events()))
@@ -966,7 +1112,11 @@ impl AnyTpsRun {
         }
     }
 
-    pub fn run_until(&mut self, until: Time, mut progress: impl FnMut(Time, u64)) -> Result<(), String> {
+    pub fn run_until(
+        &mut self,
+        until: Time,
+        mut progress: impl FnMut(Time, u64),
+    ) -> Result<(), String> {
         match self {
             AnyTpsRun::Sequential(r) => r
                 .run_until(until, |r| progress(r.now(), r.physics_events()))
