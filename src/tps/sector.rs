@@ -1043,7 +1043,7 @@ impl SectorRun {
 
 /// A TPS run on either engine, for callers that choose at run time (the command line).
 pub enum AnyTpsRun {
-    Sequential(super::run::TpsRun),
+    Sequential(Box<super::run::TpsRun>),
     Sectors(Box<SectorRun>),
 }
 
@@ -1067,7 +1067,7 @@ impl AnyTpsRun {
         };
         let seq = || -> Result<AnyTpsRun, String> {
             super::run::TpsRun::new(system.build("TPS"), Engine::Sequential, keep_trace)
-                .map(AnyTpsRun::Sequential)
+                .map(|r| AnyTpsRun::Sequential(Box::new(r)))
                 .map_err(|e| e.to_string())
         };
         match engine {
