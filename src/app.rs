@@ -292,3 +292,25 @@ pub fn sweep(
     print!("{}", std::fs::read_to_string(&files[0])?);
     Ok(())
 }
+
+/// `accuracy SUITE`: runs a work-precision suite, writes `accuracy.csv` and its plots into
+/// `out`, and prints the CSV.
+pub fn accuracy(suite: &str, out: &Path, quick: bool, quiet: bool) -> AppResult<()> {
+    use crate::accuracy::{run_suite, AccuracyOptions, Suite};
+    let suite: Suite = suite.parse()?;
+    let report = run_suite(
+        suite,
+        &AccuracyOptions {
+            quick,
+            progress: !quiet,
+        },
+    )?;
+    let files = report.write(out)?;
+    if !quiet {
+        for f in &files {
+            eprintln!("wrote {}", f.display());
+        }
+    }
+    print!("{}", report.csv());
+    Ok(())
+}

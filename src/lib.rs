@@ -4,6 +4,7 @@
 //! files into models and `output` turns results into files.
 #![forbid(unsafe_code)]
 
+pub mod accuracy;
 pub mod app;
 pub mod devs;
 pub mod devstone;

@@ -37,6 +37,24 @@ enum Command {
     /// (docked vesicles before the first action potential, release per action potential,
     /// synapsin binding: means and 95% intervals) and a plot.
     Sweep(SweepCli),
+    /// Work-precision report: error against run time for a knob (restitution, overdamped,
+    /// brownian, window); writes accuracy.csv and log–log plots.
+    Accuracy(AccuracyCli),
+}
+
+#[derive(Args)]
+struct AccuracyCli {
+    /// restitution, overdamped, brownian or window.
+    suite: String,
+    /// Output folder.
+    #[arg(long, default_value = "out")]
+    out: std::path::PathBuf,
+    /// Small systems and short runs (seconds per suite).
+    #[arg(long)]
+    quick: bool,
+    /// No progress lines on stderr.
+    #[arg(long)]
+    quiet: bool,
 }
 
 #[derive(Args)]
@@ -276,6 +294,7 @@ fn run(command: Option<Command>) -> Result<(), Box<dyn std::error::Error>> {
         })) => {
             println!("{}", app::bench_pnt(scene.as_deref(), &engine, threads)?)
         }
+        Some(Command::Accuracy(a)) => app::accuracy(&a.suite, &a.out, a.quick, a.quiet)?,
         Some(Command::Sweep(s)) => app::sweep(
             &s.scene, &s.param, &s.values, s.seeds, &s.out, s.threads, s.quiet,
         )?,

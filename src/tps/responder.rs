@@ -85,7 +85,9 @@ pub struct ResponderStats {
     pub attachments: u64,
     pub detachments: u64,
     pub escapes: u64,
-    /// Σ r_ij · Δp_i over blocking collisions (r_ij = x_i − x_j), for the collision virial.
+    /// Σ x_i · Δp_i over the momentum exchanged between particles (blocking collisions,
+    /// loads and restitutions), for the collision virial; for a pair it is r_ij · Δp_i with
+    /// r_ij = x_i − x_j.
     pub virial: f64,
     /// Largest penetration at a blocking collision, relative to the blocking distance.
     pub max_overlap: f64,
@@ -456,6 +458,13 @@ impl Responder {
             })
             .collect();
         let v = physics::group_velocity(&members);
+        let exchange: Vec<(u32, DVec3)> = self.groups[g as usize]
+            .members
+            .iter()
+            .zip(&members)
+            .map(|(&m, &(_, u))| (m, v - u))
+            .collect();
+        self.stats.virial += self.exchange_virial(&exchange, t);
         let given = self.groups[g as usize]
             .members
             .iter()
@@ -487,6 +496,28 @@ impl Responder {
             let x = self.parts[m as usize].traj.at(t);
             self.respond(m, x, v, t);
         }
+    }
+
+    /// The virial Σ x_m · m Δv_m of a momentum exchange inside one group at `t`, with the
+    /// positions taken relative to one member (minimum image): the exchange conserves
+    /// momentum, so the origin drops out. An immovable member, which takes up the rest of
+    /// the momentum, is that reference, so its own term vanishes.
+    fn exchange_virial(&self, dv: &[(u32, DVec3)], t: Time) -> f64 {
+        let Some(&(r, _)) = dv
+            .iter()
+            .find(|(m, _)| self.parts[*m as usize].inv_mass == 0.0)
+            .or(dv.first())
+        else {
+            return 0.0;
+        };
+        let x_ref = self.parts[r as usize].traj.at(t);
+        dv.iter()
+            .filter(|(m, _)| self.parts[*m as usize].inv_mass > 0.0)
+            .map(|&(m, d)| {
+                let p = &self.parts[m as usize];
+                self.world.separation(x_ref, p.traj.at(t)).dot(d * p.mass)
+            })
+            .sum()
     }
 
     /// Inverse mass of a body made of `members` (0 if any is immovable).
@@ -565,6 +596,11 @@ impl Responder {
                 }
             }
         }
+        let exchange: Vec<(u32, DVec3)> = v
+            .iter()
+            .map(|&(m, vm)| (m, vm - self.parts[m as usize].traj.v))
+            .collect();
+        self.stats.virial += self.exchange_virial(&exchange, t);
         for &(m, vm) in &v {
             self.group_of[m as usize] = NONE;
             if self.parts[m as usize].present {

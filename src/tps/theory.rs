@@ -66,6 +66,20 @@ pub fn ri_rate_from_diffusion(d: f64, kt: f64, m: f64, alpha: f64) -> f64 {
     kt / (m * d * (1.0 - alpha))
 }
 
+/// The mass that gives diffusion coefficient `d` at rate `lambda`: m = kT / (λ D (1 − α)),
+/// the other inverse of [`ri_diffusion_coefficient`], for raising λ at fixed D towards the
+/// overdamped (Brownian) limit.
+pub fn ri_mass_from_diffusion(d: f64, kt: f64, lambda: f64, alpha: f64) -> f64 {
+    kt / (lambda * d * (1.0 - alpha))
+}
+
+/// Long-time self-diffusion of Brownian hard spheres without hydrodynamic interactions,
+/// D_L / D0 = 1 − 2.10 φ to first order in the volume fraction φ (Cichocki & Felderhof,
+/// 1988); only a low-φ reference.
+pub fn brownian_hard_sphere_long_time_diffusion(phi: f64) -> f64 {
+    1.0 - 2.10 * phi
+}
+
 /// Mean squared displacement of a free particle under random impulses,
 /// 6 D [t − τ (1 − e^(−t/τ))] = 6 D τ φ(t/τ) with φ(x) = x − 1 + e^(−x). φ is summed as its
 /// series for small x, where the closed form cancels to nothing (at x = 1e-10 it has no

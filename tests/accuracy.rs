@@ -1,0 +1,204 @@
+//! The work-precision suites: the Brownian-dynamics baseline against free diffusion and
+//! hard-core exclusion, loading at restitution time 0 against the exact run, the low-φ
+//! long-time self-diffusion of the TPS RI gas against Cichocki–Felderhof, and the
+//! `accuracy` command's CSV.
+
+use std::process::Command;
+
+use glam::DVec3;
+use rand::SeedableRng;
+use rand_xoshiro::Xoshiro256PlusPlus;
+use tps_devs::accuracy::bd::BrownianBox;
+use tps_devs::accuracy::diffusion::{mean_and_standard_error, tps_diffusion, DiffusionSetup};
+use tps_devs::accuracy::restitution::measure;
+use tps_devs::accuracy::{restitution_setup, COLUMNS};
+use tps_devs::tps::rng::uniform01;
+
+#[test]
+fn bd_free_diffusion_has_msd_six_d0_t() {
+    // Spheres of diameter 1e-6 in a box of side 200: 5000 of them essentially never meet
+    // (each sweeps ~1e-10 of the volume), so every move is taken and x(t) − x(0) is a sum
+    // of Gaussian steps of variance 2 D0 dt per axis. |Δx|² / 6t then has mean D0 and
+    // relative SD √(2/3) per sphere; the mean over 5000 has a relative SE of 1.15%, and
+    // the bound below is 4.5 of those. D0 = 0.7 so that a law that drops D0, or the 2 of
+    // 2 D0 dt, is off by 30% or more.
+    let (n, l, d0, dt, steps) = (5000, 200.0, 0.7, 0.01, 100);
+    let mut rng = Xoshiro256PlusPlus::seed_from_u64(3);
+    let x0: Vec<DVec3> = (0..n)
+        .map(|_| {
+            DVec3::new(
+                uniform01(&mut rng),
+                uniform01(&mut rng),
+                uniform01(&mut rng),
+            ) * l
+        })
+        .collect();
+    let mut bd = BrownianBox::new(&x0, l, 1e-6, d0, 9).unwrap();
+    for _ in 0..steps {
+        bd.step(dt);
+    }
+    assert_eq!(bd.rejections, 0);
+    let t = steps as f64 * dt;
+    let per: Vec<f64> = bd
+        .positions()
+        .iter()
+        .zip(&x0)
+        .map(|(x, y)| (*x - *y).length_squared() / (6.0 * t))
+        .collect();
+    let (d, se) = mean_and_standard_error(&per);
+    assert!(se < 0.013 * d0, "SE {se}");
+    assert!(
+        (d - d0).abs() < 4.5 * 0.0115 * d0,
+        "MSD/6t = {d} ± {se}, expected D0 = {d0}"
+    );
+}
+
+#[test]
+fn bd_never_leaves_an_overlap() {
+    // φ = 0.3 with large steps (rms 0.14σ per axis): many proposals overlap and must be
+    // rejected. Every pair is checked after every sweep.
+    let setup = DiffusionSetup {
+        phi: 0.3,
+        n: 200,
+        seed: 2,
+        warmup: 0.0,
+        duration: 1.0,
+        sample_dt: 0.25,
+        lags: (1, 2),
+    };
+    let mut bd = BrownianBox::new(
+        &setup.start_positions().unwrap(),
+        setup.box_len(),
+        1.0,
+        1.0,
+        4,
+    )
+    .unwrap();
+    for k in 0..100 {
+        bd.step(0.01);
+        assert_eq!(bd.closest_overlap(), None, "after sweep {k}");
+    }
+    let rejected = bd.rejections as f64 / bd.attempts as f64;
+    assert!(
+        rejected > 0.2,
+        "the test must exercise rejection: {rejected}"
+    );
+    // An overlapping start is refused, not simulated.
+    let err = BrownianBox::new(&[DVec3::ZERO, DVec3::new(0.5, 0.0, 0.0)], 10.0, 1.0, 1.0, 1);
+    assert!(err.is_err());
+}
+
+#[test]
+fn restitution_time_zero_is_the_exact_run() {
+    let setup = restitution_setup(true);
+    let exact = measure(&setup, None).unwrap();
+    let zero = measure(&setup, Some(0.0)).unwrap();
+    assert_eq!(zero.trace_hash, exact.trace_hash);
+    assert_eq!(zero.events, exact.events);
+    assert_eq!(
+        zero.compressibility_z.to_bits(),
+        exact.compressibility_z.to_bits()
+    );
+    assert_eq!(
+        zero.light_mean_free_time.to_bits(),
+        exact.light_mean_free_time.to_bits()
+    );
+    assert_eq!(zero.loads, 0);
+    let loaded = measure(&setup, Some(0.01)).unwrap();
+    assert!(loaded.loads > 0);
+    assert_ne!(loaded.trace_hash, exact.trace_hash);
+    // The virial counts the momentum that loads and restitutions exchange: Z of a dense
+    // loaded gas is far above the ideal-gas 1 (it is 1 if loads are left out).
+    assert!(
+        loaded.compressibility_z > 0.5 * exact.compressibility_z,
+        "Z {} loaded vs {} exact",
+        loaded.compressibility_z,
+        exact.compressibility_z
+    );
+}
+
+#[test]
+fn low_density_ri_gas_diffuses_at_cichocki_felderhof() {
+    // φ = 0.05, λ = 100 at D0 = 1: 500 spheres over 16 Brownian times. D_L/D0 = 1 − 2.10φ
+    // = 0.895 to first order in φ. The bound is 4 standard errors of the measurement plus
+    // 0.02 for what the reference leaves out: the O(φ²) term and the finite-λ (inertial)
+    // bias, which the overdamped suite measures at about 1% here (docs/accuracy.md). Free
+    // spheres (a code that misses collisions) would give 1.0.
+    let setup = DiffusionSetup {
+        phi: 0.05,
+        n: 500,
+        seed: 5,
+        warmup: 1.0,
+        duration: 16.0,
+        sample_dt: 0.25,
+        lags: (4, 16),
+    };
+    let m = tps_diffusion(&setup, 100.0).unwrap();
+    assert!(m.stat_error < 0.02, "SE {}", m.stat_error);
+    let reference = 1.0 - 2.10 * 0.05;
+    assert!(
+        (m.d_ratio - reference).abs() < 4.0 * m.stat_error + 0.02,
+        "D_L/D0 = {} ± {}, Cichocki–Felderhof {reference}",
+        m.d_ratio,
+        m.stat_error
+    );
+    assert!(m.min_distance > 1.0 - 1e-9, "overlap: {}", m.min_distance);
+}
+
+#[test]
+fn accuracy_command_writes_a_parseable_csv() {
+    let dir = std::env::temp_dir().join(format!("tps-accuracy-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let out = Command::new(env!("CARGO_BIN_EXE_tps-devs"))
+        .args(["accuracy", "restitution", "--quick", "--quiet", "--out"])
+        .arg(&dir)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let (header, rows) = tps_devs::output::read_csv(&dir.join("accuracy.csv")).unwrap();
+    assert_eq!(header, COLUMNS);
+    // exact, another seed and two restitution times, each with Z and the light mean free time.
+    assert_eq!(rows.len(), 8);
+    let col = |name: &str| COLUMNS.iter().position(|c| *c == name).unwrap();
+    for r in &rows {
+        assert_eq!(r[col("suite")], "restitution");
+        for c in [
+            "knob_value",
+            "value",
+            "reference",
+            "abs_error",
+            "wall_seconds",
+        ] {
+            let v: f64 = r[col(c)].parse().unwrap();
+            assert!(v.is_finite() && v >= 0.0, "{c} = {v}");
+        }
+        let events: u64 = r[col("events")].parse().unwrap();
+        assert!(events > 0);
+        let (v, reference, abs): (f64, f64, f64) = (
+            r[col("value")].parse().unwrap(),
+            r[col("reference")].parse().unwrap(),
+            r[col("abs_error")].parse().unwrap(),
+        );
+        assert_eq!(abs, (v - reference).abs());
+    }
+    assert!(dir.join("restitution_z_seconds.png").exists());
+    assert!(dir.join("restitution_z_events.svg").exists());
+    let _ = std::fs::remove_dir_all(&dir);
+    for (suite, message) in [
+        ("window", "needs the sector engine (issue 5)"),
+        ("nonsense", "unknown accuracy suite 'nonsense'"),
+    ] {
+        let out = Command::new(env!("CARGO_BIN_EXE_tps-devs"))
+            .args(["accuracy", suite, "--quick", "--out"])
+            .arg(&dir)
+            .output()
+            .unwrap();
+        assert!(!out.status.success());
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(err.contains(message), "{err}");
+    }
+}
