@@ -122,7 +122,7 @@ fn low_density_ri_gas_diffuses_at_cichocki_felderhof() {
     // φ = 0.05, λ = 100 at D0 = 1: 500 spheres over 16 Brownian times. D_L/D0 = 1 − 2.10φ
     // = 0.895 to first order in φ. The bound is 4 standard errors of the measurement plus
     // 0.02 for what the reference leaves out: the O(φ²) term and the finite-λ (inertial)
-    // bias, which the overdamped suite measures at about 1% here (docs/accuracy.md). Free
+    // bias, which the overdamped suite measures at 1.4% ± 2% here (docs/accuracy.md). Free
     // spheres (a code that misses collisions) would give 1.0.
     let setup = DiffusionSetup {
         phi: 0.05,

@@ -183,6 +183,11 @@ impl Report {
                 if series.is_empty() {
                     continue;
                 }
+                // A log axis spanning less than a decade gets no tick labels from the
+                // plotting helper, so such a narrow run-time range is drawn linear.
+                let xs = series.iter().flat_map(|s| s.points.iter().map(|p| p.0));
+                let (lo, hi) = xs.fold((f64::INFINITY, 0.0f64), |(a, b), x| (a.min(x), b.max(x)));
+                let log_x = hi >= 10.0 * lo;
                 let stem = out.join(format!("{}_{}_{axis}", self.suite.name(), slug(obs)));
                 let title = format!("{}: error of {obs} against {label}", self.suite.name());
                 files.extend(
@@ -192,7 +197,7 @@ impl Report {
                         label,
                         &format!("relative error of {obs}"),
                         &series,
-                        true,
+                        log_x,
                         true,
                     )
                     .map_err(|e| e.to_string())?,
