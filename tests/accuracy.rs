@@ -119,22 +119,22 @@ fn restitution_time_zero_is_the_exact_run() {
 
 #[test]
 fn low_density_ri_gas_diffuses_at_cichocki_felderhof() {
-    // φ = 0.05, λ = 100 at D0 = 1: 500 spheres over 16 Brownian times. D_L/D0 = 1 − 2.10φ
+    // φ = 0.05, λ = 100 at D0 = 1: 1000 spheres over 32 Brownian times. D_L/D0 = 1 − 2.10φ
     // = 0.895 to first order in φ. The bound is 4 standard errors of the measurement plus
     // 0.02 for what the reference leaves out: the O(φ²) term and the finite-λ (inertial)
-    // bias, which the overdamped suite measures at 1.4% ± 2% here (docs/accuracy.md). Free
-    // spheres (a code that misses collisions) would give 1.0.
+    // bias, which the overdamped suite measures at 1.4% ± 2% (docs/accuracy.md). Free
+    // spheres (a code that misses collisions) would give 1.0, well outside the bound.
     let setup = DiffusionSetup {
         phi: 0.05,
-        n: 500,
+        n: 1000,
         seed: 5,
         warmup: 1.0,
-        duration: 16.0,
+        duration: 32.0,
         sample_dt: 0.25,
         lags: (4, 16),
     };
     let m = tps_diffusion(&setup, 100.0).unwrap();
-    assert!(m.stat_error < 0.02, "SE {}", m.stat_error);
+    assert!(m.stat_error < 0.012, "SE {}", m.stat_error);
     let reference = 1.0 - 2.10 * 0.05;
     assert!(
         (m.d_ratio - reference).abs() < 4.0 * m.stat_error + 0.02,
