@@ -45,6 +45,7 @@ impl PhysicsTally {
             }
             EventKind::WallCollision => self.wall_collisions += 1,
             EventKind::Impulse => self.impulses += 1,
+            EventKind::Loading | EventKind::Restitution => self.virial += r.virial,
             EventKind::Attachment => self.attachments += 1,
             EventKind::Detachment => self.detachments += 1,
             EventKind::Escape => self.escapes += 1,

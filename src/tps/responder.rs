@@ -192,6 +192,8 @@ pub struct Responder {
     restitutions: BinaryHeap<Reverse<(Time, u32, u64)>>,
     stats: ResponderStats,
     actions: Vec<Action>,
+    /// Collision-virial term of the load or restitution being recorded.
+    pending_virial: f64,
 }
 
 /// The responder's state besides its particles, at an event boundary (nothing pending to
@@ -246,6 +248,7 @@ impl Responder {
             next_serial,
             stats: ResponderStats::default(),
             actions: Vec::new(),
+            pending_virial: 0.0,
         }
     }
 
@@ -356,7 +359,12 @@ impl Responder {
     }
 
     fn record(&mut self, port: PortId, kind: EventKind, a: u32, b: u32) {
-        self.record_with(port, kind, a, b, 0.0, 0.0);
+        // A load's or restitution's momentum exchange rides on its (first) record.
+        let virial = match kind {
+            EventKind::Loading | EventKind::Restitution => std::mem::take(&mut self.pending_virial),
+            _ => 0.0,
+        };
+        self.record_with(port, kind, a, b, virial, 0.0);
     }
 
     /// A physics record with its diagnostics (see [`PhysicsRecord`]).
@@ -593,7 +601,9 @@ impl Responder {
             .zip(&members)
             .map(|(&m, &(_, u))| (m, v - u))
             .collect();
-        self.stats.virial += self.exchange_virial(&exchange, t);
+        let w = self.exchange_virial(&exchange, t);
+        self.stats.virial += w;
+        self.pending_virial += w;
         let given = self.groups[g as usize]
             .members
             .iter()
@@ -729,7 +739,9 @@ impl Responder {
             .iter()
             .map(|&(m, vm)| (m, vm - self.parts[m as usize].traj.v))
             .collect();
-        self.stats.virial += self.exchange_virial(&exchange, t);
+        let w = self.exchange_virial(&exchange, t);
+        self.stats.virial += w;
+        self.pending_virial += w;
         for &(m, vm) in &v {
             self.group_of[m as usize] = NONE;
             if self.parts[m as usize].present {
