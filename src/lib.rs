@@ -5,6 +5,7 @@
 #![forbid(unsafe_code)]
 
 pub mod app;
+pub mod checkpoint;
 pub mod devs;
 pub mod devstone;
 pub mod output;

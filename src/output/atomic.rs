@@ -4,16 +4,42 @@
 //! A crash, a full disk or a failing writer then leaves either the old file or the complete
 //! new one, never a truncated output that a later analysis would silently read. The
 //! temporary file is removed on every error path (and when an [`AtomicFile`] is dropped
-//! without being committed).
+//! without being committed). Temporary files still open are listed, so that a process about
+//! to exit at once (a second Ctrl-C) can remove them with [`remove_pending_temps`].
 
 use super::OutputError;
 use std::fs::{self, File, OpenOptions};
 use std::io::{self, BufWriter, Write};
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::Mutex;
 
 /// Makes temp names unique within this process; the pid makes them unique across processes.
 static TEMP_COUNTER: AtomicU64 = AtomicU64::new(0);
+
+/// Temporary files created and not yet renamed or removed.
+static PENDING: Mutex<Vec<PathBuf>> = Mutex::new(Vec::new());
+
+fn pending() -> std::sync::MutexGuard<'static, Vec<PathBuf>> {
+    // A panic while holding the lock leaves a valid list; keep using it.
+    PENDING.lock().unwrap_or_else(|e| e.into_inner())
+}
+
+fn forget_pending(temp: &Path) {
+    let mut p = pending();
+    if let Some(i) = p.iter().position(|q| q == temp) {
+        p.swap_remove(i);
+    }
+}
+
+/// Removes every temporary file of an unfinished write in this process, for a process that
+/// is about to exit without unwinding (destructors, and so the temp guards, do not run
+/// then). Targets are untouched: each holds its previous contents or none.
+pub fn remove_pending_temps() {
+    for temp in pending().drain(..) {
+        let _ = fs::remove_file(&temp);
+    }
+}
 
 /// Writes `path` whole or not at all: `f` writes the contents into a temporary file in the
 /// same directory, which replaces `path` only once `f` returned `Ok` and the data is on disk.
@@ -54,6 +80,7 @@ impl Drop for TempGuard {
         // Not committed: whatever was written is incomplete, so it must not linger.
         if self.armed {
             let _ = fs::remove_file(&self.temp);
+            forget_pending(&self.temp);
         }
     }
 }
@@ -79,11 +106,12 @@ impl AtomicFile {
             let temp = dir.join(temp_name);
             match OpenOptions::new().write(true).create_new(true).open(&temp) {
                 Ok(f) => {
+                    pending().push(temp.clone());
                     return Ok(Self {
                         target: target.to_path_buf(),
                         file: BufWriter::new(f),
                         guard: TempGuard { temp, armed: true },
-                    })
+                    });
                 }
                 Err(e) if e.kind() == io::ErrorKind::AlreadyExists => continue,
                 Err(e) => {
@@ -134,6 +162,7 @@ impl AtomicFile {
             )
         })?;
         guard.armed = false;
+        forget_pending(&guard.temp);
         sync_dir(&parent_dir(&target));
         Ok(())
     }

@@ -16,7 +16,7 @@ mod plot;
 mod snapshot;
 mod xyz;
 
-pub use atomic::{write_atomic, write_atomic_bytes};
+pub use atomic::{remove_pending_temps, write_atomic, write_atomic_bytes};
 pub use csv::{read_csv, read_series_table, EventLog, EventRecord, SeriesTable};
 pub use error::OutputError;
 pub use numfmt::format_f64;
