@@ -2,6 +2,8 @@
 //! write a gas scene, benchmark. `main.rs` only parses arguments and calls these.
 
 use std::path::{Path, PathBuf};
+use std::sync::atomic::AtomicBool;
+use std::sync::Arc;
 
 use serde_json::json;
 
@@ -30,6 +32,17 @@ pub struct RunArgs {
     pub quiet: bool,
     /// PNT scenes: write `trajectory.xyz` with a frame every this much simulated time.
     pub xyz_every: Option<f64>,
+    /// Stops the run at the next event once set (the flag of [`crate::interrupt::install`]).
+    pub stop: Option<Arc<AtomicBool>>,
+}
+
+/// How a run ended.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum RunEnd {
+    /// It ran to its end.
+    Completed,
+    /// A stop was asked for; the outputs are whole and cover what ran.
+    Interrupted,
 }
 
 impl Default for RunArgs {
@@ -46,6 +59,7 @@ impl Default for RunArgs {
             trace: None,
             quiet: false,
             xyz_every: None,
+            stop: None,
         }
     }
 }
@@ -77,13 +91,13 @@ fn with_seed(text: &str, file: &str, seed: Option<u64>) -> AppResult<Scene> {
 }
 
 /// Runs the embedded default nerve terminal into `out/`.
-pub fn run_default(args: &RunArgs) -> AppResult<()> {
+pub fn run_default(args: &RunArgs) -> AppResult<RunEnd> {
     let scene = with_seed(DEFAULT_SCENE, "<default PNT scene>", args.seed)?;
     run_loaded(scene, args)
 }
 
 /// Runs a scene file.
-pub fn run_file(path: &Path, args: &RunArgs) -> AppResult<()> {
+pub fn run_file(path: &Path, args: &RunArgs) -> AppResult<RunEnd> {
     let text = std::fs::read_to_string(path)
         .map_err(|e| format!("{}: cannot read: {e}", path.display()))?;
     let scene = with_seed(&text, &path.display().to_string(), args.seed)?;
@@ -91,7 +105,7 @@ pub fn run_file(path: &Path, args: &RunArgs) -> AppResult<()> {
     run_loaded(scene, args)
 }
 
-fn run_loaded(scene: Scene, args: &RunArgs) -> AppResult<()> {
+fn run_loaded(scene: Scene, args: &RunArgs) -> AppResult<RunEnd> {
     let eng = engine(&args.engine, args.threads)?;
     if scene.spec.pnt.is_some() {
         let pnt = Pnt::from_scene(scene)?;
@@ -104,6 +118,7 @@ fn run_loaded(scene: Scene, args: &RunArgs) -> AppResult<()> {
                 until: args.until,
                 progress: !args.quiet,
                 xyz_every: args.xyz_every,
+                stop: args.stop.clone(),
             },
         )?;
         if let Some(p) = &args.stats {
@@ -128,7 +143,7 @@ fn run_loaded(scene: Scene, args: &RunArgs) -> AppResult<()> {
             );
         }
         println!("{}", serde_json::to_string(&res.stats)?);
-        return Ok(());
+        return Ok(end_of(res.stats.interrupted, args.quiet));
     }
     if args.xyz_every.is_some() {
         return Err(format!(
@@ -138,6 +153,7 @@ fn run_loaded(scene: Scene, args: &RunArgs) -> AppResult<()> {
         .into());
     }
     let mut run = TpsRun::new(scene.system.build("TPS"), eng, args.trace.is_some())?;
+    run.stop = args.stop.clone();
     let bar = (!args.quiet).then(indicatif::ProgressBar::new_spinner);
     let progress = |r: &TpsRun| {
         if let Some(b) = &bar {
@@ -165,6 +181,9 @@ fn run_loaded(scene: Scene, args: &RunArgs) -> AppResult<()> {
     if let Some(b) = bar {
         b.finish_and_clear();
     }
+    if run.interrupted() {
+        write_final_checkpoint(&run, args)?;
+    }
     let stats = run.stats(Provenance {
         scene_hash: scene.hash.clone(),
         engine: args.engine.clone(),
@@ -181,7 +200,24 @@ fn run_loaded(scene: Scene, args: &RunArgs) -> AppResult<()> {
         output::write_atomic_bytes(p, &bytes)?;
     }
     println!("{}", serde_json::to_string(&stats)?);
+    Ok(end_of(stats.interrupted, args.quiet))
+}
+
+/// HOOK(checkpoint): writes the final checkpoint of an interrupted TPS run, before its
+/// outputs. Nothing yet: the checkpoint of a run's whole state (issue 7) comes with
+/// `TpsState`; the container is [`crate::checkpoint::write_checkpoint`].
+fn write_final_checkpoint(_run: &TpsRun, _args: &RunArgs) -> AppResult<()> {
     Ok(())
+}
+
+fn end_of(interrupted: bool, quiet: bool) -> RunEnd {
+    if !interrupted {
+        return RunEnd::Completed;
+    }
+    if !quiet {
+        eprintln!("interrupted: the outputs hold the run up to where it stopped");
+    }
+    RunEnd::Interrupted
 }
 
 /// The text of a gas scene.

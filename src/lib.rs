@@ -8,6 +8,7 @@ pub mod app;
 pub mod checkpoint;
 pub mod devs;
 pub mod devstone;
+pub mod interrupt;
 pub mod output;
 pub mod pnt;
 pub mod scene;

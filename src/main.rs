@@ -111,6 +111,7 @@ struct RunOpts {
 impl RunOpts {
     fn args(&self) -> tps_devs::app::RunArgs {
         tps_devs::app::RunArgs {
+            stop: None,
             engine: self.engine.clone(),
             threads: self.threads.map(|t| t as usize),
             until: self.until,
@@ -248,14 +249,31 @@ impl DevstoneArgs {
     }
 }
 
-fn run(command: Option<Command>) -> Result<(), Box<dyn std::error::Error>> {
-    use tps_devs::app;
+fn run(command: Option<Command>) -> Result<ExitCode, Box<dyn std::error::Error>> {
+    use tps_devs::app::{self, RunEnd};
+    // Runs stop cleanly on Ctrl-C or SIGTERM: outputs whole, stats saying so, status 130.
+    let exit = |end| match end {
+        RunEnd::Completed => ExitCode::SUCCESS,
+        RunEnd::Interrupted => ExitCode::from(tps_devs::interrupt::EXIT_INTERRUPTED),
+    };
     match command {
-        None => app::run_default(&app::RunArgs::default())?,
+        None => {
+            let args = app::RunArgs {
+                stop: Some(tps_devs::interrupt::install()?),
+                ..app::RunArgs::default()
+            };
+            return Ok(exit(app::run_default(&args)?));
+        }
         Some(Command::Devstone(args)) => {
             println!("{}", devstone::run_devstone(&args.config())?.to_json_line())
         }
-        Some(Command::Run(r)) => app::run_file(&r.scene, &r.opts.args())?,
+        Some(Command::Run(r)) => {
+            let args = app::RunArgs {
+                stop: Some(tps_devs::interrupt::install()?),
+                ..r.opts.args()
+            };
+            return Ok(exit(app::run_file(&r.scene, &args)?));
+        }
         Some(Command::Scene(SceneCmd::Gas(g))) => print!("{}", app::scene_gas(&g.options()?)?),
         Some(Command::Scene(SceneCmd::Pnt)) => print!("{}", tps_devs::pnt::DEFAULT_SCENE),
         Some(Command::Bench(BenchCmd::Gas {
@@ -280,12 +298,12 @@ fn run(command: Option<Command>) -> Result<(), Box<dyn std::error::Error>> {
             &s.scene, &s.param, &s.values, s.seeds, &s.out, s.threads, s.quiet,
         )?,
     }
-    Ok(())
+    Ok(ExitCode::SUCCESS)
 }
 
 fn main() -> ExitCode {
     match run(Cli::parse().command) {
-        Ok(()) => ExitCode::SUCCESS,
+        Ok(code) => code,
         Err(e) => {
             eprintln!("error: {e}");
             ExitCode::FAILURE

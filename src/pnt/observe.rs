@@ -183,6 +183,9 @@ pub struct PntRunOptions {
     /// Write `trajectory.xyz` (into `out`) with a frame every this much simulated time;
     /// overrides the scene's `pnt.trajectory_interval`.
     pub xyz_every: Option<f64>,
+    /// Stops the run at the next event once set (see [`crate::interrupt`]); the outputs then
+    /// hold what ran, and the stats say `interrupted`.
+    pub stop: Option<std::sync::Arc<std::sync::atomic::AtomicBool>>,
 }
 
 impl Default for PntRunOptions {
@@ -194,6 +197,7 @@ impl Default for PntRunOptions {
             until: None,
             progress: false,
             xyz_every: None,
+            stop: None,
         }
     }
 }
@@ -256,6 +260,7 @@ pub fn run_pnt_model(
     o: &PntRunOptions,
 ) -> Result<PntResult, Box<dyn std::error::Error>> {
     let mut run = TpsRun::new(model, o.engine, false)?;
+    run.stop = o.stop.clone();
     let counter = std::sync::Arc::new(parking_lot::Mutex::new(EventCounter {
         responder: run.responder as u32,
         ..EventCounter::default()
@@ -311,6 +316,11 @@ pub fn run_pnt_model(
     for ts in stops.all() {
         let t = Time::new(ts)?;
         run.run_until(t, |_| {})?;
+        if run.interrupted() {
+            // The series ends at the last stop reached, so that it stays on its grid.
+            // HOOK(checkpoint): the final checkpoint of an interrupted PNT run goes here.
+            break;
+        }
         if stops.samples.get(next_sample) == Some(&ts) {
             next_sample += 1;
             let released = counter.lock().fusions;

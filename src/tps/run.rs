@@ -1,6 +1,8 @@
 //! Running a TPS model: warm-up, a statistics window, and the stats a run reports (physics
 //! counts, conservation diagnostics, hard-sphere observables, the trace hash, provenance).
 
+use std::sync::atomic::AtomicBool;
+use std::sync::Arc;
 use std::time::Instant;
 
 use glam::DVec3;
@@ -38,6 +40,10 @@ pub struct TpsRun {
     /// The latest time the run has been taken to (`run_until`), which may lie after the
     /// last transition: the window ends there.
     horizon: Time,
+    /// When set (by a signal handler, see [`crate::interrupt`]), the run loops stop before
+    /// their next step.
+    pub stop: Option<Arc<AtomicBool>>,
+    interrupted: bool,
 }
 
 struct Both<'a> {
@@ -93,6 +99,8 @@ impl TpsRun {
             },
             extra: None,
             horizon: start,
+            stop: None,
+            interrupted: false,
         };
         run.begin_window();
         Ok(run)
@@ -130,7 +138,22 @@ impl TpsRun {
         Ok(self.sim.step(&mut obs)?.is_some())
     }
 
-    /// Runs until `n` more physics events have happened (or nothing is left).
+    /// Whether a run loop stopped early because [`TpsRun::stop`] was set.
+    pub fn interrupted(&self) -> bool {
+        self.interrupted
+    }
+
+    /// Checked before every step: true (and the run marked interrupted) once a stop was
+    /// asked for.
+    fn stop_now(&mut self) -> bool {
+        if crate::interrupt::requested(&self.stop) {
+            self.interrupted = true;
+        }
+        self.interrupted
+    }
+
+    /// Runs until `n` more physics events have happened (or nothing is left, or a stop was
+    /// asked for).
     pub fn run_events(
         &mut self,
         n: u64,
@@ -139,7 +162,7 @@ impl TpsRun {
         let target = self.physics_events() + n;
         let mut k = 0u32;
         while self.physics_events() < target {
-            if !self.step()? {
+            if self.stop_now() || !self.step()? {
                 break;
             }
             k = k.wrapping_add(1);
@@ -150,21 +173,25 @@ impl TpsRun {
         Ok(())
     }
 
-    /// Runs every step up to simulated time `until`.
+    /// Runs every step up to simulated time `until` (or until a stop was asked for; the
+    /// run then stands at its last transition).
     pub fn run_until(
         &mut self,
         until: Time,
         mut progress: impl FnMut(&TpsRun),
     ) -> Result<(), DevsError> {
         let mut k = 0u32;
-        self.horizon = self.horizon.max(until);
         while self.sim.next_time() <= until {
+            if self.stop_now() {
+                return Ok(());
+            }
             self.step()?;
             k = k.wrapping_add(1);
             if k % 65536 == 0 {
                 progress(self);
             }
         }
+        self.horizon = self.horizon.max(until);
         Ok(())
     }
 
@@ -264,6 +291,7 @@ impl TpsRun {
             seed: w.seed,
             engine: provenance.engine,
             threads: self.sim.threads(),
+            interrupted: self.interrupted,
         }
     }
 }
@@ -324,4 +352,7 @@ pub struct RunStats {
     pub seed: u64,
     pub engine: String,
     pub threads: usize,
+    /// The run was stopped by a signal before it reached its end; the figures cover what
+    /// ran.
+    pub interrupted: bool,
 }
