@@ -43,6 +43,25 @@ fn default_slack() -> f64 {
 /// Neighbours are the pairs closer than this many mean spacings at the start.
 const NEIGHBOUR_REACH: f64 = 1.3;
 
+/// Most particles a membrane may have: finding neighbours compares every pair, so a
+/// spacing far too small for the sphere would otherwise run for hours.
+pub const MAX_MEMBRANE_PARTICLES: f64 = 50_000.0;
+
+/// How many points [`shell_points`] spreads over a whole sphere of `radius` at `spacing`
+/// (before the hole is cut): a hexagonal packing gives each point an area of (√3/2) spacing².
+pub fn shell_point_count(radius: f64, spacing: f64) -> f64 {
+    (4.0 * std::f64::consts::PI * radius * radius / (0.75f64.sqrt() * spacing * spacing))
+        .round()
+        .max(1.0)
+}
+
+/// Radius of the sphere the membrane particles' centres lie on, for a membrane species of
+/// radius `member_radius` in a compartment of `radius`.
+pub fn shell_radius(m: &MembraneSpec, member_radius: f64, radius: f64) -> f64 {
+    // A hair inside, so that rounding never puts a centre beyond the wall.
+    (radius - m.depth - member_radius) * (1.0 - 1e-9)
+}
+
 /// Points spread evenly over a sphere (the Fibonacci lattice: successive points turn by the
 /// golden angle and step evenly in height), about `spacing` apart, leaving out those
 /// within angle `hole` of `axis`.
@@ -53,10 +72,7 @@ pub fn shell_points(
     axis: DVec3,
     hole: f64,
 ) -> Vec<DVec3> {
-    // A hexagonal packing gives each point an area of (√3/2) spacing².
-    let n = (4.0 * std::f64::consts::PI * radius * radius / (0.75f64.sqrt() * spacing * spacing))
-        .round()
-        .max(1.0) as usize;
+    let n = shell_point_count(radius, spacing) as usize;
     let golden = std::f64::consts::PI * (3.0 - 5f64.sqrt());
     let cos_hole = hole.cos();
     (0..n)
@@ -83,8 +99,7 @@ pub fn expand(
     cap: f64,
     first: usize,
 ) -> (Vec<ParticleSpec>, Vec<TetherSpec>) {
-    // A hair inside, so that rounding never puts a centre beyond the wall.
-    let shell = (radius - m.depth - member_radius) * (1.0 - 1e-9);
+    let shell = shell_radius(m, member_radius, radius);
     let points = shell_points(center, shell, m.spacing, axis, cap / radius);
     let reach = NEIGHBOUR_REACH * m.spacing;
     let mut tethers = Vec::new();

@@ -226,6 +226,17 @@ impl Pnt {
                 format!("the shell (depth {} + diameter {}) does not fit in the sphere of radius {radius}", m.depth, 2.0 * r),
             ));
         }
+        let n = membrane::shell_point_count(membrane::shell_radius(&m, r, radius), m.spacing);
+        if n > membrane::MAX_MEMBRANE_PARTICLES {
+            return Err(scene.error(
+                key("spacing"),
+                format!(
+                    "a spacing of {} makes a membrane of about {n:.3e} particles, more than the {} this program builds; raise the spacing",
+                    m.spacing,
+                    membrane::MAX_MEMBRANE_PARTICLES
+                ),
+            ));
+        }
         let first = scene.spec.particles.len();
         let (parts, tethers) = membrane::expand(&m, r, center, radius, axis, cap, first);
         let blocking = 2.0 * r;

@@ -380,7 +380,7 @@ pub fn available_memory() -> Option<u64> {
 
 /// Refuses `particles` if they would need more than `available` bytes.
 pub fn check_memory(particles: i64, available: Option<u64>) -> Result<(), String> {
-    let need = particles.max(0) as u64 * BYTES_PER_PARTICLE;
+    let need = (particles.max(0) as u64).saturating_mul(BYTES_PER_PARTICLE);
     let gib = |b: u64| b as f64 / (1u64 << 30) as f64;
     match available {
         Some(avail) if need > avail => Err(format!(
@@ -600,8 +600,13 @@ fn validate(spec: &SceneSpec, file: &str) -> Result<System, SceneError> {
     }
     // Particles: first what they will cost, so that a scene too big for the machine fails
     // now and says so, rather than after minutes of swapping.
-    let requested: i64 =
-        spec.particles.len() as i64 + spec.generate.iter().map(|g| g.count.max(0)).sum::<i64>();
+    // Saturating: counts near i64::MAX must not wrap into a small (accepted) total.
+    let requested: i64 = spec
+        .generate
+        .iter()
+        .fold(spec.particles.len() as i64, |n, g| {
+            n.saturating_add(g.count.max(0))
+        });
     check_memory(requested, available_memory()).map_err(|reason| err("generate".into(), reason))?;
     let mut particles = Vec::new();
     for (k, p) in spec.particles.iter().enumerate() {
@@ -631,7 +636,7 @@ fn validate(spec: &SceneSpec, file: &str) -> Result<System, SceneError> {
                 format!("must not be negative, got {}", g.count),
             ));
         }
-        if g.count + particles.len() as i64 > MAX_PARTICLES {
+        if g.count.saturating_add(particles.len() as i64) > MAX_PARTICLES {
             return Err(err(
                 key("count"),
                 format!("more than {MAX_PARTICLES} particles in all"),
