@@ -189,3 +189,38 @@ fn a_second_sigint_exits_at_once_without_leaving_a_temporary_file() {
         stats(&out.join("stats.json"));
     }
 }
+
+#[test]
+fn a_stopped_run_stands_at_its_last_transition() {
+    use std::sync::atomic::{AtomicBool, Ordering};
+    use std::sync::Arc;
+    use tps_devs::devs::Engine;
+    use tps_devs::tps::run::{Provenance, TpsRun};
+    let scene = tps_devs::scene::parse_scene(
+        &tps_devs::app::scene_gas(&tps_devs::scene::gas::GasOptions {
+            n: 64,
+            eta: 0.2,
+            seed: 1,
+            lattice: tps_devs::scene::spec::Lattice::Random,
+            kt: 1.0,
+            ri_rate: None,
+            ri_alpha: 0.0,
+        })
+        .unwrap(),
+        "gas.toml",
+    )
+    .unwrap();
+    let mut run = TpsRun::new(scene.system.build("TPS"), Engine::Sequential, false).unwrap();
+    let stop = Arc::new(AtomicBool::new(false));
+    run.stop = Some(stop.clone());
+    run.run_events(1000, |_| {}).unwrap();
+    assert!(!run.interrupted());
+    let (t, events) = (run.now(), run.physics_events());
+    stop.store(true, Ordering::Relaxed);
+    run.run_until(t.plus(100.0), |_| {}).unwrap();
+    run.run_events(1000, |_| {}).unwrap();
+    assert!(run.interrupted());
+    // Not one more step, and the clock did not jump to the time asked for.
+    assert_eq!((run.now(), run.physics_events()), (t, events));
+    assert!(run.stats(Provenance::default()).interrupted);
+}

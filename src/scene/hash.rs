@@ -38,7 +38,9 @@ impl NeighbourHash {
 
     fn key(&self, x: DVec3) -> [i64; 3] {
         std::array::from_fn(|a| {
-            let k = (x[a] / self.cell[a]).floor() as i64;
+            // Clamped so that the neighbouring cells' keys (k ± 1) cannot overflow in a box
+            // of 1e300; clamping merges far cells but never separates neighbours.
+            let k = ((x[a] / self.cell[a]).floor() as i64).clamp(-(1 << 60), 1 << 60);
             if self.periodic[a] {
                 k.rem_euclid(self.dims[a])
             } else {
