@@ -8,6 +8,7 @@ use std::process::{Child, Command, Output, Stdio};
 use std::time::{Duration, Instant};
 
 const BIN: &str = env!("CARGO_BIN_EXE_tps-devs");
+const DEFAULT_SCENE: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/scenes/pnt-default.toml");
 
 fn scratch(tag: &str) -> PathBuf {
     let d = std::env::temp_dir().join(format!("tps-devs-int-{tag}-{}", std::process::id()));
@@ -118,7 +119,7 @@ fn sigterm_stops_a_pnt_run_and_writes_whole_outputs() {
     let out = dir.join("out");
     let c = start(&[
         "run",
-        "scenes/pnt-default.toml",
+        DEFAULT_SCENE,
         "--until",
         "10000000",
         "--out",
@@ -151,13 +152,13 @@ fn sigterm_stops_a_pnt_run_and_writes_whole_outputs() {
 }
 
 #[test]
-fn a_second_sigint_exits_at_once_without_leaving_a_temporary_file() {
+fn a_second_signal_exits_at_once_without_leaving_a_temporary_file() {
     let dir = scratch("twice");
     let out = dir.join("out");
     // A trajectory streams into a temporary file for the whole run.
     let c = start(&[
         "run",
-        "scenes/pnt-default.toml",
+        DEFAULT_SCENE,
         "--until",
         "10000000",
         "--out",
@@ -174,8 +175,13 @@ fn a_second_sigint_exits_at_once_without_leaving_a_temporary_file() {
         !hidden(&out).is_empty(),
         "the trajectory's temporary file never appeared"
     );
+    // Two signals that reach the process together: while it is stopped, SIGINT and SIGTERM
+    // both wait (two of the same kind would merge into one), and both are delivered on
+    // SIGCONT, before the run could finish its outputs after the first.
+    signal(&c, "-STOP");
     signal(&c, "-INT");
-    signal(&c, "-INT");
+    signal(&c, "-TERM");
+    signal(&c, "-CONT");
     let o = finish(c);
     assert_eq!(o.status.code(), Some(130), "{o:?}");
     let err = String::from_utf8_lossy(&o.stderr);
