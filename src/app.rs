@@ -2,6 +2,8 @@
 //! write a gas scene, benchmark. `main.rs` only parses arguments and calls these.
 
 use std::path::{Path, PathBuf};
+use std::sync::atomic::AtomicBool;
+use std::sync::Arc;
 
 use serde_json::json;
 
@@ -31,6 +33,17 @@ pub struct RunArgs {
     pub quiet: bool,
     /// PNT scenes: write `trajectory.xyz` with a frame every this much simulated time.
     pub xyz_every: Option<f64>,
+    /// Stops the run at the next event once set (the flag of [`crate::interrupt::install`]).
+    pub stop: Option<Arc<AtomicBool>>,
+}
+
+/// How a run ended.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum RunEnd {
+    /// It ran to its end.
+    Completed,
+    /// A stop was asked for; the outputs are whole and cover what ran.
+    Interrupted,
 }
 
 impl Default for RunArgs {
@@ -47,6 +60,7 @@ impl Default for RunArgs {
             trace: None,
             quiet: false,
             xyz_every: None,
+            stop: None,
         }
     }
 }
@@ -78,13 +92,13 @@ fn with_seed(text: &str, file: &str, seed: Option<u64>) -> AppResult<Scene> {
 }
 
 /// Runs the embedded default nerve terminal into `out/`.
-pub fn run_default(args: &RunArgs) -> AppResult<()> {
+pub fn run_default(args: &RunArgs) -> AppResult<RunEnd> {
     let scene = with_seed(DEFAULT_SCENE, "<default PNT scene>", args.seed)?;
     run_loaded(scene, args)
 }
 
 /// Runs a scene file.
-pub fn run_file(path: &Path, args: &RunArgs) -> AppResult<()> {
+pub fn run_file(path: &Path, args: &RunArgs) -> AppResult<RunEnd> {
     let text = std::fs::read_to_string(path)
         .map_err(|e| format!("{}: cannot read: {e}", path.display()))?;
     let scene = with_seed(&text, &path.display().to_string(), args.seed)?;
@@ -92,7 +106,7 @@ pub fn run_file(path: &Path, args: &RunArgs) -> AppResult<()> {
     run_loaded(scene, args)
 }
 
-fn run_loaded(scene: Scene, args: &RunArgs) -> AppResult<()> {
+fn run_loaded(scene: Scene, args: &RunArgs) -> AppResult<RunEnd> {
     if scene.spec.pnt.is_some() {
         // PNT scenes run on the kernel's engines; the sector windows do not yet reach the
         // upper hierarchy (docs/parallel.md).
@@ -114,6 +128,7 @@ fn run_loaded(scene: Scene, args: &RunArgs) -> AppResult<()> {
                 until: args.until,
                 progress: !args.quiet,
                 xyz_every: args.xyz_every,
+                stop: args.stop.clone(),
             },
         )?;
         if let Some(p) = &args.stats {
@@ -138,7 +153,7 @@ fn run_loaded(scene: Scene, args: &RunArgs) -> AppResult<()> {
             );
         }
         println!("{}", serde_json::to_string(&res.stats)?);
-        return Ok(());
+        return Ok(end_of(res.stats.interrupted, args.quiet));
     }
     if args.xyz_every.is_some() {
         return Err(format!(
@@ -153,6 +168,7 @@ fn run_loaded(scene: Scene, args: &RunArgs) -> AppResult<()> {
         args.threads,
         args.trace.is_some(),
     )?;
+    run.set_stop(args.stop.clone());
     let bar = (!args.quiet).then(indicatif::ProgressBar::new_spinner);
     let progress = |t: Time, events: u64| {
         if let Some(b) = &bar {
@@ -176,6 +192,9 @@ fn run_loaded(scene: Scene, args: &RunArgs) -> AppResult<()> {
     if let Some(b) = bar {
         b.finish_and_clear();
     }
+    if run.interrupted() {
+        write_final_checkpoint(&run, args)?;
+    }
     let stats = run.stats(Provenance {
         scene_hash: scene.hash.clone(),
         engine: engine_label,
@@ -192,7 +211,24 @@ fn run_loaded(scene: Scene, args: &RunArgs) -> AppResult<()> {
         output::write_atomic_bytes(p, &bytes)?;
     }
     println!("{}", serde_json::to_string(&stats)?);
+    Ok(end_of(stats.interrupted, args.quiet))
+}
+
+/// HOOK(checkpoint): writes the final checkpoint of an interrupted TPS run, before its
+/// outputs. Nothing yet: the checkpoint of a run's whole state (issue 7) comes with
+/// `TpsState`; the container is [`crate::checkpoint::write_checkpoint`].
+fn write_final_checkpoint(_run: &AnyTpsRun, _args: &RunArgs) -> AppResult<()> {
     Ok(())
+}
+
+fn end_of(interrupted: bool, quiet: bool) -> RunEnd {
+    if !interrupted {
+        return RunEnd::Completed;
+    }
+    if !quiet {
+        eprintln!("interrupted: the outputs hold the run up to where it stopped");
+    }
+    RunEnd::Interrupted
 }
 
 /// The text of a gas scene.

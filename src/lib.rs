@@ -6,8 +6,10 @@
 
 pub mod accuracy;
 pub mod app;
+pub mod checkpoint;
 pub mod devs;
 pub mod devstone;
+pub mod interrupt;
 pub mod output;
 pub mod pnt;
 pub mod scene;

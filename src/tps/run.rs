@@ -1,6 +1,8 @@
 //! Running a TPS model: warm-up, a statistics window, and the stats a run reports (physics
 //! counts, conservation diagnostics, hard-sphere observables, the trace hash, provenance).
 
+use std::sync::atomic::AtomicBool;
+use std::sync::Arc;
 use std::time::Instant;
 
 use glam::DVec3;
@@ -150,6 +152,7 @@ pub(crate) fn window_stats(w: &Window, end: WindowEnd<'_>, provenance: Provenanc
         engine: provenance.engine,
         threads: end.threads,
         parallel: None,
+        interrupted: false,
     }
 }
 
@@ -166,6 +169,10 @@ pub struct TpsRun {
     /// The latest time the run has been taken to (`run_until`), which may lie after the
     /// last transition: the window ends there.
     horizon: Time,
+    /// When set (by a signal handler, see [`crate::interrupt`]), the run loops stop before
+    /// their next step.
+    pub stop: Option<Arc<AtomicBool>>,
+    interrupted: bool,
 }
 
 struct Both<'a> {
@@ -214,6 +221,8 @@ impl TpsRun {
             window: Window::empty(),
             extra: None,
             horizon: start,
+            stop: None,
+            interrupted: false,
         };
         run.begin_window();
         Ok(run)
@@ -276,8 +285,22 @@ impl TpsRun {
         Ok(self.sim.step(&mut obs)?.is_some())
     }
 
-    /// Runs until `n` more physics events have happened (or nothing is left), finishing the
-    /// instant of the last one.
+    /// Whether a run loop stopped early because [`TpsRun::stop`] was set.
+    pub fn interrupted(&self) -> bool {
+        self.interrupted
+    }
+
+    /// Checked before every step: true (and the run marked interrupted) once a stop was
+    /// asked for.
+    fn stop_now(&mut self) -> bool {
+        if crate::interrupt::requested(&self.stop) {
+            self.interrupted = true;
+        }
+        self.interrupted
+    }
+
+    /// Runs until `n` more physics events have happened (or nothing is left, or a stop was
+    /// asked for), finishing the instant of the last one.
     pub fn run_events(
         &mut self,
         n: u64,
@@ -286,7 +309,7 @@ impl TpsRun {
         let target = self.physics_events() + n;
         let mut k = 0u32;
         while self.physics_events() < target {
-            if !self.step()? {
+            if self.stop_now() || !self.step()? {
                 break;
             }
             k = k.wrapping_add(1);
@@ -303,21 +326,25 @@ impl TpsRun {
         Ok(())
     }
 
-    /// Runs every step up to simulated time `until`.
+    /// Runs every step up to simulated time `until` (or until a stop was asked for; the
+    /// run then stands at its last transition).
     pub fn run_until(
         &mut self,
         until: Time,
         mut progress: impl FnMut(&TpsRun),
     ) -> Result<(), DevsError> {
         let mut k = 0u32;
-        self.horizon = self.horizon.max(until);
         while self.sim.next_time() <= until {
+            if self.stop_now() {
+                return Ok(());
+            }
             self.step()?;
             k = k.wrapping_add(1);
             if k % 65536 == 0 {
                 progress(self);
             }
         }
+        self.horizon = self.horizon.max(until);
         Ok(())
     }
 
@@ -343,7 +370,7 @@ impl TpsRun {
         let physics_events = self.physics_events();
         let threads = self.sim.threads();
         let r = self.responder();
-        window_stats(
+        let mut s = window_stats(
             &self.window,
             WindowEnd {
                 world: r.world(),
@@ -358,7 +385,9 @@ impl TpsRun {
                 threads,
             },
             provenance,
-        )
+        );
+        s.interrupted = self.interrupted;
+        s
     }
 }
 
@@ -421,4 +450,7 @@ pub struct RunStats {
     /// The sector-parallel engine's own figures; absent for sequential runs.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub parallel: Option<super::sector::SectorStats>,
+    /// The run was stopped by a signal before it reached its end; the figures cover what
+    /// ran.
+    pub interrupted: bool,
 }

@@ -457,6 +457,9 @@ pub struct SectorRun {
     window: Window,
     /// The sectors' models, kept from the last window.
     live: Option<Vec<SectorSim>>,
+    /// Set by a signal: the run stops at the next round's boundary.
+    pub stop: Option<std::sync::Arc<std::sync::atomic::AtomicBool>>,
+    pub interrupted: bool,
 }
 
 impl SectorRun {
@@ -540,6 +543,8 @@ impl SectorRun {
             stale: 0,
             window: Window::empty(),
             live: None,
+            stop: None,
+            interrupted: false,
         };
         run.begin_window();
         Ok(run)
@@ -571,7 +576,7 @@ impl SectorRun {
     ) -> Result<(), String> {
         let target = self.physics_events() + n;
         while self.physics_events() < target {
-            if !self.round(Time::INFINITY, Some(target))? {
+            if self.stop_now() || !self.round(Time::INFINITY, Some(target))? {
                 break;
             }
             progress(self);
@@ -587,13 +592,22 @@ impl SectorRun {
     ) -> Result<(), String> {
         let limit = until.next_up();
         while self.state.t < limit {
-            if !self.round(limit, None)? {
+            if self.stop_now() || !self.round(limit, None)? {
                 break;
             }
             progress(self);
         }
-        self.horizon = self.horizon.max(until);
+        if !self.interrupted {
+            self.horizon = self.horizon.max(until);
+        }
         Ok(())
+    }
+
+    fn stop_now(&mut self) -> bool {
+        if crate::interrupt::requested(&self.stop) {
+            self.interrupted = true;
+        }
+        self.interrupted
     }
 
     /// Particles of sector `k` and their allowances, from the positions at `t_w`.
@@ -1037,6 +1051,7 @@ impl SectorRun {
             provenance,
         );
         s.parallel = Some(self.sector_stats());
+        s.interrupted = self.interrupted;
         s
     }
 }
@@ -1143,6 +1158,22 @@ impl AnyTpsRun {
         match self {
             AnyTpsRun::Sequential(r) => r.stats(provenance),
             AnyTpsRun::Sectors(r) => r.stats(provenance),
+        }
+    }
+
+    /// A flag that, once set (by a signal), stops the run at the next event boundary.
+    pub fn set_stop(&mut self, stop: Option<std::sync::Arc<std::sync::atomic::AtomicBool>>) {
+        match self {
+            AnyTpsRun::Sequential(r) => r.stop = stop,
+            AnyTpsRun::Sectors(r) => r.stop = stop,
+        }
+    }
+
+    /// Whether a run loop stopped early because the stop flag was set.
+    pub fn interrupted(&self) -> bool {
+        match self {
+            AnyTpsRun::Sequential(r) => r.interrupted(),
+            AnyTpsRun::Sectors(r) => r.interrupted,
         }
     }
 
