@@ -7,6 +7,7 @@ pub mod kinetics;
 pub mod msg;
 pub mod observe;
 pub mod physics;
+pub mod queue;
 pub mod responder;
 pub mod ri;
 pub mod rng;

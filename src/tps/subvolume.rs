@@ -2,30 +2,39 @@
 //! of the particles inside its outer sphere, a cell grid over them, and its own future
 //! events, and it schedules only the collisions whose contact point lies in its cube.
 //!
-//! Events are kept per particle with lazy invalidation: each particle has its earliest
-//! predicted event in a heap, stamped with the event counters of the particles it involves.
-//! An entry whose own particle has moved on is dropped; one whose partner has moved on makes
-//! the particle re-predict. All valid events at the earliest time go out together, so the
-//! set emitted at one instant does not depend on how space was decomposed.
+//! Events are kept per particle slot: each slot holds its earliest predicted events (all
+//! of them at that one time) and its next cell crossing, and two indexed heaps order the
+//! slots by those times. Entries carry the event counters of the particles they involve;
+//! one whose partner has moved on is dropped when it comes due, and if it was the slot's
+//! last the particle predicts again. All valid events at the earliest time go out
+//! together, so the set emitted at one instant does not depend on how space was decomposed.
+//!
+//! A prediction is a function of the two trajectories (and walls): it is computed at the
+//! later of the two start times, never at the instant it is made, so a detector built
+//! afresh from the same trajectories predicts the same bits. The instant only picks the
+//! periodic image the pair is near (unique unless the box is tiny, where the other nearby
+//! images are tried as well) and clamps a root in the past to the present.
+//!
+//! The particle data the neighbour scan reads (trajectory, counter, species, cell link) sit
+//! together in one compact record per slot, and slots are renumbered in cell order from
+//! time to time, so that the particles of neighbouring cells lie close in memory.
 
-use std::cmp::Reverse;
-use std::collections::BinaryHeap;
+use std::collections::HashMap;
 use std::sync::Arc;
 
 use glam::DVec3;
 
 use super::grid::CellGrid;
-use super::msg::{Collision, EventKind, Msg, Response, Tether, TetherEnd, Trajectory, NONE};
+use super::msg::{Collision, EventKind, Msg, Response, Tether, TetherEnd, NONE};
 use super::physics;
+use super::queue::SlotQueue;
 use super::world::World;
 use crate::devs::{Atomic, Bag, Outbox, Time};
-
-/// Kind code of a cell crossing in the heap (after every physics kind).
-const CELL: u8 = 200;
 
 /// Largest number of cells one subvolume's grid may have.
 const MAX_CELLS: usize = 1 << 24;
 
+/// A predicted physics event.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord)]
 struct Entry {
     time: Time,
@@ -35,36 +44,60 @@ struct Entry {
     aux: u32,
     ci: u32,
     cj: u32,
-    /// Whose earliest event this entry is: when it goes stale because of the other
-    /// particle, the owner must predict again.
-    owner: u32,
 }
 
-impl Entry {
-    fn same_event(&self, o: &Entry) -> bool {
-        (
-            self.time, self.kind, self.i, self.j, self.aux, self.ci, self.cj,
-        ) == (o.time, o.kind, o.i, o.j, o.aux, o.ci, o.cj)
+const NO_ENTRY: Entry = Entry {
+    time: Time::INFINITY,
+    kind: 0,
+    i: NONE,
+    j: NONE,
+    aux: 0,
+    ci: 0,
+    cj: 0,
+};
+
+/// What the neighbour scan reads of a slot.
+#[derive(Clone, Copy, Debug)]
+struct Hot {
+    x0: DVec3,
+    v: DVec3,
+    t0: Time,
+    id: u32,
+    counter: u32,
+    /// Next slot in the same cell.
+    next: u32,
+    species: u16,
+    immovable: bool,
+}
+
+impl Hot {
+    #[inline]
+    fn at(&self, t: Time) -> DVec3 {
+        self.x0 + self.v * t.since(self.t0)
     }
 }
 
-#[derive(Clone, Debug)]
-struct Slot {
-    id: u32,
-    species: u16,
-    radius: f64,
-    immovable: bool,
-    traj: Trajectory,
-    counter: u32,
+const FREE: Hot = Hot {
+    x0: DVec3::ZERO,
+    v: DVec3::ZERO,
+    t0: Time::ZERO,
+    id: NONE,
+    counter: 0,
+    next: NONE,
+    species: 0,
+    immovable: false,
+};
+
+/// The rest of a slot.
+#[derive(Clone, Copy, Debug)]
+struct Cold {
+    /// The local-frame position at the trajectory's start.
+    local0: DVec3,
     /// Unwrapped cell coordinates; the trajectory's local start point lies in this cell.
     cell: [i32; 3],
-    /// The local-frame position at `traj.t0`.
-    local0: DVec3,
     prev: u32,
-    next: u32,
-    /// Generation of the filed cell crossing.
-    crossing: u32,
-    tethers: Vec<Tether>,
+    /// The filed cell crossing: axis * 2 + (direction > 0).
+    crossing: u8,
 }
 
 /// How this subvolume maps world positions into its grid, and what it owns.
@@ -90,27 +123,31 @@ pub struct SubvolumeStats {
     pub stale: u64,
 }
 
-enum Validity {
-    Valid,
-    Stale,
-    StalePartner(u32),
-}
-
 pub struct Subvolume {
     world: Arc<World>,
     region: Region,
     grid: CellGrid,
-    slots: Vec<Slot>,
+    hot: Vec<Hot>,
+    cold: Vec<Cold>,
+    /// Each slot's earliest predicted event; further events at the same time in `ties`.
+    first: Vec<Entry>,
+    ties: HashMap<u32, Vec<Entry>>,
+    /// Slots by the time of `first`.
+    physics: SlotQueue,
+    /// Slots by the time of their next cell crossing.
+    crossings: SlotQueue,
+    /// Tethers per slot; empty while the subvolume has never seen one.
+    tethers: Vec<Vec<Tether>>,
     local: Vec<u32>,
     free: Vec<u32>,
-    heap: BinaryHeap<Reverse<Entry>>,
-    emit: Vec<Entry>,
+    /// Events handed out at `tn`, with the id of the particle whose entry each was.
+    emit: Vec<(Entry, u32)>,
     tn: Time,
-    parked: Vec<Entry>,
-    ties: Vec<Entry>,
-    compact_at: usize,
+    scratch: Vec<Entry>,
     touched: Vec<u32>,
     species_of: Arc<Vec<u16>>,
+    /// Events processed since the slots were last put in cell order.
+    since_sort: u64,
     stats: SubvolumeStats,
 }
 
@@ -135,31 +172,37 @@ impl Subvolume {
                 CellGrid::new(DVec3::splat(2.0 * outer), min_cell, [false; 3], MAX_CELLS)
             }
         };
+        let n = members.len();
         let mut s = Subvolume {
             world,
             region,
             grid,
-            slots: Vec::with_capacity(members.len()),
+            hot: Vec::with_capacity(n),
+            cold: Vec::with_capacity(n),
+            first: Vec::with_capacity(n),
+            ties: HashMap::new(),
+            physics: SlotQueue::with_capacity(n),
+            crossings: SlotQueue::with_capacity(n),
+            tethers: Vec::new(),
             local: vec![NONE; n_particles],
             free: Vec::new(),
-            heap: BinaryHeap::with_capacity(2 * members.len()),
             emit: Vec::new(),
             tn: Time::INFINITY,
-            parked: Vec::new(),
-            ties: Vec::new(),
-            compact_at: 0,
+            scratch: Vec::new(),
             touched: Vec::new(),
             species_of,
+            since_sort: 0,
             stats: SubvolumeStats::default(),
         };
+        let now = s.world.start;
         for (r, tethers) in members {
             if r.present {
-                s.join(r, tethers, s.world.start);
+                s.join(r, tethers, now);
             }
         }
-        let now = s.world.start;
-        for k in 0..s.slots.len() as u32 {
-            if s.slots[k as usize].id != NONE {
+        s.sort_slots();
+        for k in 0..s.hot.len() as u32 {
+            if s.hot[k as usize].id != NONE {
                 s.predict(k, now);
                 s.predict_crossing(k, now);
             }
@@ -173,7 +216,7 @@ impl Subvolume {
     }
 
     pub fn members(&self) -> usize {
-        self.slots.len() - self.free.len()
+        self.hot.len() - self.free.len()
     }
 
     /// Local-frame position of a world position.
@@ -187,82 +230,108 @@ impl Subvolume {
         }
     }
 
+    #[inline]
+    fn radius(&self, h: &Hot) -> f64 {
+        self.world.species[h.species as usize].radius
+    }
+
+    #[inline]
+    fn tethers_of(&self, k: u32) -> &[Tether] {
+        self.tethers.get(k as usize).map_or(&[], |t| t.as_slice())
+    }
+
+    fn set_tethers(&mut self, k: u32, t: Vec<Tether>) {
+        if t.is_empty() && self.tethers.is_empty() {
+            return;
+        }
+        if self.tethers.len() < self.hot.len() {
+            self.tethers.resize_with(self.hot.len(), Vec::new);
+        }
+        self.tethers[k as usize] = t;
+    }
+
     fn join(&mut self, r: Response, tethers: Vec<Tether>, now: Time) {
         if self.local[r.id as usize] != NONE {
             self.update(r, now);
             let k = self.local[r.id as usize];
-            self.slots[k as usize].tethers = tethers;
+            self.set_tethers(k, tethers);
             return;
         }
         let species = self.species_of[r.id as usize];
         let sp = &self.world.species[species as usize];
-        let slot = Slot {
+        let hot = Hot {
+            x0: r.traj.x0,
+            v: r.traj.v,
+            t0: r.traj.t0,
             id: r.id,
-            species,
-            radius: sp.radius,
-            immovable: sp.mass.is_infinite(),
-            traj: r.traj,
             counter: r.counter,
-            cell: [0; 3],
-            local0: DVec3::ZERO,
-            prev: NONE,
             next: NONE,
+            species,
+            immovable: sp.mass.is_infinite(),
+        };
+        let cold = Cold {
+            local0: DVec3::ZERO,
+            cell: [0; 3],
+            prev: NONE,
             crossing: 0,
-            tethers,
         };
         let k = match self.free.pop() {
             Some(k) => {
-                self.slots[k as usize] = slot;
+                self.hot[k as usize] = hot;
+                self.cold[k as usize] = cold;
                 k
             }
             None => {
-                self.slots.push(slot);
-                (self.slots.len() - 1) as u32
+                self.hot.push(hot);
+                self.cold.push(cold);
+                self.first.push(NO_ENTRY);
+                if !self.tethers.is_empty() {
+                    self.tethers.push(Vec::new());
+                }
+                (self.hot.len() - 1) as u32
             }
         };
+        self.set_tethers(k, tethers);
         self.local[r.id as usize] = k;
         self.file(k, now);
     }
 
-    /// Puts slot `k` into the cell its current start point lies in.
     /// Puts slot `k` into the cell it occupies at `now`. The local frame is taken from the
     /// position now, not at the trajectory's start: a particle that joined from far away
     /// would otherwise be placed through the wrong periodic image.
     fn file(&mut self, k: u32, now: Time) {
-        let traj = self.slots[k as usize].traj;
-        let p = self.to_local(traj.at(now));
+        let h = self.hot[k as usize];
+        let p = self.to_local(h.at(now));
         let c = self.grid.coords(p);
-        let s = &mut self.slots[k as usize];
-        s.local0 = p - traj.v * now.since(traj.t0);
+        let s = &mut self.cold[k as usize];
+        s.local0 = p - h.v * now.since(h.t0);
         s.cell = c;
         self.link(k);
     }
 
     /// Puts slot `k` at the head of the list of the cell its `cell` coordinates name.
     fn link(&mut self, k: u32) {
-        let cell = self.grid.index(self.slots[k as usize].cell);
+        let cell = self.grid.index(self.cold[k as usize].cell);
         let head = self.grid.head(cell);
-        let s = &mut self.slots[k as usize];
-        s.prev = NONE;
-        s.next = head;
+        self.cold[k as usize].prev = NONE;
+        self.hot[k as usize].next = head;
         if head != NONE {
-            self.slots[head as usize].prev = k;
+            self.cold[head as usize].prev = k;
         }
         self.grid.set_head(cell, k);
     }
 
     fn unfile(&mut self, k: u32) {
-        let (prev, next, cell) = {
-            let s = &self.slots[k as usize];
-            (s.prev, s.next, self.grid.index(s.cell))
-        };
+        let prev = self.cold[k as usize].prev;
+        let next = self.hot[k as usize].next;
         if prev != NONE {
-            self.slots[prev as usize].next = next;
+            self.hot[prev as usize].next = next;
         } else {
+            let cell = self.grid.index(self.cold[k as usize].cell);
             self.grid.set_head(cell, next);
         }
         if next != NONE {
-            self.slots[next as usize].prev = prev;
+            self.cold[next as usize].prev = prev;
         }
     }
 
@@ -276,9 +345,16 @@ impl Subvolume {
             return;
         }
         self.unfile(k);
-        let s = &mut self.slots[k as usize];
-        s.traj = r.traj;
-        s.counter = r.counter;
+        let h = &mut self.hot[k as usize];
+        let moved_on = h.counter != r.counter;
+        h.x0 = r.traj.x0;
+        h.v = r.traj.v;
+        h.t0 = r.traj.t0;
+        h.counter = r.counter;
+        if moved_on {
+            // Every entry of this slot was stamped with its old counter.
+            self.clear_events(k);
+        }
         self.file(k, now);
     }
 
@@ -288,8 +364,12 @@ impl Subvolume {
             return;
         }
         self.unfile(k);
-        self.slots[k as usize].id = NONE;
-        self.slots[k as usize].tethers.clear();
+        self.clear_events(k);
+        self.crossings.set(k, Time::INFINITY);
+        self.hot[k as usize] = FREE;
+        if let Some(t) = self.tethers.get_mut(k as usize) {
+            t.clear();
+        }
         self.local[id as usize] = NONE;
         self.free.push(k);
     }
@@ -305,16 +385,64 @@ impl Subvolume {
         }
     }
 
-    /// Predicts slot `k`'s earliest event and its next cell crossing, and files both.
+    fn clear_events(&mut self, k: u32) {
+        self.first[k as usize] = NO_ENTRY;
+        if !self.ties.is_empty() {
+            self.ties.remove(&k);
+        }
+        self.physics.set(k, Time::INFINITY);
+    }
+
+    /// Files `found` (events all at one time) as slot `k`'s: they replace its entries if
+    /// earlier, join them if at the same time, and are dropped if later (the slot predicts
+    /// again before then if its earlier entries go stale).
+    fn file_events(&mut self, k: u32, found: &[Entry]) {
+        let Some(&e0) = found.first() else {
+            return;
+        };
+        let cur = self.first[k as usize].time;
+        if e0.time > cur {
+            return;
+        }
+        if e0.time < cur {
+            self.first[k as usize] = e0;
+            if !self.ties.is_empty() {
+                self.ties.remove(&k);
+            }
+            if found.len() > 1 {
+                self.ties.insert(k, found[1..].to_vec());
+            }
+            self.physics.set(k, e0.time);
+            return;
+        }
+        let first = self.first[k as usize];
+        for &e in found {
+            if e == first {
+                continue;
+            }
+            let list = self.ties.entry(k).or_default();
+            if !list.contains(&e) {
+                list.push(e);
+            }
+        }
+    }
+
+    /// Predicts slot `k`'s earliest events and files them.
     fn predict(&mut self, k: u32, now: Time) {
         self.stats.predictions += 1;
-        let mut ties = std::mem::take(&mut self.ties);
-        ties.clear();
+        let mut found = std::mem::take(&mut self.scratch);
+        found.clear();
+        self.scan(k, now, &mut found);
+        self.file_events(k, &found);
+        self.scratch = found;
+    }
+
+    /// Every event of slot `k` at its earliest time, not only the least: which of a
+    /// particle's simultaneous events are filed must not depend on how space is cut, or
+    /// neither would the set the responder sees at that instant.
+    fn scan(&self, k: u32, now: Time, ties: &mut Vec<Entry>) {
         let w = &*self.world;
-        let me = &self.slots[k as usize];
-        // Every event at the particle's earliest time, not only the least: which of a
-        // particle's simultaneous events sits in the heap must not depend on how space is
-        // cut, or neither would the set the responder sees at that instant.
+        let me = &self.hot[k as usize];
         let mut consider = |e: Entry| match ties.first() {
             Some(b) if e.time > b.time => {}
             Some(b) if e.time == b.time => ties.push(e),
@@ -325,12 +453,11 @@ impl Subvolume {
         };
         // Blocking against every particle in the 27 cells around.
         let mut cells = [0usize; 27];
-        let nc = self.grid.neighbours(me.cell, &mut cells);
-
+        let nc = self.grid.neighbours(self.cold[k as usize].cell, &mut cells);
         for &cell in &cells[..nc] {
             let mut q = self.grid.head(cell);
             while q != NONE {
-                let other = &self.slots[q as usize];
+                let other = &self.hot[q as usize];
                 q = other.next;
                 if other.id == me.id || (me.immovable && other.immovable) {
                     continue;
@@ -340,40 +467,38 @@ impl Subvolume {
                 } else {
                     (other, me)
                 };
-                let rule = w.pair(a.species, b.species);
-                if let Some(e) =
-                    self.pair_event(a, b, rule.blocking, EventKind::Collision, now, me.id)
-                {
+                let d = w.pair(a.species, b.species).blocking;
+                if let Some(e) = self.pair_event(a, b, d, EventKind::Collision, now) {
                     consider(e);
                 }
             }
         }
         // Tethers.
-        for (slot, t) in me.tethers.iter().enumerate() {
+        for (slot, t) in self.tethers_of(k).iter().enumerate() {
             match t.other {
                 TetherEnd::Particle(j) => {
                     let q = self.local[j as usize];
                     if q == NONE {
                         continue;
                     }
-                    let other = &self.slots[q as usize];
+                    let other = &self.hot[q as usize];
                     let (a, b) = if me.id < other.id {
                         (me, other)
                     } else {
                         (other, me)
                     };
                     if let Some(e) =
-                        self.pair_event(a, b, t.length, EventKind::TetherCollision, now, me.id)
+                        self.pair_event(a, b, t.length, EventKind::TetherCollision, now)
                     {
                         consider(e);
                     }
                 }
                 TetherEnd::Anchor(p) => {
-                    let x = me.traj.x0;
-                    let dx = w.separation_in_image(p - x, p - me.traj.at(now));
-                    if let Some(dt) = physics::predict_tethering(dx, -me.traj.v, t.length) {
-                        let time = me.traj.t0.plus(dt).max(now);
-                        if self.owns(x + me.traj.v * dt) {
+                    let x = me.x0;
+                    let dx = w.separation_in_image(p - x, p - me.at(now));
+                    if let Some(dt) = physics::predict_tethering(dx, -me.v, t.length) {
+                        let time = me.t0.plus(dt).max(now);
+                        if self.owns(x + me.v * dt) {
                             consider(Entry {
                                 time,
                                 kind: EventKind::TetherCollision as u8,
@@ -382,7 +507,6 @@ impl Subvolume {
                                 aux: slot as u32,
                                 ci: me.counter,
                                 cj: 0,
-                                owner: me.id,
                             });
                         }
                     }
@@ -390,44 +514,37 @@ impl Subvolume {
             }
         }
         // Walls.
-        for (wi, wall) in w.walls.iter().enumerate() {
-            if let Some(dt) = wall.predict(me.traj.x0, me.traj.v, me.radius) {
-                if self.owns(me.traj.x0 + me.traj.v * dt) {
-                    consider(Entry {
-                        time: me.traj.t0.plus(dt).max(now),
-                        kind: EventKind::WallCollision as u8,
-                        i: me.id,
-                        j: NONE,
-                        aux: wi as u32,
-                        ci: me.counter,
-                        cj: 0,
-                        owner: me.id,
-                    });
+        if !w.walls.is_empty() {
+            let radius = self.radius(me);
+            for (wi, wall) in w.walls.iter().enumerate() {
+                if let Some(dt) = wall.predict(me.x0, me.v, radius) {
+                    if self.owns(me.x0 + me.v * dt) {
+                        consider(Entry {
+                            time: me.t0.plus(dt).max(now),
+                            kind: EventKind::WallCollision as u8,
+                            i: me.id,
+                            j: NONE,
+                            aux: wi as u32,
+                            ci: me.counter,
+                            cj: 0,
+                        });
+                    }
                 }
             }
         }
-        for &e in &ties {
-            self.heap.push(Reverse(e));
-        }
-        self.ties = ties;
     }
 
-    /// Files slot `k`'s next cell crossing. Each filing supersedes the previous one (the
-    /// crossing generation in `cj`), so a crossing is never executed twice.
+    /// Files slot `k`'s next cell crossing, replacing the previous one.
     fn predict_crossing(&mut self, k: u32, now: Time) {
-        let me = &mut self.slots[k as usize];
-        me.crossing = me.crossing.wrapping_add(1);
-        if let Some((dt, axis, dir)) = self.grid.exit(me.cell, me.local0, me.traj.v) {
-            self.heap.push(Reverse(Entry {
-                time: me.traj.t0.plus(dt).max(now),
-                kind: CELL,
-                i: me.id,
-                j: NONE,
-                aux: (axis as u32) * 2 + (dir > 0) as u32,
-                ci: me.counter,
-                cj: me.crossing,
-                owner: me.id,
-            }));
+        let h = &self.hot[k as usize];
+        let c = &self.cold[k as usize];
+        match self.grid.exit(c.cell, c.local0, h.v) {
+            Some((dt, axis, dir)) => {
+                let time = h.t0.plus(dt).max(now);
+                self.cold[k as usize].crossing = (axis as u8) * 2 + (dir > 0) as u8;
+                self.crossings.set(k, time);
+            }
+            None => self.crossings.set(k, Time::INFINITY),
         }
     }
 
@@ -435,19 +552,11 @@ impl Subvolume {
     /// Computed from the pair in id order at the later of their start times, so that every
     /// subvolume that predicts it gets the same bits.
     #[inline]
-    fn pair_event(
-        &self,
-        a: &Slot,
-        b: &Slot,
-        d: f64,
-        kind: EventKind,
-        now: Time,
-        owner: u32,
-    ) -> Option<Entry> {
-        let tr = a.traj.t0.max(b.traj.t0);
-        let xa = a.traj.at(tr);
-        let xb = b.traj.at(tr);
-        let dv = b.traj.v - a.traj.v;
+    fn pair_event(&self, a: &Hot, b: &Hot, d: f64, kind: EventKind, now: Time) -> Option<Entry> {
+        let tr = a.t0.max(b.t0);
+        let xa = a.at(tr);
+        let xb = b.at(tr);
+        let dv = b.v - a.v;
         let raw = xb - xa;
         let lag = now.since(tr);
         let mut dx = self.world.separation_in_image(raw, raw + dv * lag);
@@ -480,10 +589,11 @@ impl Subvolume {
         }
         let dt = dt0?;
         if let Region::Cube { .. } = self.region {
-            let xa_t = xa + a.traj.v * dt;
+            let xa_t = xa + a.v * dt;
             let rel = dx + dv * dt;
-            let p = if a.radius + b.radius > 0.0 {
-                physics::contact_point(xa_t, rel, a.radius, b.radius)
+            let (ra, rb) = (self.radius(a), self.radius(b));
+            let p = if ra + rb > 0.0 {
+                physics::contact_point(xa_t, rel, ra, rb)
             } else {
                 xa_t + rel * 0.5
             };
@@ -499,161 +609,204 @@ impl Subvolume {
             aux: 0,
             ci: a.counter,
             cj: b.counter,
-            owner,
         })
     }
 
+    /// True if `e`, an entry of slot `owner`, still stands: its other particle (if any) is
+    /// here with the counter the prediction used. The owner's own counter needs no check:
+    /// a slot's entries are cleared when its counter moves on.
     #[inline]
-    fn validate(&self, e: &Entry) -> Validity {
-        let current = |id: u32, c: u32| {
-            let k = self.local[id as usize];
-            k != NONE && self.slots[k as usize].counter == c
-        };
-        if e.kind == CELL {
-            let k = self.local[e.i as usize];
-            return if current(e.i, e.ci) && self.slots[k as usize].crossing == e.cj {
-                Validity::Valid
-            } else {
-                Validity::Stale
-            };
-        }
-        let (own_c, other, other_c) = if e.owner == e.i {
-            (e.ci, e.j, e.cj)
+    fn current(&self, owner: u32, e: &Entry) -> bool {
+        let (other, other_c) = if e.i == owner {
+            (e.j, e.cj)
         } else {
-            (e.cj, e.i, e.ci)
+            (e.i, e.ci)
         };
-        if !current(e.owner, own_c) {
-            return Validity::Stale;
+        if other == NONE {
+            return true;
         }
-        if other != NONE && !current(other, other_c) {
-            return Validity::StalePartner(self.local[e.owner as usize]);
-        }
-        Validity::Valid
+        let q = self.local[other as usize];
+        q != NONE && self.hot[q as usize].counter == other_c
     }
 
-    /// Drops superseded entries. Lazy invalidation leaves them in the heap until their
-    /// time comes, and far-future predictions would otherwise pile up without bound.
-    fn compact(&mut self, now: Time) {
-        let entries = std::mem::take(&mut self.heap).into_vec();
-        let mut keep = Vec::with_capacity(entries.len() / 2);
-        let mut repredict = std::mem::take(&mut self.touched);
-        repredict.clear();
-        for Reverse(e) in entries {
-            match self.validate(&e) {
-                Validity::Valid => keep.push(Reverse(e)),
-                Validity::Stale => self.stats.stale += 1,
-                Validity::StalePartner(k) => {
-                    self.stats.stale += 1;
-                    repredict.push(k);
-                }
+    /// Drops slot `k`'s entries whose partner has moved on; true if any remain.
+    fn prune(&mut self, k: u32) -> bool {
+        let id = self.hot[k as usize].id;
+        let mut rest: Vec<Entry> = Vec::new();
+        if !self.ties.is_empty() {
+            if let Some(list) = self.ties.remove(&k) {
+                rest = list;
             }
         }
-        // Repeated predictions of a particle whose counter did not change (cell crossings)
-        // file the same valid entry again; keep one of each.
-        keep.sort_unstable();
-        keep.dedup();
-        self.heap = BinaryHeap::from(keep);
-        repredict.sort_unstable();
-        repredict.dedup();
-        for &k in &repredict {
-            self.predict(k, now);
+        let first = self.first[k as usize];
+        if rest.is_empty() {
+            if self.current(id, &first) {
+                return true;
+            }
+            self.stats.stale += 1;
+            self.clear_events(k);
+            return false;
         }
-        repredict.clear();
-        self.touched = repredict;
+        rest.insert(0, first);
+        let before = rest.len();
+        rest.retain(|e| self.current(id, e));
+        self.stats.stale += (before - rest.len()) as u64;
+        if rest.is_empty() {
+            self.clear_events(k);
+            return false;
+        }
+        // Same time: the key stays.
+        self.first[k as usize] = rest[0];
+        if rest.len() > 1 {
+            self.ties.insert(k, rest.split_off(1));
+        }
+        true
     }
 
-    /// Restores the invariant that the heap's top is valid, then collects every valid
-    /// physics event at the earliest time into `emit` (crossings due then stay filed).
-    fn settle(&mut self, now: Time) {
-        if self.heap.len() > self.compact_at.max(4 * self.members() + 1024) {
-            self.compact(now);
-            // Valid entries that survive keep the next compaction well away.
-            self.compact_at = 2 * self.heap.len();
+    /// Moves slot `k`'s entries (all current, after `prune`) into `emit`.
+    fn hand_out(&mut self, k: u32) {
+        let id = self.hot[k as usize].id;
+        self.emit.push((self.first[k as usize], id));
+        if !self.ties.is_empty() {
+            if let Some(list) = self.ties.remove(&k) {
+                self.emit.extend(list.into_iter().map(|e| (e, id)));
+            }
         }
+        self.first[k as usize] = NO_ENTRY;
+        self.physics.set(k, Time::INFINITY);
+    }
+
+    /// Restores the invariant that the earliest slot's entries stand, then collects every
+    /// valid physics event at the earliest time into `emit` (crossings due then stay filed).
+    fn settle(&mut self, now: Time) {
         loop {
             self.unemit();
-            let t = loop {
-                let Some(&Reverse(top)) = self.heap.peek() else {
-                    self.tn = Time::INFINITY;
-                    return;
+            let tp = loop {
+                let Some((t, k)) = self.physics.peek() else {
+                    break Time::INFINITY;
                 };
-                match self.validate(&top) {
-                    Validity::Valid => break top.time,
-                    Validity::Stale => {
-                        self.heap.pop();
-                        self.stats.stale += 1;
-                    }
-                    Validity::StalePartner(k) => {
-                        self.heap.pop();
-                        self.stats.stale += 1;
-                        self.predict(k, now);
-                    }
+                if self.prune(k) {
+                    break t;
                 }
+                self.predict(k, now);
             };
+            let tc = self.crossings.peek().map_or(Time::INFINITY, |c| c.0);
+            let t = tp.min(tc);
             self.tn = t;
+            if tp != t || t.is_infinite() {
+                return;
+            }
             let mut restart = false;
-            while let Some(&Reverse(e)) = self.heap.peek() {
-                if e.time != t {
+            while let Some((tk, k)) = self.physics.peek() {
+                if tk != t {
                     break;
                 }
-                self.heap.pop();
-                match self.validate(&e) {
-                    Validity::Valid if e.kind == CELL => self.parked.push(e),
-                    // Both owners' copies of one event are kept: if the event goes back
-                    // into the heap, each owner must still learn when it goes stale.
-                    Validity::Valid => self.emit.push(e),
-                    Validity::Stale => self.stats.stale += 1,
-                    Validity::StalePartner(k) => {
-                        self.stats.stale += 1;
-                        self.predict(k, now);
-                        // A repaired prediction can come earlier than t: start over.
-                        if self.heap.peek().is_some_and(|r| r.0.time < t) {
-                            restart = true;
-                            break;
-                        }
+                if self.prune(k) {
+                    self.hand_out(k);
+                } else {
+                    self.predict(k, now);
+                    // A repaired prediction can come earlier than t: start over.
+                    if self.physics.peek().is_some_and(|p| p.0 < t) {
+                        restart = true;
+                        break;
                     }
                 }
             }
-            for e in self.parked.drain(..) {
-                self.heap.push(Reverse(e));
-            }
             if !restart {
+                // Copies of one event (one per owner) next to each other, in canonical order.
+                self.emit.sort_unstable();
                 return;
             }
         }
     }
 
+    /// Gives the handed-out events back to their slots (an input came before they went out).
     fn unemit(&mut self) {
-        for e in self.emit.drain(..) {
-            self.heap.push(Reverse(e));
+        let emit = std::mem::take(&mut self.emit);
+        for &(e, owner) in &emit {
+            let k = self.local[owner as usize];
+            self.file_events(k, std::slice::from_ref(&e));
         }
+        self.emit = emit;
+        self.emit.clear();
     }
 
     /// Executes the cell crossings due at `t`.
     fn cross_cells(&mut self, t: Time) {
-        while let Some(&Reverse(e)) = self.heap.peek() {
-            if e.time > t || e.kind != CELL {
+        while let Some((tc, k)) = self.crossings.peek() {
+            if tc > t || self.physics.peek().is_some_and(|p| p.0 <= tc) {
                 break;
             }
-            self.heap.pop();
-            if !matches!(self.validate(&e), Validity::Valid) {
-                continue;
-            }
             self.stats.cell_crossings += 1;
-            let k = self.local[e.i as usize];
-            self.unfile_keep(k, e.aux);
+            let aux = self.cold[k as usize].crossing;
+            self.unfile(k);
+            let axis = (aux / 2) as usize;
+            self.cold[k as usize].cell[axis] += if aux % 2 == 1 { 1 } else { -1 };
+            self.link(k);
             self.predict(k, t);
             self.predict_crossing(k, t);
         }
     }
 
-    /// Moves slot `k` one cell along the crossing encoded in `aux`.
-    fn unfile_keep(&mut self, k: u32, aux: u32) {
-        self.unfile(k);
-        let axis = (aux / 2) as usize;
-        let dir = if aux % 2 == 1 { 1 } else { -1 };
-        self.slots[k as usize].cell[axis] += dir;
-        self.link(k);
+    /// Renumbers the slots in cell order, so that a neighbour scan reads nearby memory.
+    fn sort_slots(&mut self) {
+        self.since_sort = 0;
+        let n = self.hot.len();
+        let mut order: Vec<u32> = (0..n as u32).collect();
+        let key = |k: u32| -> usize {
+            if self.hot[k as usize].id == NONE {
+                usize::MAX
+            } else {
+                self.grid.index(self.cold[k as usize].cell)
+            }
+        };
+        order.sort_by_key(|&k| (key(k), k));
+        // map[old] = new
+        let mut map = vec![0u32; n];
+        for (new, &old) in order.iter().enumerate() {
+            map[old as usize] = new as u32;
+        }
+        let relink = |x: u32| if x == NONE { NONE } else { map[x as usize] };
+        let hot: Vec<Hot> = order
+            .iter()
+            .map(|&o| {
+                let mut h = self.hot[o as usize];
+                h.next = relink(h.next);
+                h
+            })
+            .collect();
+        let cold: Vec<Cold> = order
+            .iter()
+            .map(|&o| {
+                let mut c = self.cold[o as usize];
+                c.prev = relink(c.prev);
+                c
+            })
+            .collect();
+        let first: Vec<Entry> = order.iter().map(|&o| self.first[o as usize]).collect();
+        if !self.tethers.is_empty() {
+            let mut old = std::mem::take(&mut self.tethers);
+            self.tethers = order
+                .iter()
+                .map(|&o| std::mem::take(&mut old[o as usize]))
+                .collect();
+        }
+        self.ties = std::mem::take(&mut self.ties)
+            .into_iter()
+            .map(|(k, v)| (map[k as usize], v))
+            .collect();
+        self.grid.relabel(&map);
+        self.physics.relabel(&map);
+        self.crossings.relabel(&map);
+        for l in self.local.iter_mut() {
+            if *l != NONE {
+                *l = map[*l as usize];
+            }
+        }
+        self.free = (n - self.free.len()..n).map(|k| k as u32).rev().collect();
+        self.hot = hot;
+        self.cold = cold;
+        self.first = first;
     }
 }
 
@@ -677,9 +830,9 @@ impl Atomic<Msg> for Subvolume {
     fn output(&self, t: Time, out: &mut Outbox<Msg>) {
         if t == self.tn {
             let mut last: Option<&Entry> = None;
-            for e in &self.emit {
+            for (e, _) in &self.emit {
                 // Copies of one event (one per owner) are consecutive; send it once.
-                if last.is_some_and(|l| l.same_event(e)) {
+                if last == Some(e) {
                     continue;
                 }
                 last = Some(e);
@@ -701,8 +854,12 @@ impl Atomic<Msg> for Subvolume {
     fn internal(&mut self, t: Time) {
         // The emitted events now belong to the responder; their particles come back as
         // responses (or were already superseded, which also comes back as responses).
+        self.since_sort += self.emit.len() as u64;
         self.emit.clear();
         self.cross_cells(t);
+        if self.since_sort > 8 * self.members() as u64 + 1024 {
+            self.sort_slots();
+        }
         self.settle(t);
     }
 
@@ -740,7 +897,7 @@ impl Atomic<Msg> for Subvolume {
                             TetherEnd::Particle(_) => TetherEnd::Particle(ends[1 - n]),
                             a => a,
                         };
-                        let list = &mut self.slots[k as usize].tethers;
+                        let mut list = self.tethers_of(k).to_vec();
                         if tc.attached {
                             list.push(Tether {
                                 other,
@@ -749,6 +906,7 @@ impl Atomic<Msg> for Subvolume {
                         } else if let Some(pos) = list.iter().position(|x| x.other == other) {
                             list.remove(pos);
                         }
+                        self.set_tethers(k, list);
                         touched.push(id);
                     }
                 }
@@ -775,5 +933,13 @@ fn kind_of(k: u8) -> EventKind {
         0 => EventKind::Collision,
         1 => EventKind::TetherCollision,
         _ => EventKind::WallCollision,
+    }
+}
+
+impl Drop for Subvolume {
+    fn drop(&mut self) {
+        if std::env::var_os("TPS_SV_STATS").is_some() {
+            eprintln!("subvolume stats {:?}", self.stats);
+        }
     }
 }
