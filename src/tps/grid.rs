@@ -86,12 +86,13 @@ impl CellGrid {
         }
     }
 
-    /// The distinct flat indices of the cells around `c` (27, fewer when an axis is short).
+    /// The distinct flat indices of the cells around `c` (27, fewer when an axis is short),
+    /// z outermost, x innermost.
     #[inline]
     pub fn neighbours(&self, c: [i32; 3], out: &mut [usize; 27]) -> usize {
-        let mut n = 0;
-        let range = |a: usize| -> (i32, i32) {
-            if self.wrap[a] {
+        // Wrapped coordinates along each axis, once per axis rather than once per cell.
+        let along = |a: usize| -> ([usize; 3], usize) {
+            let (lo, hi) = if self.wrap[a] {
                 match self.dims[a] {
                     1 => (0, 0),
                     2 => (0, 1),
@@ -102,20 +103,64 @@ impl CellGrid {
                     if c[a] > 0 { -1 } else { 0 },
                     if c[a] < self.dims[a] - 1 { 1 } else { 0 },
                 )
+            };
+            let mut w = [0usize; 3];
+            let mut n = 0;
+            for d in lo..=hi {
+                w[n] = (c[a] + d).rem_euclid(self.dims[a]) as usize;
+                n += 1;
             }
+            (w, n)
         };
-        let (z0, z1) = range(2);
-        let (y0, y1) = range(1);
-        let (x0, x1) = range(0);
-        for dz in z0..=z1 {
-            for dy in y0..=y1 {
-                for dx in x0..=x1 {
-                    out[n] = self.index([c[0] + dx, c[1] + dy, c[2] + dz]);
+        let (xs, nx) = along(0);
+        let (ys, ny) = along(1);
+        let (zs, nz) = along(2);
+        let (dx, dy) = (self.dims[0] as usize, self.dims[1] as usize);
+        let mut n = 0;
+        for &z in &zs[..nz] {
+            for &y in &ys[..ny] {
+                let row = (z * dy + y) * dx;
+                for &x in &xs[..nx] {
+                    out[n] = row + x;
                     n += 1;
                 }
             }
         }
         n
+    }
+
+    /// The cells that a step from the cell before `c` to `c` (along `axis`, direction
+    /// `dir`) adds to its 27: the layer beyond `c`. `None` where that is not a simple layer
+    /// (a wrapped axis of fewer than 3 cells): then take all of [`Self::neighbours`].
+    #[inline]
+    pub fn face(&self, c: [i32; 3], axis: usize, dir: i32, out: &mut [usize; 27]) -> Option<usize> {
+        if self.wrap[axis] && self.dims[axis] < 3 {
+            return None;
+        }
+        let layer = c[axis] + dir;
+        if !self.wrap[axis] && (layer < 0 || layer >= self.dims[axis]) {
+            return Some(0);
+        }
+        let mut c2 = c;
+        c2[axis] = layer;
+        let n = self.neighbours(c2, out);
+        // Keep only the cells of that layer: neighbours(c2) spans three layers on `axis`;
+        // rebuild the list with the axis pinned.
+        let pinned = layer.rem_euclid(self.dims[axis]) as usize;
+        let stride = match axis {
+            0 => 1,
+            1 => self.dims[0] as usize,
+            _ => (self.dims[0] * self.dims[1]) as usize,
+        };
+        let span = self.dims[axis] as usize;
+        let mut m = 0;
+        for i in 0..n {
+            if (out[i] / stride) % span == pinned {
+                out[m] = out[i];
+                m += 1;
+            }
+        }
+        Some(m)
     }
 
     /// When a point at local `p` moving at `v` leaves cell `c`: (time, axis, +1/−1), or

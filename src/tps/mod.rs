@@ -3,6 +3,7 @@
 
 pub mod build;
 pub mod grid;
+pub mod images;
 pub mod kinetics;
 pub mod msg;
 pub mod observe;

@@ -25,6 +25,7 @@ use std::sync::Arc;
 use glam::DVec3;
 
 use super::grid::CellGrid;
+use super::images::Images;
 use super::msg::{Collision, EventKind, Msg, Response, Tether, TetherEnd, NONE};
 use super::physics;
 use super::queue::SlotQueue;
@@ -126,6 +127,7 @@ pub struct SubvolumeStats {
 pub struct Subvolume {
     world: Arc<World>,
     region: Region,
+    images: Images,
     grid: CellGrid,
     hot: Vec<Hot>,
     cold: Vec<Cold>,
@@ -143,6 +145,8 @@ pub struct Subvolume {
     /// Events handed out at `tn`, with the id of the particle whose entry each was.
     emit: Vec<(Entry, u32)>,
     tn: Time,
+    /// Events handed out and not yet answered, with the particle whose entry each was.
+    handed: Vec<(Entry, u32)>,
     scratch: Vec<Entry>,
     touched: Vec<u32>,
     species_of: Arc<Vec<u16>>,
@@ -174,6 +178,7 @@ impl Subvolume {
         };
         let n = members.len();
         let mut s = Subvolume {
+            images: world.images(),
             world,
             region,
             grid,
@@ -188,6 +193,7 @@ impl Subvolume {
             free: Vec::new(),
             emit: Vec::new(),
             tn: Time::INFINITY,
+            handed: Vec::new(),
             scratch: Vec::new(),
             touched: Vec::new(),
             species_of,
@@ -429,10 +435,18 @@ impl Subvolume {
 
     /// Predicts slot `k`'s earliest events and files them.
     fn predict(&mut self, k: u32, now: Time) {
+        let mut cells = [0usize; 27];
+        let nc = self.grid.neighbours(self.cold[k as usize].cell, &mut cells);
+        self.predict_over(k, now, &cells[..nc]);
+    }
+
+    /// Predicts slot `k`'s earliest events against the particles of `cells` (and its
+    /// tethers and walls) and files them.
+    fn predict_over(&mut self, k: u32, now: Time, cells: &[usize]) {
         self.stats.predictions += 1;
         let mut found = std::mem::take(&mut self.scratch);
         found.clear();
-        self.scan(k, now, &mut found);
+        self.scan(k, now, cells, &mut found);
         self.file_events(k, &found);
         self.scratch = found;
     }
@@ -440,7 +454,7 @@ impl Subvolume {
     /// Every event of slot `k` at its earliest time, not only the least: which of a
     /// particle's simultaneous events are filed must not depend on how space is cut, or
     /// neither would the set the responder sees at that instant.
-    fn scan(&self, k: u32, now: Time, ties: &mut Vec<Entry>) {
+    fn scan(&self, k: u32, now: Time, cells: &[usize], ties: &mut Vec<Entry>) {
         let w = &*self.world;
         let me = &self.hot[k as usize];
         let mut consider = |e: Entry| match ties.first() {
@@ -451,10 +465,13 @@ impl Subvolume {
                 ties.push(e);
             }
         };
-        // Blocking against every particle in the 27 cells around.
-        let mut cells = [0usize; 27];
-        let nc = self.grid.neighbours(self.cold[k as usize].cell, &mut cells);
-        for &cell in &cells[..nc] {
+        // Blocking against every particle in the cells given (the 27 around, or the new
+        // layer after a crossing).
+        // Most candidates start before `me` (it has just moved): its position at its own
+        // start is then the one the pair law reads.
+        let me_x0 = me.at(me.t0);
+        let me_lag = now.since(me.t0);
+        for &cell in cells {
             let mut q = self.grid.head(cell);
             while q != NONE {
                 let other = &self.hot[q as usize];
@@ -462,13 +479,23 @@ impl Subvolume {
                 if other.id == me.id || (me.immovable && other.immovable) {
                     continue;
                 }
-                let (a, b) = if me.id < other.id {
-                    (me, other)
+                // The later start (either if equal: equal times are equal bits).
+                let (tr, x_me, lag) = if other.t0 <= me.t0 {
+                    (me.t0, me_x0, me_lag)
                 } else {
-                    (other, me)
+                    (other.t0, me.at(other.t0), now.since(other.t0))
                 };
-                let d = w.pair(a.species, b.species).blocking;
-                if let Some(e) = self.pair_event(a, b, d, EventKind::Collision, now) {
+                let x_other = other.at(tr);
+                let e = if me.id < other.id {
+                    let d = w.pair(me.species, other.species).blocking;
+                    let x = (x_me, x_other);
+                    self.pair_event_at(me, other, x, tr, lag, d, EventKind::Collision, now)
+                } else {
+                    let d = w.pair(other.species, me.species).blocking;
+                    let x = (x_other, x_me);
+                    self.pair_event_at(other, me, x, tr, lag, d, EventKind::Collision, now)
+                };
+                if let Some(e) = e {
                     consider(e);
                 }
             }
@@ -495,7 +522,7 @@ impl Subvolume {
                 }
                 TetherEnd::Anchor(p) => {
                     let x = me.x0;
-                    let dx = w.separation_in_image(p - x, p - me.at(now));
+                    let dx = self.images.separation_in_image(p - x, p - me.at(now));
                     if let Some(dt) = physics::predict_tethering(dx, -me.v, t.length) {
                         let time = me.t0.plus(dt).max(now);
                         if self.owns(x + me.v * dt) {
@@ -554,19 +581,45 @@ impl Subvolume {
     #[inline]
     fn pair_event(&self, a: &Hot, b: &Hot, d: f64, kind: EventKind, now: Time) -> Option<Entry> {
         let tr = a.t0.max(b.t0);
-        let xa = a.at(tr);
-        let xb = b.at(tr);
+        let x = (a.at(tr), b.at(tr));
+        self.pair_event_at(a, b, x, tr, now.since(tr), d, kind, now)
+    }
+
+    /// [`Self::pair_event`] with the pair's positions `(xa, xb)` at `tr`, the later start,
+    /// and `lag` = now − tr.
+    #[allow(clippy::too_many_arguments)]
+    #[inline(always)]
+    fn pair_event_at(
+        &self,
+        a: &Hot,
+        b: &Hot,
+        (xa, xb): (DVec3, DVec3),
+        tr: Time,
+        lag: f64,
+        d: f64,
+        kind: EventKind,
+        now: Time,
+    ) -> Option<Entry> {
         let dv = b.v - a.v;
         let raw = xb - xa;
-        let lag = now.since(tr);
-        let mut dx = self.world.separation_in_image(raw, raw + dv * lag);
+        let mut dx = self.images.separation_in_image(raw, raw + dv * lag);
+        let shifts = if kind == EventKind::Collision {
+            let shifts = self.images.other_images(dx + dv * lag);
+            // A receding pair never blocks (the law's own first test), unless through
+            // another image: most candidates stop here.
+            if shifts.is_none() && dx.dot(dv) >= 0.0 {
+                return None;
+            }
+            shifts
+        } else {
+            None
+        };
         let mut dt0 = match kind {
             EventKind::Collision => physics::predict_blocking(dx, dv, d),
             _ => physics::predict_tethering(dx, dv, d),
         };
-        if kind == EventKind::Collision {
-            let shifts = self.world.other_images(dx + dv * lag);
-            if shifts != [0.0; 3] {
+        {
+            if let Some(shifts) = shifts {
                 // Every combination of the nearby other images; the earliest meeting wins.
                 for mask in 1..8u32 {
                     if (0..3).any(|a| mask & (1 << a) != 0 && shifts[a] == 0.0) {
@@ -741,11 +794,58 @@ impl Subvolume {
             let aux = self.cold[k as usize].crossing;
             self.unfile(k);
             let axis = (aux / 2) as usize;
-            self.cold[k as usize].cell[axis] += if aux % 2 == 1 { 1 } else { -1 };
+            let dir = if aux % 2 == 1 { 1 } else { -1 };
+            self.cold[k as usize].cell[axis] += dir;
             self.link(k);
-            self.predict(k, t);
+            // Partners in the cells it already saw have their events with it filed (or
+            // will predict again themselves when they move): only the new layer is new.
+            let mut cells = [0usize; 27];
+            match self
+                .grid
+                .face(self.cold[k as usize].cell, axis, dir, &mut cells)
+            {
+                Some(n) => self.predict_over(k, t, &cells[..n]),
+                None => self.predict(k, t),
+            }
             self.predict_crossing(k, t);
         }
+    }
+
+    /// Predicts again every particle whose pair event was refused: handed out, but it has
+    /// not moved on (its partner had a simultaneous event first), so it is left with no
+    /// entries. Events neither of whose particles has moved are not answered yet and stay
+    /// until their instant is over.
+    fn repredict_handed(&mut self, now: Time) {
+        let mut handed = std::mem::take(&mut self.handed);
+        let mut refused = std::mem::take(&mut self.touched);
+        refused.clear();
+        handed.retain(|&(e, owner)| {
+            let other = if e.i == owner { e.j } else { e.i };
+            let c = |id: u32| {
+                let k = self.local[id as usize];
+                (k != NONE).then(|| self.hot[k as usize].counter)
+            };
+            let own_c = if e.i == owner { e.ci } else { e.cj };
+            let other_c = if e.i == owner { e.cj } else { e.ci };
+            let owner_still = c(owner) == Some(own_c);
+            let other_still = c(other) == Some(other_c);
+            // An answer comes at the event's own instant: one still pending later was
+            // refused with neither particle moving (its tether had gone).
+            let pending = owner_still && other_still && e.time == now;
+            if owner_still && !pending {
+                refused.push(owner);
+            }
+            pending
+        });
+        refused.sort_unstable();
+        refused.dedup();
+        for &id in &refused {
+            let k = self.local[id as usize];
+            self.predict(k, now);
+        }
+        refused.clear();
+        self.touched = refused;
+        self.handed = handed;
     }
 
     /// Renumbers the slots in cell order, so that a neighbour scan reads nearby memory.
@@ -855,6 +955,11 @@ impl Atomic<Msg> for Subvolume {
         // The emitted events now belong to the responder; their particles come back as
         // responses (or were already superseded, which also comes back as responses).
         self.since_sort += self.emit.len() as u64;
+        for &(e, owner) in &self.emit {
+            if e.j != NONE {
+                self.handed.push((e, owner));
+            }
+        }
         self.emit.clear();
         self.cross_cells(t);
         if self.since_sort > 8 * self.members() as u64 + 1024 {
@@ -907,6 +1012,9 @@ impl Atomic<Msg> for Subvolume {
                             list.remove(pos);
                         }
                         self.set_tethers(k, list);
+                        // Its entries may include the event of a tether just broken, which
+                        // the responder would refuse: predict from scratch.
+                        self.clear_events(k);
                         touched.push(id);
                     }
                 }
@@ -924,6 +1032,9 @@ impl Atomic<Msg> for Subvolume {
         }
         touched.clear();
         self.touched = touched;
+        if !self.handed.is_empty() {
+            self.repredict_handed(t);
+        }
         self.settle(t);
     }
 }
@@ -933,13 +1044,5 @@ fn kind_of(k: u8) -> EventKind {
         0 => EventKind::Collision,
         1 => EventKind::TetherCollision,
         _ => EventKind::WallCollision,
-    }
-}
-
-impl Drop for Subvolume {
-    fn drop(&mut self) {
-        if std::env::var_os("TPS_SV_STATS").is_some() {
-            eprintln!("subvolume stats {:?}", self.stats);
-        }
     }
 }

@@ -4,6 +4,7 @@
 
 use glam::DVec3;
 
+use super::images::Images;
 use super::physics;
 
 /// Random impulses of a species: rate λ, memory α, temperature kT.
@@ -290,21 +291,7 @@ impl World {
     /// value keeps the bits independent of when the prediction is made.
     #[inline]
     pub fn separation_in_image(&self, raw_ref: DVec3, raw_now: DVec3) -> DVec3 {
-        match self.space {
-            Space::Box { size, periodic } if periodic != [false; 3] => {
-                let mut d = raw_ref;
-                for a in 0..3 {
-                    // Nearly always within one box length: compare instead of calling
-                    // `round`, which is a library call on the hot path.
-                    let (l, x) = (size[a], raw_now[a]);
-                    if periodic[a] && (x > 0.5 * l || x < -0.5 * l) {
-                        d[a] -= l * (x / l).round();
-                    }
-                }
-                d
-            }
-            _ => raw_ref,
-        }
+        self.images().separation_in_image(raw_ref, raw_now)
     }
 
     /// For a pair separated by `sep_now` (nearest image), the shift to the next-nearest
@@ -313,15 +300,12 @@ impl World {
     /// that image before either particle crosses a cell and is predicted again.
     #[inline]
     pub fn other_images(&self, sep_now: DVec3) -> [f64; 3] {
-        let mut s = [0.0; 3];
-        if let Space::Box { size, periodic } = self.space {
-            for a in 0..3 {
-                if periodic[a] && sep_now[a].abs() > 0.5 * size[a] - 2.0 * self.reach {
-                    s[a] = -size[a].copysign(sep_now[a]);
-                }
-            }
-        }
-        s
+        self.images().other_images(sep_now).unwrap_or([0.0; 3])
+    }
+
+    /// The periodic-image rule of this space (constants of the two functions above).
+    pub fn images(&self) -> Images {
+        Images::new(&self.space, self.reach)
     }
 
     /// Wraps a position into the primary box; returns the image shift.
