@@ -366,9 +366,10 @@ fn vec3(file: &str, key: &str, a: [f64; 3]) -> Result<DVec3, SceneError> {
     Ok(DVec3::from_array(a))
 }
 
-/// Memory one particle costs in a run, measured with `tps-devs bench gas` (about 900 bytes
-/// at N = 10^5) with headroom for subvolume overlap and outputs.
-pub const BYTES_PER_PARTICLE: u64 = 1600;
+/// Memory one particle costs in a run, measured with `tps-devs bench gas` (about 360 bytes
+/// at N = 10^5 with one subvolume) with headroom for subvolume overlap, the tracker's
+/// per-particle memberships of a cut detector, and outputs.
+pub const BYTES_PER_PARTICLE: u64 = 800;
 
 /// Bytes of memory available to this process (Linux `MemAvailable`), if known.
 pub fn available_memory() -> Option<u64> {

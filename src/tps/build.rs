@@ -127,7 +127,7 @@ impl System {
             .collect();
         let species_of = Arc::new(self.particles.iter().map(|p| p.species).collect::<Vec<_>>());
         let lattice = Lattice::new(&self.world, dims)?;
-        let tracker = Tracker::new(self.world.clone(), lattice.clone(), initial);
+        let mut tracker = Tracker::new(self.world.clone(), lattice.clone(), initial);
         let members = tracker.initial_members();
         let mut detector = Coupled::new("detector");
         detector.input("response").output("collision");

@@ -1,7 +1,8 @@
 //! The tracker: routes each new trajectory and tether change to the subvolumes that hold
 //! the particle, and keeps those memberships (the paper's Figures 10–11): a particle that
 //! enters a subvolume's inner sphere joins its search, one that leaves its outer sphere
-//! leaves it. With a single subvolume every particle is always a member.
+//! leaves it. With a single subvolume every particle is always a member, and the tracker
+//! keeps nothing per particle but whether it is present.
 
 use std::cmp::Reverse;
 use std::collections::BinaryHeap;
@@ -145,7 +146,12 @@ pub struct Tracker {
     world: Arc<World>,
     lattice: Lattice,
     grid: CellGrid,
+    /// Per particle, with more than one subvolume.
     tracks: Vec<Track>,
+    /// Per particle, with one subvolume: whether it is in the system.
+    present: Vec<bool>,
+    /// The initial members of the single subvolume, until the builder takes them.
+    initial: Vec<(Response, Vec<Tether>)>,
     fel: BinaryHeap<Reverse<(Time, u32, u32)>>,
     out: Outgoing<Msg>,
     scratch: Vec<u32>,
@@ -165,12 +171,20 @@ impl Tracker {
             world,
             lattice,
             grid,
-            tracks: Vec::with_capacity(initial.len()),
+            tracks: Vec::new(),
+            present: Vec::new(),
+            initial: Vec::new(),
             fel: BinaryHeap::new(),
             out: Outgoing::default(),
             scratch: Vec::new(),
             crossings: 0,
         };
+        if t.single() {
+            t.present = initial.iter().map(|(r, _)| r.present).collect();
+            t.initial = initial.into_iter().filter(|(r, _)| r.present).collect();
+            return t;
+        }
+        t.tracks.reserve_exact(initial.len());
         for (response, tethers) in initial {
             t.tracks.push(Track {
                 response,
@@ -194,8 +208,11 @@ impl Tracker {
         t
     }
 
-    /// Initial members of every subvolume, for building them.
-    pub fn initial_members(&self) -> Vec<Vec<(Response, Vec<Tether>)>> {
+    /// Initial members of every subvolume, for building them (taken once).
+    pub fn initial_members(&mut self) -> Vec<Vec<(Response, Vec<Tether>)>> {
+        if self.single() {
+            return vec![std::mem::take(&mut self.initial)];
+        }
         let mut m = vec![Vec::new(); self.lattice.count()];
         for tr in &self.tracks {
             for &k in &tr.members {
@@ -345,7 +362,40 @@ impl Tracker {
         }
     }
 
+    /// [`Self::route`] with one subvolume: everything present is its member.
+    fn route_single(&mut self, msg: &Msg) {
+        match msg {
+            Msg::Response(r) => {
+                let was_present = std::mem::replace(&mut self.present[r.id as usize], r.present);
+                if r.present && !was_present {
+                    // Put back (recycling): it joins afresh, with no tethers.
+                    let msg = Msg::Join {
+                        response: *r,
+                        tethers: Vec::new(),
+                    };
+                    self.out.push(0, msg);
+                    self.crossings += 1;
+                } else if was_present {
+                    self.out.push(0, msg.clone());
+                }
+            }
+            Msg::Tether(tc) => {
+                let b = match tc.tether.other {
+                    TetherEnd::Particle(b) => Some(b),
+                    TetherEnd::Anchor(_) => None,
+                };
+                if self.present[tc.a as usize] || b.is_some_and(|b| self.present[b as usize]) {
+                    self.out.push(0, msg.clone());
+                }
+            }
+            _ => {}
+        }
+    }
+
     fn route(&mut self, msg: &Msg, t: Time) {
+        if self.single() {
+            return self.route_single(msg);
+        }
         match msg {
             Msg::Response(r) => {
                 let id = r.id;
