@@ -3,10 +3,12 @@
 
 pub mod build;
 pub mod grid;
+pub mod images;
 pub mod kinetics;
 pub mod msg;
 pub mod observe;
 pub mod physics;
+pub mod queue;
 pub mod responder;
 pub mod ri;
 pub mod rng;
