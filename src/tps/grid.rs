@@ -77,15 +77,6 @@ impl CellGrid {
         self.heads[cell] = slot;
     }
 
-    /// Renames the slots the cell lists start at (`map`: old slot -> new slot).
-    pub fn relabel(&mut self, map: &[u32]) {
-        for h in &mut self.heads {
-            if *h != NONE {
-                *h = map[*h as usize];
-            }
-        }
-    }
-
     /// The distinct flat indices of the cells around `c` (27, fewer when an axis is short),
     /// z outermost, x innermost.
     #[inline]

@@ -243,6 +243,21 @@ impl SectorSim {
         })
     }
 
+    /// The own particles' states at boundary `t` (the models stand there).
+    fn snapshot(&self, t: Time, own: &[u32], records: usize) -> Snapshot {
+        let parts = self.responder().particles();
+        let streams = self
+            .ri
+            .and_then(|i| self.sim.model::<RandomImpulseGenerator>(i))
+            .map(|g| g.streams());
+        Snapshot {
+            t,
+            particles: own.iter().map(|&i| (i, parts[i as usize].clone())).collect(),
+            ri: streams.map(|st| own.iter().map(|&i| st[i as usize]).collect()),
+            records,
+        }
+    }
+
     /// Whether every particle `mask` marks is in these models.
     fn holds(&self, mask: &[bool]) -> bool {
         let parts = self.responder().particles();
@@ -387,6 +402,19 @@ struct Speculation {
     rebuilt: bool,
     /// The particles the models held at the window's start.
     present: Vec<bool>,
+    snapshots: Vec<Snapshot>,
+}
+
+/// Stages of a window: snapshots are taken at the boundaries between them.
+const STAGES: usize = 4;
+
+/// A sector's own particles at a boundary inside a window.
+struct Snapshot {
+    t: Time,
+    particles: Vec<(u32, super::responder::Particle)>,
+    ri: Option<Vec<super::ri::RiStream>>,
+    /// How many of the sector's records came before the boundary.
+    records: usize,
 }
 
 impl Speculation {
@@ -675,6 +703,7 @@ impl SectorRun {
         self.stats.seconds_speculate += clock.elapsed().as_secs_f64();
         let clock = std::time::Instant::now();
         let t_disp = specs.iter().map(|s| s.failure).min().expect("a sector");
+        let speculated: usize = specs.iter().map(|s| s.sim.rec.records.len()).sum();
         let mut t_star = t_disp;
         // Dependencies on halo copies, against their owners.
         let owner = self.owners(&plans);
@@ -744,8 +773,25 @@ impl SectorRun {
                 .iter()
                 .map(|s| s.sim.rec.records.len() as u64)
                 .sum::<u64>();
-            self.adapt(t_w, t_star, t_e);
+            self.adapt(t_w, t_star, t_e, speculated);
             return self.serial_round(limit, target, false);
+        }
+        if t_star < t_e {
+            // The latest snapshot before t*: commit up to it, nothing to run again.
+            if let Some(k) = specs[0].snapshots.iter().rposition(|sn| sn.t <= t_star) {
+                self.stats.failed_windows += 1;
+                let b = specs[0].snapshots[k].t;
+                self.discarded_events += specs
+                    .iter()
+                    .map(|s| s.sim.rec.records.iter().filter(|r| r.0 >= b).count() as u64)
+                    .sum::<u64>();
+                self.adapt(t_w, t_star, t_e, speculated);
+                let clock = std::time::Instant::now();
+                self.commit(&plans, &owner, specs, b, Some(k));
+                self.live = None;
+                self.stats.seconds_commit += clock.elapsed().as_secs_f64();
+                return Ok(true);
+            }
         }
         let specs = if t_star < t_e {
             self.stats.failed_windows += 1;
@@ -763,9 +809,9 @@ impl SectorRun {
         } else {
             specs
         };
-        self.adapt(t_w, t_star, t_e);
+        self.adapt(t_w, t_star, t_e, speculated);
         let clock = std::time::Instant::now();
-        let sims = self.commit(&plans, &owner, specs, t_star);
+        let sims = self.commit(&plans, &owner, specs, t_star, None);
         self.keep(sims)?;
         self.stats.seconds_commit += clock.elapsed().as_secs_f64();
         Ok(true)
@@ -781,7 +827,9 @@ impl SectorRun {
         owner
     }
 
-    fn adapt(&mut self, t_w: Time, t_star: Time, t_e: Time) {
+    /// Sets the next window's length from how this one went: `speculated` records over
+    /// `[t_w, t_e)`.
+    fn adapt(&mut self, t_w: Time, t_star: Time, t_e: Time, speculated: usize) {
         if !self.adaptive {
             return;
         }
@@ -792,13 +840,11 @@ impl SectorRun {
         } else {
             self.window_len = (0.6 * t_star.since(t_w)).max(self.window_len * 0.25);
         }
-        // Keep a window's logs bounded: about 4 events per particle at the recent rate.
+        // Keep a window's logs bounded: about 4 events per particle at this window's rate.
         let n = self.state.particles.len().max(1) as f64;
-        if self.committed_sim_time > 0.0 {
-            let rate = self.stats.committed_events as f64 / self.committed_sim_time;
-            if rate > 0.0 {
-                self.window_len = self.window_len.min(4.0 * n / rate);
-            }
+        let rate = speculated as f64 / t_e.since(t_w);
+        if rate > 0.0 && rate.is_finite() {
+            self.window_len = self.window_len.min(4.0 * n / rate);
         }
     }
 
@@ -816,6 +862,7 @@ impl SectorRun {
         use rayon::prelude::*;
         let (system, state) = (&self.system, &self.state);
         let n = state.particles.len();
+        let t_w = state.t;
         let mut live: Vec<Option<SectorSim>> = match live {
             Some(v) => v.into_iter().map(Some).collect(),
             None => plans.iter().map(|_| None).collect(),
@@ -842,6 +889,20 @@ impl SectorRun {
                         .map(|p| p.present)
                         .collect();
                     let built = clock.elapsed().as_secs_f64();
+                    // Snapshots of the own particles at stage boundaries inside the window:
+                    // a window that fails later commits up to the last one before its t*
+                    // without running anything again.
+                    let mut snapshots = Vec::new();
+                    if check {
+                        for k in 1..STAGES {
+                            let b = t_w.plus(t_e.since(t_w) * k as f64 / STAGES as f64);
+                            if b <= t_w || b >= t_e {
+                                continue;
+                            }
+                            sim.run_before(b).map_err(|e| e.to_string())?;
+                            snapshots.push(sim.snapshot(b, &plan.own, sim.rec.records.len()));
+                        }
+                    }
                     sim.run_before(t_e).map_err(|e| e.to_string())?;
                     let log = sim.take_updates();
                     let (by_particle, first) = index_updates(n, log);
@@ -853,12 +914,12 @@ impl SectorRun {
                         built,
                         rebuilt,
                         present,
+                        snapshots,
                     };
                     if !check {
                         return Ok(spec);
                     }
                     let world = &system.world;
-                    let t_w = state.t;
                     for (&i, &allow) in plan.own.iter().zip(&plan.allowance) {
                         let p = &state.particles[i as usize];
                         let mut segs = vec![(p.traj.t0, p.traj)];
@@ -886,6 +947,7 @@ impl SectorRun {
         owner: &[u32],
         specs: Vec<Speculation>,
         t_star: Time,
+        snapshot: Option<usize>,
     ) -> Vec<SectorSim> {
         let mut records: Vec<(Time, PhysicsRecord)> = Vec::new();
         let mut sims = Vec::with_capacity(specs.len());
@@ -893,13 +955,30 @@ impl SectorRun {
         self.state.t = t_star;
         for (k, spec) in specs.into_iter().enumerate() {
             let mut sim = spec.sim;
-            for (t, rec) in sim.rec.records.drain(..) {
+            let upto = snapshot.map_or(sim.rec.records.len(), |j| spec.snapshots[j].records);
+            for (t, rec) in sim.rec.records.drain(..).take(upto) {
                 debug_assert!(t < t_star);
                 if owner[rec.ids[0] as usize] == k as u32 {
                     records.push((t, rec));
                 } else if is_physics(rec.kind) {
                     self.halo_events += 1;
                 }
+            }
+            if let Some(j) = snapshot {
+                let sn = &spec.snapshots[j];
+                for (idx, (i, p)) in sn.particles.iter().enumerate() {
+                    let i = *i as usize;
+                    let mut p = p.clone();
+                    p.tick = self.state.particles[i].tick;
+                    self.state.particles[i] = p;
+                    if let Some(st) = &sn.ri {
+                        self.state.ri[i] = st[idx];
+                    }
+                }
+                self.transitions += sim.sim.stats().transitions();
+                self.stale += sim.responder().stats().stale;
+                sims.push(sim);
+                continue;
             }
             let parts = sim.responder().particles();
             let streams = sim

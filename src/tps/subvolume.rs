@@ -895,7 +895,13 @@ impl Subvolume {
             .into_iter()
             .map(|(k, v)| (map[k as usize], v))
             .collect();
-        self.grid.relabel(&map);
+        // Cell heads from the slots themselves (a list's head has no predecessor): the cost
+        // follows the particles, not the grid, which can hold far more cells than slots.
+        for (k, (h, c)) in hot.iter().zip(&cold).enumerate() {
+            if h.id != NONE && c.prev == NONE {
+                self.grid.set_head(self.grid.index(c.cell), k as u32);
+            }
+        }
         self.physics.relabel(&map);
         self.crossings.relabel(&map);
         for l in self.local.iter_mut() {
