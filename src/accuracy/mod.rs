@@ -5,11 +5,13 @@
 //!
 //! Suites: `restitution` (loading's restitution time), `overdamped` (RI rate towards the
 //! Brownian limit at fixed D0), `brownian` (a time-stepped Brownian-dynamics baseline beside
-//! TPS), `window` (the sector engine's window length; it needs that engine).
+//! TPS), `window` (the sector engine's window length against the sequential trace; the
+//! error there is identically zero by contract, so its plot is run time against the knob).
 
 pub mod bd;
 pub mod diffusion;
 pub mod restitution;
+pub mod window;
 
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
@@ -78,6 +80,9 @@ pub struct Row {
     pub reference_kind: &'static str,
     pub events: u64,
     pub wall_seconds: f64,
+    /// Figures only this suite reports, as (column, value): appended to the CSV after
+    /// [`COLUMNS`], blank in rows that lack one.
+    pub extra: Vec<(&'static str, f64)>,
 }
 
 impl Row {
@@ -114,11 +119,28 @@ pub struct Report {
 }
 
 impl Report {
+    /// The suite's own columns after [`COLUMNS`], in the order rows first name them.
+    pub fn extra_columns(&self) -> Vec<&'static str> {
+        let mut cols: Vec<&'static str> = Vec::new();
+        for (name, _) in self.rows.iter().flat_map(|r| &r.extra) {
+            if !cols.contains(name) {
+                cols.push(name);
+            }
+        }
+        cols
+    }
+
     /// The CSV text (names here never hold commas or quotes).
     pub fn csv(&self) -> String {
-        let mut s = COLUMNS.join(",") + "\n";
+        let extra = self.extra_columns();
+        let mut s = COLUMNS.join(",");
+        for c in &extra {
+            s.push(',');
+            s.push_str(c);
+        }
+        s.push('\n');
         for r in &self.rows {
-            let _ = writeln!(
+            let _ = write!(
                 s,
                 "{},{},{},{},{},{},{},{},{},{},{},{},{}",
                 r.suite,
@@ -135,6 +157,13 @@ impl Report {
                 r.events,
                 format_f64(r.wall_seconds),
             );
+            for c in &extra {
+                s.push(',');
+                if let Some((_, v)) = r.extra.iter().find(|(name, _)| name == c) {
+                    s.push_str(&format_f64(*v));
+                }
+            }
+            s.push('\n');
         }
         s
     }
@@ -148,6 +177,10 @@ impl Report {
         let csv = out.join("accuracy.csv");
         write_atomic_bytes(&csv, self.csv().as_bytes()).map_err(|e| e.to_string())?;
         let mut files = vec![csv];
+        if self.suite == Suite::Window {
+            files.extend(window_plot(&self.rows, out)?);
+            return Ok(files);
+        }
         let mut observables: Vec<&str> = Vec::new();
         for r in &self.rows {
             if !observables.contains(&r.observable) {
@@ -221,9 +254,7 @@ pub fn run_suite(suite: Suite, o: &AccuracyOptions) -> Result<Report, String> {
         Suite::Restitution => restitution_suite(o)?,
         Suite::Overdamped => diffusion_suite(o, false)?,
         Suite::Brownian => diffusion_suite(o, true)?,
-        Suite::Window => {
-            return Err("accuracy suite 'window' needs the sector engine (issue 5)".into())
-        }
+        Suite::Window => window_suite(o)?,
     };
     Ok(Report { suite, rows })
 }
@@ -308,6 +339,7 @@ fn restitution_suite(o: &AccuracyOptions) -> Result<Vec<Row>, String> {
                 reference_kind: kind,
                 events: m.events,
                 wall_seconds: m.seconds,
+                extra: Vec::new(),
             });
         }
     }
@@ -411,6 +443,7 @@ fn diffusion_suite(o: &AccuracyOptions, with_bd: bool) -> Result<Vec<Row>, Strin
             reference_kind: kind,
             events: m.events,
             wall_seconds: m.seconds,
+            extra: Vec::new(),
         };
         for (lambda, m) in &tps {
             let k = if kind == "converged run" && *lambda == top_lambda {
@@ -425,4 +458,186 @@ fn diffusion_suite(o: &AccuracyOptions, with_bd: bool) -> Result<Vec<Row>, Strin
         }
     }
     Ok(rows)
+}
+
+/// The gas of the window suite: a dense fluid (η = 0.4) melted from an fcc lattice.
+pub fn window_setup(quick: bool) -> window::WindowSetup {
+    if quick {
+        window::WindowSetup {
+            n: 500,
+            eta: 0.4,
+            seed: 3,
+            warmup: 0.5,
+            duration: 2.0,
+            threads: 2,
+        }
+    } else {
+        window::WindowSetup {
+            n: 4000,
+            eta: 0.4,
+            seed: 3,
+            warmup: 2.0,
+            duration: 20.0,
+            threads: 2,
+        }
+    }
+}
+
+/// The window lengths the suite runs the sector engine at (`None`: adaptive).
+pub const WINDOW_SETTINGS: [Option<f64>; 7] = [
+    Some(0.005),
+    Some(0.01),
+    Some(0.02),
+    Some(0.05),
+    Some(0.1),
+    Some(0.2),
+    None,
+];
+
+fn window_suite(o: &AccuracyOptions) -> Result<Vec<Row>, String> {
+    let setup = window_setup(o.quick);
+    let (gas, seq) = setup.warm_up()?;
+    let reference = window::measure_sequential(&gas, seq)?;
+    if o.progress {
+        eprintln!(
+            "window sequential: Z = {:.6}, mean free time = {:.6}, {} events, {:.2} s, hash {}",
+            reference.compressibility_z,
+            reference.mean_free_time,
+            reference.events,
+            reference.seconds,
+            reference.trace_hash
+        );
+    }
+    let row = |series: &str, window: Option<f64>, m: &window::WindowMeasured, kind| {
+        let mut extra = vec![
+            (
+                "z_abs_diff",
+                (m.compressibility_z - reference.compressibility_z).abs(),
+            ),
+            (
+                "mean_free_time_abs_diff",
+                (m.mean_free_time - reference.mean_free_time).abs(),
+            ),
+        ];
+        if let Some(p) = &m.sector {
+            let or_nan = |v: Option<f64>| v.unwrap_or(f64::NAN);
+            extra.extend([
+                ("windows", p.windows as f64),
+                ("failed_windows", p.failed_windows as f64),
+                ("validation_failure_rate", or_nan(p.validation_failure_rate)),
+                ("halo_fraction", or_nan(p.halo_fraction)),
+                ("discarded_fraction", or_nan(p.discarded_fraction)),
+                ("mean_window", or_nan(p.mean_window)),
+                ("seconds_speculate", p.seconds_speculate),
+                ("seconds_rerun", p.seconds_rerun),
+            ]);
+        }
+        Row {
+            suite: "window",
+            series: series.to_string(),
+            knob: "window",
+            knob_value: window.unwrap_or(f64::NAN),
+            observable: "trace mismatch",
+            // The contract is the sequential trace bit for bit: any other trace is wrong.
+            value: if m.trace_hash == reference.trace_hash {
+                0.0
+            } else {
+                1.0
+            },
+            stat_error: f64::NAN,
+            reference: 0.0,
+            reference_kind: kind,
+            events: m.events,
+            wall_seconds: m.seconds,
+            extra,
+        }
+    };
+    let mut rows = vec![row("sequential", None, &reference, "self")];
+    for window in WINDOW_SETTINGS {
+        let m = window::measure_sectors(&gas, setup.threads, window)?;
+        if o.progress {
+            let p = m.sector.clone().unwrap_or_default();
+            eprintln!(
+                "window {}: {} events, {:.2} s, {} windows ({} failed), halo fraction {:.3}, hash {}{}",
+                window.map_or("adaptive".to_string(), |w| w.to_string()),
+                m.events,
+                m.seconds,
+                p.windows,
+                p.failed_windows,
+                p.halo_fraction.unwrap_or(f64::NAN),
+                m.trace_hash,
+                if m.trace_hash == reference.trace_hash { "" } else { " DIFFERS" },
+            );
+        }
+        let series = if window.is_some() {
+            "sectors fixed window"
+        } else {
+            "sectors adaptive window"
+        };
+        rows.push(row(series, window, &m, "exact run"));
+    }
+    Ok(rows)
+}
+
+/// `window_seconds.png/.svg`: wall seconds against window length, the adaptive run at its
+/// mean committed window, the sequential run as a level line. The error is not plotted: it
+/// is zero wherever the traces agree, and the title says whether they all do.
+fn window_plot(rows: &[Row], out: &Path) -> Result<Vec<PathBuf>, String> {
+    let mean_window = |r: &Row| {
+        r.extra
+            .iter()
+            .find(|(c, _)| *c == "mean_window")
+            .map_or(f64::NAN, |e| e.1)
+    };
+    let fixed: Vec<(f64, f64)> = rows
+        .iter()
+        .filter(|r| r.series == "sectors fixed window")
+        .map(|r| (r.knob_value, r.wall_seconds))
+        .collect();
+    let adaptive: Vec<(f64, f64)> = rows
+        .iter()
+        .filter(|r| r.series == "sectors adaptive window")
+        .map(|r| (mean_window(r), r.wall_seconds))
+        .filter(|p| p.0 > 0.0 && p.0.is_finite())
+        .collect();
+    let xs = fixed.iter().chain(&adaptive).map(|p| p.0);
+    let (lo, hi) = xs.fold((f64::INFINITY, 0.0f64), |(a, b), x| (a.min(x), b.max(x)));
+    if fixed.is_empty() {
+        return Ok(Vec::new());
+    }
+    let mut series = vec![XySeries {
+        name: "sector engine, fixed window".into(),
+        points: fixed,
+        y_intervals: None,
+    }];
+    if !adaptive.is_empty() {
+        series.push(XySeries {
+            name: "sector engine, adaptive (at its mean window)".into(),
+            points: adaptive,
+            y_intervals: None,
+        });
+    }
+    if let Some(s) = rows.iter().find(|r| r.series == "sequential") {
+        series.push(XySeries {
+            name: "sequential".into(),
+            points: vec![(lo, s.wall_seconds), (hi, s.wall_seconds)],
+            y_intervals: None,
+        });
+    }
+    let wrong = rows.iter().filter(|r| r.abs_error() != 0.0).count();
+    let verdict = if wrong == 0 {
+        "every trace equals the sequential one: error identically 0".to_string()
+    } else {
+        format!("{wrong} traces DIFFER from the sequential one")
+    };
+    xy_plot(
+        &out.join("window_seconds"),
+        &format!("window: wall seconds against window length ({verdict})"),
+        "window length (simulated time)",
+        "wall seconds",
+        &series,
+        hi >= 10.0 * lo,
+        false,
+    )
+    .map_err(|e| e.to_string())
 }
