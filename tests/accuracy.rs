@@ -11,7 +11,7 @@ use rand_xoshiro::Xoshiro256PlusPlus;
 use tps_devs::accuracy::bd::BrownianBox;
 use tps_devs::accuracy::diffusion::{mean_and_standard_error, tps_diffusion, DiffusionSetup};
 use tps_devs::accuracy::restitution::measure;
-use tps_devs::accuracy::{restitution_setup, COLUMNS};
+use tps_devs::accuracy::{restitution_setup, window_setup, COLUMNS, WINDOW_SETTINGS};
 use tps_devs::tps::rng::uniform01;
 
 #[test]
@@ -188,17 +188,74 @@ fn accuracy_command_writes_a_parseable_csv() {
     assert!(dir.join("restitution_z_seconds.png").exists());
     assert!(dir.join("restitution_z_events.svg").exists());
     let _ = std::fs::remove_dir_all(&dir);
-    for (suite, message) in [
-        ("window", "needs the sector engine (issue 5)"),
-        ("nonsense", "unknown accuracy suite 'nonsense'"),
-    ] {
-        let out = Command::new(env!("CARGO_BIN_EXE_tps-devs"))
-            .args(["accuracy", suite, "--quick", "--out"])
-            .arg(&dir)
-            .output()
-            .unwrap();
-        assert!(!out.status.success());
-        let err = String::from_utf8_lossy(&out.stderr);
-        assert!(err.contains(message), "{err}");
+    let out = Command::new(env!("CARGO_BIN_EXE_tps-devs"))
+        .args(["accuracy", "nonsense", "--quick", "--out"])
+        .arg(&dir)
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("unknown accuracy suite 'nonsense'"), "{err}");
+}
+
+#[test]
+fn every_window_length_commits_the_sequential_trace() {
+    // The sector engine's contract: the sequential trace bit for bit at any window length.
+    // A row's error is 1 when its trace hash differs from the sequential run's, and the
+    // Z and mean free time reduced from its trace must then be the same bits too.
+    let dir = std::env::temp_dir().join(format!("tps-accuracy-window-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let out = Command::new(env!("CARGO_BIN_EXE_tps-devs"))
+        .args(["accuracy", "window", "--quick", "--quiet", "--out"])
+        .arg(&dir)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let (header, rows) = tps_devs::output::read_csv(&dir.join("accuracy.csv")).unwrap();
+    assert_eq!(header[..COLUMNS.len()], COLUMNS);
+    let col = |name: &str| header.iter().position(|c| c == name).unwrap();
+    let num = |r: &Vec<String>, name: &str| -> f64 { r[col(name)].parse().unwrap() };
+    // The sequential reference, then one row per window setting, each exactly once.
+    assert_eq!(rows.len(), WINDOW_SETTINGS.len() + 1);
+    assert_eq!(rows[0][col("series")], "sequential");
+    for (w, r) in WINDOW_SETTINGS.iter().zip(&rows[1..]) {
+        match w {
+            Some(w) => assert_eq!(num(r, "knob_value"), *w),
+            None => {
+                assert!(num(r, "knob_value").is_nan());
+                assert_eq!(r[col("series")], "sectors adaptive window");
+            }
+        }
     }
+    let setup = window_setup(true);
+    let events = num(&rows[0], "events");
+    assert!(events > 1000.0, "{events} events");
+    let mut failed = 0.0;
+    for r in &rows {
+        assert_eq!(r[col("suite")], "window");
+        assert_eq!(num(r, "value"), 0.0, "trace differs: {r:?}");
+        assert_eq!(num(r, "abs_error"), 0.0, "{r:?}");
+        assert_eq!(num(r, "z_abs_diff"), 0.0, "{r:?}");
+        assert_eq!(num(r, "mean_free_time_abs_diff"), 0.0, "{r:?}");
+        assert_eq!(num(r, "events"), events);
+        if r[col("series")] == "sectors fixed window" {
+            // The knob took effect: a fixed window w covers the span in at least span / w
+            // windows (more where windows failed short of their end).
+            let w = num(r, "knob_value");
+            let windows = num(r, "windows");
+            assert!(
+                windows >= (setup.duration / w).floor(),
+                "window {w}: {windows} windows"
+            );
+            failed += num(r, "failed_windows");
+        }
+    }
+    // The long windows fail, so the comparison covers re-runs of failed windows too.
+    assert!(failed > 0.0);
+    assert!(dir.join("window_seconds.png").exists());
+    let _ = std::fs::remove_dir_all(&dir);
 }

@@ -626,13 +626,13 @@ fn window_plot(rows: &[Row], out: &Path) -> Result<Vec<PathBuf>, String> {
     }
     let wrong = rows.iter().filter(|r| r.abs_error() != 0.0).count();
     let verdict = if wrong == 0 {
-        "every trace equals the sequential one: error identically 0".to_string()
+        "trace error 0 at every length".to_string()
     } else {
-        format!("{wrong} traces DIFFER from the sequential one")
+        format!("{wrong} traces DIFFER")
     };
     xy_plot(
         &out.join("window_seconds"),
-        &format!("window: wall seconds against window length ({verdict})"),
+        &format!("window: wall seconds by window length, {verdict}"),
         "window length (simulated time)",
         "wall seconds",
         &series,
