@@ -1,7 +1,8 @@
 //! Work-precision reports (`tps-devs accuracy SUITE`): for each knob that trades accuracy
 //! for run time, the error of an observable against a reference (theory where it exists,
 //! else the exact or most converged run) next to the events and seconds the run took.
-//! Each suite writes `accuracy.csv` and log–log plots of error against run time.
+//! Each suite writes `accuracy.csv` and log–log plots of error against run time (`window`:
+//! run time against the knob).
 //!
 //! Suites: `restitution` (loading's restitution time), `overdamped` (RI rate towards the
 //! Brownian limit at fixed D0), `brownian` (a time-stepped Brownian-dynamics baseline beside
