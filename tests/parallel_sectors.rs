@@ -163,6 +163,12 @@ fn stiff_scenes_match_sequential() {
         "taut_chains",
         "grazing",
         "lattice_rows",
+        "lattice_cross",
+        "time_offset_1e9",
+        "far_corner",
+        "far_sphere",
+        "ri_high_rate",
+        "inelastic_loading",
     ] {
         let path = format!("{dir}/{name}.toml");
         let s = tps_devs::scene::load_scene(std::path::Path::new(&path)).unwrap();
@@ -184,45 +190,8 @@ fn stiff_scenes_match_sequential() {
         }
         checked += 1;
     }
-    assert_eq!(checked, 5);
+    assert_eq!(checked, 11);
 }
-
-/// The remaining stiff scenes (times around 1e9, coordinates around 1e6, high RI rates,
-/// loading in serial rounds): not yet run in CI, see the issue 5 note.
-#[test]
-#[ignore]
-fn more_stiff_scenes_match_sequential() {
-    let dir = concat!(env!("CARGO_MANIFEST_DIR"), "/scenes/stiff");
-    for name in [
-        "time_offset_1e9",
-        "far_corner",
-        "far_sphere",
-        "ri_high_rate",
-        "inelastic_loading",
-    ] {
-        let path = format!("{dir}/{name}.toml");
-        let s = tps_devs::scene::load_scene(std::path::Path::new(&path)).unwrap();
-        let par = check(&s, 3_000, opts(2), name);
-        let p = par.parallel.unwrap();
-        if name == "inelastic_loading" {
-            assert!(p.mode.starts_with("serial"), "{p:?}");
-        }
-    }
-}
-
-/// Known failure (issue 5 note): the lattice start with exactly simultaneous collisions
-/// across sector boundaries commits a different trace on two sectors.
-#[test]
-#[ignore]
-fn lattice_cross_matches_sequential() {
-    let path = concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/scenes/stiff/lattice_cross.toml"
-    );
-    let s = tps_devs::scene::load_scene(std::path::Path::new(path)).unwrap();
-    check(&s, 3_000, opts(2), "lattice_cross, 2 threads");
-}
-
 /// `run_until` on both engines ends at the same instant with the same trace.
 #[test]
 fn run_until_matches_sequential() {

@@ -252,7 +252,10 @@ impl SectorSim {
             .map(|g| g.streams());
         Snapshot {
             t,
-            particles: own.iter().map(|&i| (i, parts[i as usize].clone())).collect(),
+            particles: own
+                .iter()
+                .map(|&i| (i, parts[i as usize].clone()))
+                .collect(),
             ri: streams.map(|st| own.iter().map(|&i| st[i as usize]).collect()),
             records,
         }
@@ -389,6 +392,56 @@ fn displacement_failure(
     None
 }
 
+/// Particles of `by_u` (sorted by slab coordinate) within `range` of `u` along the axis,
+/// periodic images included.
+fn candidates(
+    by_u: &[(f64, u32)],
+    u: f64,
+    range: f64,
+    slabs: Slabs,
+) -> impl Iterator<Item = u32> + '_ {
+    let span = |lo: f64, hi: f64| {
+        let a = by_u.partition_point(|e| e.0 < lo);
+        let b = by_u.partition_point(|e| e.0 <= hi);
+        by_u[a..b.max(a)].iter().map(|e| e.1)
+    };
+    let (lo, hi) = (u - range, u + range);
+    let wrap = slabs.periodic && 2.0 * range < slabs.len;
+    let all = slabs.periodic && !wrap;
+    let main = if all {
+        span(f64::NEG_INFINITY, f64::INFINITY)
+    } else {
+        span(lo, hi)
+    };
+    let below = if wrap && lo < 0.0 {
+        span(lo + slabs.len, f64::INFINITY)
+    } else {
+        span(1.0, 0.0)
+    };
+    let above = if wrap && hi >= slabs.len {
+        span(f64::NEG_INFINITY, hi - slabs.len)
+    } else {
+        span(1.0, 0.0)
+    };
+    main.chain(below).chain(above)
+}
+
+/// The largest distance from `start` along `segments` up to `t_e`: the distance is convex
+/// on each segment, so its largest value is at a segment's end.
+fn max_displacement(
+    world: &World,
+    start: DVec3,
+    t_e: Time,
+    segments: &[(Time, Trajectory)],
+) -> f64 {
+    let mut d2: f64 = 0.0;
+    for (k, &(_, traj)) in segments.iter().enumerate() {
+        let to = segments.get(k + 1).map_or(t_e, |s| s.0);
+        d2 = d2.max(world.separation(start, traj.at(to)).length_squared());
+    }
+    d2.sqrt()
+}
+
 /// What one sector found in a window.
 struct Speculation {
     sim: SectorSim,
@@ -396,13 +449,16 @@ struct Speculation {
     /// log sorted by particle.
     by_particle: Vec<Update>,
     first: Vec<u32>,
-    failure: Time,
     /// Seconds spent building the models.
     built: f64,
     rebuilt: bool,
     /// The particles the models held at the window's start.
     present: Vec<bool>,
     snapshots: Vec<Snapshot>,
+    /// Each own particle's largest displacement from its place at the window's start.
+    disp: Vec<(u32, f64)>,
+    /// Own particles that went beyond their allowance, and when.
+    violators: Vec<(u32, Time)>,
 }
 
 /// Stages of a window: snapshots are taken at the boundaries between them.
@@ -702,11 +758,11 @@ impl SectorRun {
         let specs = self.speculate(&plans, live, None, t_e, true)?;
         self.stats.seconds_speculate += clock.elapsed().as_secs_f64();
         let clock = std::time::Instant::now();
-        let t_disp = specs.iter().map(|s| s.failure).min().expect("a sector");
+        let owner = self.owners(&plans);
+        let t_disp = self.reach_failure(&specs, &owner, t_e);
         let speculated: usize = specs.iter().map(|s| s.sim.rec.records.len()).sum();
         let mut t_star = t_disp;
         // Dependencies on halo copies, against their owners.
-        let owner = self.owners(&plans);
         for (k, spec) in specs.iter().enumerate() {
             let plan = &plans[k];
             let mut div_cache: std::collections::HashMap<u32, Time> = Default::default();
@@ -817,6 +873,63 @@ impl SectorRun {
         Ok(true)
     }
 
+    /// The earliest time a particle beyond its displacement allowance may have come within
+    /// reach of a particle that a sector involved did not simulate: the pair is safe if
+    /// either sector holds the other's particle (the halo check then sees their meeting),
+    /// or if their start distance exceeds their largest displacements plus the reach.
+    fn reach_failure(&self, specs: &[Speculation], owner: &[u32], t_e: Time) -> Time {
+        let mut t_fail = t_e;
+        if specs.iter().all(|s| s.violators.is_empty()) {
+            return t_fail;
+        }
+        let world = &self.system.world;
+        let t_w = self.state.t;
+        let n = self.state.particles.len();
+        let mut disp = vec![0.0f64; n];
+        for s in specs {
+            for &(i, d) in &s.disp {
+                disp[i as usize] = d;
+            }
+        }
+        let d_max = disp.iter().copied().fold(0.0, f64::max);
+        let start: Vec<DVec3> = self
+            .state
+            .particles
+            .iter()
+            .map(|p| p.traj.at(t_w))
+            .collect();
+        // Particles by their coordinate along the slab axis, for a range search.
+        let slabs = self.slabs;
+        let mut by_u: Vec<(f64, u32)> = (0..n)
+            .filter(|&i| owner[i] != NONE)
+            .map(|i| (slabs.coord(start[i]), i as u32))
+            .collect();
+        by_u.sort_by(|a, b| a.0.total_cmp(&b.0));
+        let reach = world.reach;
+        for (y, s) in specs.iter().enumerate() {
+            for &(v, tv) in &s.violators {
+                if tv >= t_fail {
+                    continue;
+                }
+                let vi = v as usize;
+                let range = disp[vi] + d_max + reach;
+                let u = slabs.coord(start[vi]);
+                let threatened = candidates(&by_u, u, range, slabs).any(|w| {
+                    let wi = w as usize;
+                    let x = owner[wi] as usize;
+                    if x == y || specs[x].present[vi] || specs[y].present[wi] {
+                        return false;
+                    }
+                    world.separation(start[vi], start[wi]).length() <= disp[vi] + disp[wi] + reach
+                });
+                if threatened {
+                    t_fail = tv;
+                }
+            }
+        }
+        t_fail
+    }
+
     fn owners(&self, plans: &[Plan]) -> Vec<u32> {
         let mut owner = vec![NONE; self.state.particles.len()];
         for (k, p) in plans.iter().enumerate() {
@@ -910,24 +1023,32 @@ impl SectorRun {
                         sim,
                         by_particle,
                         first,
-                        failure: t_e,
                         built,
                         rebuilt,
                         present,
                         snapshots,
+                        disp: Vec::new(),
+                        violators: Vec::new(),
                     };
                     if !check {
                         return Ok(spec);
                     }
                     let world = &system.world;
+                    let mut segs = Vec::new();
                     for (&i, &allow) in plan.own.iter().zip(&plan.allowance) {
                         let p = &state.particles[i as usize];
-                        let mut segs = vec![(p.traj.t0, p.traj)];
+                        segs.clear();
+                        segs.push((p.traj.t0, p.traj));
                         segs.extend(spec.history(i).iter().filter(|u| u.3).map(|u| (u.1, u.2)));
-                        if let Some(f) =
-                            displacement_failure(world, p.traj.at(t_w), t_w, t_e, &segs, allow)
-                        {
-                            spec.failure = spec.failure.min(f);
+                        let start = p.traj.at(t_w);
+                        let d = max_displacement(world, start, t_e, &segs);
+                        spec.disp.push((i, d));
+                        if d > allow {
+                            if let Some(f) =
+                                displacement_failure(world, start, t_w, t_e, &segs, allow)
+                            {
+                                spec.violators.push((i, f));
+                            }
                         }
                     }
                     Ok(spec)
