@@ -462,7 +462,7 @@ struct Speculation {
 }
 
 /// Stages of a window: snapshots are taken at the boundaries between them.
-const STAGES: usize = 4;
+const STAGES: usize = 8;
 
 /// A sector's own particles at a boundary inside a window.
 struct Snapshot {
@@ -524,6 +524,8 @@ pub struct SectorRun {
     delta: f64,
     halo: f64,
     window_len: f64,
+    /// Running mean of how far into a window failures came (infinite before the first).
+    horizon_mean: f64,
     adaptive: bool,
     pool: rayon::ThreadPool,
     threads: usize,
@@ -607,6 +609,7 @@ impl SectorRun {
             delta,
             halo,
             window_len,
+            horizon_mean: f64::INFINITY,
             adaptive: opts.window.is_none(),
             pool,
             threads,
@@ -723,7 +726,7 @@ impl SectorRun {
                     } else {
                         let d = s.distance_to(u, k);
                         plan.mask[i] = d <= self.halo;
-                        plan.build_mask[i] = d <= 1.5 * self.halo;
+                        plan.build_mask[i] = d <= 1.25 * self.halo;
                     }
                 }
                 // Tether partners always come along, however far a tether stretched.
@@ -946,12 +949,20 @@ impl SectorRun {
         if !self.adaptive {
             return;
         }
-        // A failed window costs a rebuild and a re-run, a successful one only its halo:
-        // grow slowly, and shrink well below where a window failed.
+        // A failed window costs a rebuild and the work after its last snapshot, a
+        // successful one only its halo. Failure horizons scatter, so aim at half their
+        // running mean, and creep up while windows succeed (the horizon can grow).
         if t_star >= t_e {
-            self.window_len *= 1.1;
+            self.window_len *= 1.05;
+            self.horizon_mean = self.horizon_mean.max(self.window_len);
         } else {
-            self.window_len = (0.6 * t_star.since(t_w)).max(self.window_len * 0.25);
+            let h = t_star.since(t_w);
+            self.horizon_mean = if self.horizon_mean.is_finite() {
+                0.7 * self.horizon_mean + 0.3 * h
+            } else {
+                h
+            };
+            self.window_len = (0.5 * self.horizon_mean).max(self.window_len * 0.25);
         }
         // Keep a window's logs bounded: about 4 events per particle at this window's rate.
         let n = self.state.particles.len().max(1) as f64;
