@@ -700,3 +700,16 @@ fn recycled_vesicles_come_back_and_are_counted() {
         res.stats.max_overlap
     );
 }
+
+/// The large benchmark scene validates and holds at least 10^5 particles.
+#[test]
+fn large_scene_validates() {
+    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/scenes/pnt-large.toml");
+    let scene = tps_devs::scene::load_scene(std::path::Path::new(path)).unwrap();
+    assert!(
+        scene.system.n() >= 100_000,
+        "{} particles",
+        scene.system.n()
+    );
+    assert!(tps_devs::pnt::Pnt::from_scene(scene).is_ok());
+}
