@@ -464,12 +464,14 @@ fn diffusion_suite(o: &AccuracyOptions, with_bd: bool) -> Result<Vec<Row>, Strin
 /// The gas of the window suite: a dense fluid (η = 0.4) melted from an fcc lattice.
 pub fn window_setup(quick: bool) -> window::WindowSetup {
     if quick {
+        // Large enough that the two sectors' halos do not cover the whole box, so that long
+        // windows do fail.
         window::WindowSetup {
-            n: 500,
+            n: 2048,
             eta: 0.4,
             seed: 3,
             warmup: 0.5,
-            duration: 2.0,
+            duration: 1.0,
             threads: 2,
         }
     } else {
