@@ -13,6 +13,7 @@ use crate::pnt::observe::{run_pnt, PntRunOptions};
 use crate::pnt::{Pnt, DEFAULT_SCENE};
 use crate::scene::gas::{gas_scene, GasOptions};
 use crate::scene::{load_scene, parse_scene, Scene};
+use crate::tps::resume::{Goal, RunPlan, Session, TpsCheckpoint};
 use crate::tps::run::{Provenance, TpsRun};
 use crate::tps::sector::{AnyTpsRun, SectorOptions, SectorRun};
 
@@ -35,7 +36,15 @@ pub struct RunArgs {
     pub xyz_every: Option<f64>,
     /// Stops the run at the next event once set (the flag of [`crate::interrupt::install`]).
     pub stop: Option<Arc<AtomicBool>>,
+    /// TPS scenes: write a checkpoint at every multiple of this much simulated time.
+    pub checkpoint_every: Option<f64>,
+    /// Folder of the checkpoints [default: `OUT/checkpoints`].
+    pub checkpoint: Option<PathBuf>,
 }
+
+/// Why nerve-terminal scenes cannot be checkpointed.
+pub const PNT_CHECKPOINT_REFUSAL: &str = "checkpoints of nerve-terminal scenes are not supported \
+    yet: the upper models' state is not captured";
 
 /// How a run ended.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -61,6 +70,8 @@ impl Default for RunArgs {
             quiet: false,
             xyz_every: None,
             stop: None,
+            checkpoint_every: None,
+            checkpoint: None,
         }
     }
 }
@@ -94,7 +105,7 @@ fn with_seed(text: &str, file: &str, seed: Option<u64>) -> AppResult<Scene> {
 /// Runs the embedded default nerve terminal into `out/`.
 pub fn run_default(args: &RunArgs) -> AppResult<RunEnd> {
     let scene = with_seed(DEFAULT_SCENE, "<default PNT scene>", args.seed)?;
-    run_loaded(scene, args)
+    run_loaded(scene, DEFAULT_SCENE, args)
 }
 
 /// Runs a scene file.
@@ -102,11 +113,17 @@ pub fn run_file(path: &Path, args: &RunArgs) -> AppResult<RunEnd> {
     let text = std::fs::read_to_string(path)
         .map_err(|e| format!("{}: cannot read: {e}", path.display()))?;
     let scene = with_seed(&text, &path.display().to_string(), args.seed)?;
-    let _ = load_scene;
-    run_loaded(scene, args)
+    run_loaded(scene, &text, args)
 }
 
-fn run_loaded(scene: Scene, args: &RunArgs) -> AppResult<RunEnd> {
+fn run_loaded(scene: Scene, text: &str, args: &RunArgs) -> AppResult<RunEnd> {
+    if scene.spec.pnt.is_some() && (args.checkpoint_every.is_some() || args.checkpoint.is_some()) {
+        return Err(format!(
+            "{}: --checkpoint-every: {PNT_CHECKPOINT_REFUSAL}",
+            scene.file
+        )
+        .into());
+    }
     if scene.spec.pnt.is_some() {
         // PNT scenes run on the kernel's engines; the sector windows do not yet reach the
         // upper hierarchy (docs/parallel.md).
@@ -162,63 +179,194 @@ fn run_loaded(scene: Scene, args: &RunArgs) -> AppResult<RunEnd> {
         )
         .into());
     }
-    let (mut run, engine_label) = AnyTpsRun::new(
+    let every = checkpoint_period(args.checkpoint_every, args.checkpoint.as_deref())?;
+    let goal = match (args.until, args.events) {
+        (Some(_), Some(_)) => return Err("give --until or --events, not both".into()),
+        (Some(t), None) => Goal::Until(Time::new(t).map_err(|e| format!("--until: {e}"))?.as_f64()),
+        (None, Some(n)) => Goal::Events(n),
+        (None, None) => Goal::Events(100_000),
+    };
+    let (run, engine_label) = AnyTpsRun::new(
         &scene.system,
         &args.engine,
         args.threads,
         args.trace.is_some(),
     )?;
-    run.set_stop(args.stop.clone());
-    let bar = (!args.quiet).then(indicatif::ProgressBar::new_spinner);
+    let plan = RunPlan {
+        scene_text: text.to_owned(),
+        scene_file: scene.file.clone(),
+        seed: args.seed,
+        engine: run.engine_kind().into(),
+        engine_label,
+        threads: run.threads(),
+        warmup_target: run.physics_events() + args.warmup,
+        goal,
+        every,
+        origin: run.now(),
+        next: 1,
+        checkpoint_dir: Some(checkpoint_dir(args.checkpoint.as_deref(), &args.out)),
+        out: args.out.clone(),
+        stats: args.stats.clone(),
+        trace: args.trace.clone(),
+    };
+    let session = Session {
+        run,
+        plan,
+        windowed: false,
+        written: Vec::new(),
+    };
+    drive_session(session, &scene, args.stop.clone(), args.quiet)
+}
+
+/// The checkpoint period asked for, checked.
+fn checkpoint_period(every: Option<f64>, dir: Option<&Path>) -> AppResult<Option<f64>> {
+    match every {
+        Some(t) if !(t > 0.0 && t.is_finite()) => {
+            Err(format!("--checkpoint-every: must be a positive time, got {t}").into())
+        }
+        None if dir.is_some() => Err("--checkpoint: give --checkpoint-every too".into()),
+        e => Ok(e),
+    }
+}
+
+fn checkpoint_dir(dir: Option<&Path>, out: &Path) -> PathBuf {
+    dir.map_or_else(|| out.join("checkpoints"), Path::to_path_buf)
+}
+
+/// Takes a TPS run to its end (writing its checkpoints, and a final one if interrupted),
+/// then writes its outputs.
+fn drive_session(
+    mut session: Session,
+    scene: &Scene,
+    stop: Option<Arc<AtomicBool>>,
+    quiet: bool,
+) -> AppResult<RunEnd> {
+    session.run.set_stop(stop);
+    let bar = (!quiet).then(indicatif::ProgressBar::new_spinner);
     let progress = |t: Time, events: u64| {
         if let Some(b) = &bar {
             b.set_message(format!("t = {:.4}, {events} physics events", t.as_f64()));
             b.tick();
         }
     };
-    run.run_events(args.warmup, progress)?;
-    run.begin_window();
-    match (args.until, args.events) {
-        (Some(_), Some(_)) => return Err("give --until or --events, not both".into()),
-        (Some(t), None) => {
-            let until = run
-                .now()
-                .plus(Time::new(t).map_err(|e| format!("--until: {e}"))?.as_f64());
-            run.run_until(until, progress)?
-        }
-        (None, Some(n)) => run.run_events(n, progress)?,
-        (None, None) => run.run_events(100_000, progress)?,
-    }
+    session.drive(progress)?;
     if let Some(b) = bar {
         b.finish_and_clear();
     }
-    if run.interrupted() {
-        write_final_checkpoint(&run, args)?;
+    if session.run.interrupted() {
+        write_final_checkpoint(&mut session, quiet)?;
     }
-    let stats = run.stats(Provenance {
+    let plan = &session.plan;
+    let stats = session.run.stats(Provenance {
         scene_hash: scene.hash.clone(),
-        engine: engine_label,
+        engine: plan.engine_label.clone(),
     });
     let text = serde_json::to_string_pretty(&stats)? + "\n";
-    std::fs::create_dir_all(&args.out).map_err(|e| format!("{}: {e}", args.out.display()))?;
-    output::write_atomic_bytes(&args.out.join("stats.json"), text.as_bytes())?;
-    if let Some(p) = &args.stats {
+    std::fs::create_dir_all(&plan.out).map_err(|e| format!("{}: {e}", plan.out.display()))?;
+    output::write_atomic_bytes(&plan.out.join("stats.json"), text.as_bytes())?;
+    if let Some(p) = &plan.stats {
         output::write_atomic_bytes(p, text.as_bytes())?;
     }
-    if let Some(p) = &args.trace {
+    if let Some(p) = &plan.trace {
         let mut bytes = Vec::new();
-        run.trace().write_bytes(&mut bytes)?;
+        session.run.trace().write_bytes(&mut bytes)?;
         output::write_atomic_bytes(p, &bytes)?;
     }
     println!("{}", serde_json::to_string(&stats)?);
-    Ok(end_of(stats.interrupted, args.quiet))
+    Ok(end_of(stats.interrupted, quiet))
 }
 
-/// HOOK(checkpoint): writes the final checkpoint of an interrupted TPS run, before its
-/// outputs. Nothing yet: the checkpoint of a run's whole state (issue 7) comes with
-/// `TpsState`; the container is [`crate::checkpoint::write_checkpoint`].
-fn write_final_checkpoint(_run: &AnyTpsRun, _args: &RunArgs) -> AppResult<()> {
+/// Writes the final checkpoint of an interrupted TPS run, before its outputs, into the
+/// run's checkpoint folder.
+fn write_final_checkpoint(session: &mut Session, quiet: bool) -> AppResult<()> {
+    let dir = session
+        .plan
+        .checkpoint_dir
+        .clone()
+        .unwrap_or_else(|| session.plan.out.join("checkpoints"));
+    let path = session.checkpoint(&dir)?;
+    if !quiet {
+        eprintln!(
+            "wrote {} (resume with `tps-devs resume` on it)",
+            path.display()
+        );
+    }
     Ok(())
+}
+
+/// How a resume was asked to go; unset fields keep what the checkpoint stored.
+#[derive(Clone, Debug, Default)]
+pub struct ResumeArgs {
+    /// Overrides the goal: simulated time after the warm-up, as `run --until` counts it.
+    pub until: Option<f64>,
+    /// Overrides the goal: physics events after the warm-up, as `run --events` counts them.
+    pub events: Option<u64>,
+    pub out: Option<PathBuf>,
+    pub stats: Option<PathBuf>,
+    pub checkpoint_every: Option<f64>,
+    pub checkpoint: Option<PathBuf>,
+    pub quiet: bool,
+    pub stop: Option<Arc<AtomicBool>>,
+}
+
+/// Reads a checkpoint (refusing a bad file with the reason) and the scene, models and
+/// window it holds.
+pub fn load_tps_checkpoint(path: &Path) -> AppResult<(TpsCheckpoint, Scene)> {
+    let ck: TpsCheckpoint = crate::checkpoint::read_checkpoint(path)?;
+    let plan = &ck.plan;
+    let scene = with_seed(&plan.scene_text, &plan.scene_file, plan.seed)?;
+    if scene.spec.pnt.is_some() {
+        return Err(format!("{}: {PNT_CHECKPOINT_REFUSAL}", path.display()).into());
+    }
+    Ok((ck, scene))
+}
+
+/// `resume CHECKPOINT`: continues the run a checkpoint holds to its goal (or the one
+/// given), writing whole-run stats and, with a period, more checkpoints.
+pub fn resume_file(path: &Path, args: &ResumeArgs) -> AppResult<RunEnd> {
+    let (ck, scene) = load_tps_checkpoint(path)?;
+    let mut plan = ck.plan;
+    match (args.until, args.events) {
+        (Some(_), Some(_)) => return Err("give --until or --events, not both".into()),
+        (Some(t), None) => {
+            plan.goal = Goal::Until(Time::new(t).map_err(|e| format!("--until: {e}"))?.as_f64())
+        }
+        (None, Some(n)) => plan.goal = Goal::Events(n),
+        (None, None) => {}
+    }
+    if let Some(out) = &args.out {
+        plan.out = out.clone();
+    }
+    if let Some(s) = &args.stats {
+        plan.stats = Some(s.clone());
+    }
+    if let Some(every) = checkpoint_period(args.checkpoint_every, None)? {
+        // A new period counts from where the resume starts.
+        plan.every = Some(every);
+        plan.origin = ck.state.t;
+        plan.next = 1;
+    }
+    if let Some(dir) = &args.checkpoint {
+        plan.checkpoint_dir = Some(dir.clone());
+    } else if args.out.is_some() {
+        plan.checkpoint_dir = Some(checkpoint_dir(None, &plan.out));
+    }
+    let windowed = ck.window.is_some();
+    let run = AnyTpsRun::resume(
+        &scene.system,
+        &plan.engine,
+        plan.threads,
+        ck.state,
+        ck.trace,
+        ck.window,
+    )?;
+    let session = Session {
+        run,
+        plan,
+        windowed,
+        written: Vec::new(),
+    };
+    drive_session(session, &scene, args.stop.clone(), args.quiet)
 }
 
 fn end_of(interrupted: bool, quiet: bool) -> RunEnd {

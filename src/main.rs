@@ -27,6 +27,9 @@ enum Command {
     Devstone(DevstoneArgs),
     /// Runs a scene file (TPS, or PNT if it has a [pnt] table) and writes its outputs.
     Run(RunCli),
+    /// Continues a TPS run from a checkpoint file to its goal (or the one given); stats
+    /// cover the whole run.
+    Resume(ResumeCli),
     /// Writes a scene to stdout: `gas` (periodic hard spheres) or `pnt` (the default PNT).
     #[command(subcommand)]
     Scene(SceneCmd),
@@ -124,6 +127,39 @@ struct RunOpts {
     /// PNT scenes: write trajectory.xyz with a frame every T of simulated time.
     #[arg(long, value_name = "T")]
     xyz_every: Option<f64>,
+    /// TPS scenes: write a checkpoint at every multiple of T of simulated time.
+    #[arg(long, value_name = "T")]
+    checkpoint_every: Option<f64>,
+    /// Folder of the checkpoints [default: OUT/checkpoints].
+    #[arg(long, value_name = "DIR")]
+    checkpoint: Option<std::path::PathBuf>,
+}
+
+#[derive(Args)]
+struct ResumeCli {
+    /// The checkpoint file.
+    checkpoint_file: std::path::PathBuf,
+    /// Simulated time after warm-up the whole run goes to (as `run --until`).
+    #[arg(long, conflicts_with = "events")]
+    until: Option<f64>,
+    /// Physics events after warm-up the whole run goes to (as `run --events`).
+    #[arg(long)]
+    events: Option<u64>,
+    /// Output folder [default: the run's].
+    #[arg(long)]
+    out: Option<std::path::PathBuf>,
+    /// Also write the stats JSON here.
+    #[arg(long)]
+    stats: Option<std::path::PathBuf>,
+    /// Write further checkpoints at every T of simulated time from the resume.
+    #[arg(long, value_name = "T")]
+    checkpoint_every: Option<f64>,
+    /// Folder of further checkpoints [default: the run's].
+    #[arg(long, value_name = "DIR")]
+    checkpoint: Option<std::path::PathBuf>,
+    /// No progress bar or summary on stderr.
+    #[arg(long)]
+    quiet: bool,
 }
 
 impl RunOpts {
@@ -141,6 +177,8 @@ impl RunOpts {
             trace: self.trace.clone(),
             quiet: self.quiet,
             xyz_every: self.xyz_every,
+            checkpoint_every: self.checkpoint_every,
+            checkpoint: self.checkpoint.clone(),
         }
     }
 }
@@ -319,6 +357,19 @@ fn run(command: Option<Command>) -> Result<ExitCode, Box<dyn std::error::Error>>
                 ..r.opts.args()
             };
             return Ok(exit(app::run_file(&r.scene, &args)?));
+        }
+        Some(Command::Resume(r)) => {
+            let args = app::ResumeArgs {
+                until: r.until,
+                events: r.events,
+                out: r.out,
+                stats: r.stats,
+                checkpoint_every: r.checkpoint_every,
+                checkpoint: r.checkpoint,
+                quiet: r.quiet,
+                stop: Some(tps_devs::interrupt::install()?),
+            };
+            return Ok(exit(app::resume_file(&r.checkpoint_file, &args)?));
         }
         Some(Command::Scene(SceneCmd::Gas(g))) => print!("{}", app::scene_gas(&g.options()?)?),
         Some(Command::Scene(SceneCmd::Pnt)) => print!("{}", tps_devs::pnt::DEFAULT_SCENE),

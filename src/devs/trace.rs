@@ -12,7 +12,7 @@ use super::model::{PortId, TransitionKind};
 use super::time::Time;
 
 /// FNV-1a, 64 bits.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub struct Fnv64(u64);
 
 impl Default for Fnv64 {

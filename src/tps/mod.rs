@@ -10,6 +10,7 @@ pub mod observe;
 pub mod physics;
 pub mod queue;
 pub mod responder;
+pub mod resume;
 pub mod ri;
 pub mod rng;
 pub mod run;

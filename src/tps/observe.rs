@@ -16,7 +16,7 @@ use crate::devs::{Fnv64, Observer, PortId, Time, TraceDigest};
 /// Physics counts and diagnostics of a statistics window, reduced from the records in the
 /// trace's canonical order, so that every engine that commits the same trace gets the same
 /// bits.
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct PhysicsTally {
     pub collisions: u64,
     pub tether_collisions: u64,
@@ -54,7 +54,10 @@ impl PhysicsTally {
     }
 }
 
-/// Collects the physics trace (hash, optionally bytes) and counts physics events.
+/// Collects the physics trace (hash, optionally bytes) and counts physics events. It
+/// serializes whole (hash state, the current instant's pending records, counters, kept
+/// bytes), so a checkpointed run continues its trace bit for bit.
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
 pub struct PhysicsTrace {
     responder: u32,
     instant: Time,
@@ -89,6 +92,17 @@ impl PhysicsTrace {
             max_at_instant: 0,
             bytes: keep_bytes.then(Vec::new),
         }
+    }
+
+    /// Observes the responder at flattened index `responder` from now on (a trace restored
+    /// into models built afresh).
+    pub fn rebind(&mut self, responder: usize) {
+        self.responder = responder as u32;
+    }
+
+    /// Whether the trace bytes are kept (for a trace file).
+    pub fn keeps_bytes(&self) -> bool {
+        self.bytes.is_some()
     }
 
     fn flush(&mut self) {

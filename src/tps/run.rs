@@ -6,7 +6,7 @@ use std::sync::Arc;
 use std::time::Instant;
 
 use glam::DVec3;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use super::msg::Msg;
 use super::observe::{PhysicsTally, PhysicsTrace};
@@ -30,9 +30,65 @@ pub(crate) struct Window {
     pub positions: Vec<Option<DVec3>>,
     pub transitions: u64,
     pub physics_events: u64,
+    /// What the window counted before a resume, in models that no longer exist.
+    pub carried: Carried,
+}
+
+/// A window's counts from the runs before a resume, added to those of this one.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Carried {
+    pub transitions: u64,
+    pub stale: u64,
+    pub wall_seconds: f64,
+}
+
+/// A statistics window as a checkpoint stores it: its start, and the engine counts it
+/// had reached (which models built afresh on resume cannot count again).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct WindowState {
+    pub t: Time,
+    pub energy: f64,
+    pub momentum: DVec3,
+    pub momentum_scale: f64,
+    pub positions: Vec<Option<DVec3>>,
+    pub physics_events: u64,
+    pub carried: Carried,
 }
 
 impl Window {
+    /// This window as a checkpoint stores it, given the engine's transition and stale
+    /// counts now.
+    pub(crate) fn snapshot(&self, transitions: u64, stale: u64) -> WindowState {
+        WindowState {
+            t: self.t,
+            energy: self.energy,
+            momentum: self.momentum,
+            momentum_scale: self.momentum_scale,
+            positions: self.positions.clone(),
+            physics_events: self.physics_events,
+            carried: Carried {
+                transitions: transitions - self.transitions + self.carried.transitions,
+                stale: stale + self.carried.stale,
+                wall_seconds: self.wall.elapsed().as_secs_f64() + self.carried.wall_seconds,
+            },
+        }
+    }
+
+    /// The window of `w` continued in models whose transition count is `transitions` now.
+    pub(crate) fn restore(w: WindowState, transitions: u64) -> Window {
+        Window {
+            t: w.t,
+            wall: Instant::now(),
+            energy: w.energy,
+            momentum: w.momentum,
+            momentum_scale: w.momentum_scale,
+            positions: w.positions,
+            transitions,
+            physics_events: w.physics_events,
+            carried: w.carried,
+        }
+    }
+
     /// A placeholder until the first `begin_window`.
     pub(crate) fn empty() -> Window {
         Window {
@@ -44,6 +100,7 @@ impl Window {
             positions: Vec::new(),
             transitions: 0,
             physics_events: 0,
+            carried: Carried::default(),
         }
     }
 
@@ -69,6 +126,7 @@ impl Window {
             positions,
             transitions,
             physics_events,
+            carried: Carried::default(),
         }
     }
 }
@@ -90,7 +148,7 @@ pub(crate) struct WindowEnd<'a> {
 /// The statistics of a window: one function for every engine, so that engines that commit
 /// the same trace and end in the same state report the same numbers.
 pub(crate) fn window_stats(w: &Window, end: WindowEnd<'_>, provenance: Provenance) -> RunStats {
-    let wall = w.wall.elapsed().as_secs_f64();
+    let wall = w.wall.elapsed().as_secs_f64() + w.carried.wall_seconds;
     let t = end.t;
     let s = end.tally;
     let events = end.physics_events - w.physics_events;
@@ -121,7 +179,7 @@ pub(crate) fn window_stats(w: &Window, end: WindowEnd<'_>, provenance: Provenanc
     let finite = |x: f64| x.is_finite().then_some(x);
     RunStats {
         events,
-        transitions: end.transitions - w.transitions,
+        transitions: end.transitions - w.transitions + w.carried.transitions,
         collisions: s.collisions,
         tether_collisions: s.tether_collisions,
         wall_collisions: s.wall_collisions,
@@ -144,7 +202,7 @@ pub(crate) fn window_stats(w: &Window, end: WindowEnd<'_>, provenance: Provenanc
         max_overlap: s.max_overlap.max(0.0),
         max_tether_excess: s.max_tether_excess.max(0.0),
         max_events_at_one_instant: end.max_events_at_one_instant,
-        stale_collisions: end.stale,
+        stale_collisions: end.stale + w.carried.stale,
         trace_hash: hex16(end.trace_hash),
         version: env!("CARGO_PKG_VERSION").to_string(),
         scene_hash: provenance.scene_hash,
@@ -301,14 +359,29 @@ impl TpsRun {
 
     /// Runs until `n` more physics events have happened (or nothing is left, or a stop was
     /// asked for), finishing the instant of the last one.
-    pub fn run_events(
-        &mut self,
-        n: u64,
-        mut progress: impl FnMut(&TpsRun),
-    ) -> Result<(), DevsError> {
+    pub fn run_events(&mut self, n: u64, progress: impl FnMut(&TpsRun)) -> Result<(), DevsError> {
         let target = self.physics_events() + n;
+        self.run_events_to(target, Time::INFINITY, progress)?;
+        Ok(())
+    }
+
+    /// Runs until the physics-event count reaches `target`, finishing the instant of the
+    /// event that reaches it, or until boundary `limit`, whichever comes first (or nothing
+    /// is left, or a stop was asked for). True unless it stopped at `limit`, which it then
+    /// stands at; stopping there changes nothing of what the run commits afterwards.
+    pub fn run_events_to(
+        &mut self,
+        target: u64,
+        limit: Time,
+        mut progress: impl FnMut(&TpsRun),
+    ) -> Result<bool, DevsError> {
+        let finish = self.physics_events() < target;
         let mut k = 0u32;
         while self.physics_events() < target {
+            if self.sim.next_time() >= limit {
+                self.horizon = self.horizon.max(limit);
+                return Ok(false);
+            }
             if self.stop_now() || !self.step()? {
                 break;
             }
@@ -320,10 +393,59 @@ impl TpsRun {
         // Finish the instant: a run then ends at an event boundary, which every engine can
         // reach (and a state can be taken at).
         let t = self.sim.now();
-        while n > 0 && self.sim.next_time() == t {
+        while finish && self.sim.next_time() == t {
             self.step()?;
         }
+        Ok(true)
+    }
+
+    /// Runs every step before `limit` (none at it), stopping early if a stop is asked for;
+    /// afterwards, unless interrupted, the run stands at boundary `limit`.
+    pub fn run_to_boundary(
+        &mut self,
+        limit: Time,
+        mut progress: impl FnMut(&TpsRun),
+    ) -> Result<(), DevsError> {
+        let mut k = 0u32;
+        while self.sim.next_time() < limit {
+            if self.stop_now() {
+                return Ok(());
+            }
+            self.step()?;
+            k = k.wrapping_add(1);
+            if k % 65536 == 0 {
+                progress(self);
+            }
+        }
+        self.horizon = self.horizon.max(limit);
         Ok(())
+    }
+
+    /// Finishes the current instant and returns the boundary just after it: where an
+    /// interrupted run (which may stop between two steps of one instant) can be taken.
+    pub fn finish_instant(&mut self) -> Result<Time, DevsError> {
+        let t = self.sim.now();
+        while self.sim.next_time() == t {
+            self.step()?;
+        }
+        let b = t.next_up().max(self.horizon);
+        self.horizon = b;
+        Ok(b)
+    }
+
+    /// The statistics window as a checkpoint stores it.
+    pub fn window_state(&self) -> WindowState {
+        let transitions = self.sim.stats().transitions();
+        self.window
+            .snapshot(transitions, self.responder().stats().stale)
+    }
+
+    /// Continues the statistics window `w` (taken by [`TpsRun::window_state`] of the run
+    /// this one resumes).
+    pub fn restore_window(&mut self, w: WindowState) {
+        self.window = Window::restore(w, self.sim.stats().transitions());
+        // The fresh models' stale count starts now; the window carries the earlier one.
+        self.responder_mut().reset_stats();
     }
 
     /// Runs every step up to simulated time `until` (or until a stop was asked for; the

@@ -569,19 +569,61 @@ impl SectorRun {
 
     /// Runs until at least `n` more physics events are committed, finishing the instant of
     /// the last one (as [`super::run::TpsRun::run_events`] does).
-    pub fn run_events(
-        &mut self,
-        n: u64,
-        mut progress: impl FnMut(&SectorRun),
-    ) -> Result<(), String> {
+    pub fn run_events(&mut self, n: u64, progress: impl FnMut(&SectorRun)) -> Result<(), String> {
         let target = self.physics_events() + n;
+        self.run_events_to(target, Time::INFINITY, progress)?;
+        Ok(())
+    }
+
+    /// Runs until `target` physics events are committed (finishing that instant) or to
+    /// boundary `limit`, whichever comes first, as [`super::run::TpsRun::run_events_to`]
+    /// does. True unless it stopped at `limit`.
+    pub fn run_events_to(
+        &mut self,
+        target: u64,
+        limit: Time,
+        mut progress: impl FnMut(&SectorRun),
+    ) -> Result<bool, String> {
         while self.physics_events() < target {
-            if self.stop_now() || !self.round(Time::INFINITY, Some(target))? {
+            if self.state.t >= limit {
+                self.horizon = self.horizon.max(limit);
+                return Ok(false);
+            }
+            if self.stop_now() || !self.round(limit, Some(target))? {
                 break;
             }
             progress(self);
         }
+        Ok(true)
+    }
+
+    /// Commits every event before `limit` (none at it), stopping early if a stop is asked
+    /// for; afterwards, unless interrupted, the committed state is at boundary `limit`.
+    pub fn run_to_boundary(
+        &mut self,
+        limit: Time,
+        mut progress: impl FnMut(&SectorRun),
+    ) -> Result<(), String> {
+        while self.state.t < limit {
+            if self.stop_now() || !self.round(limit, None)? {
+                break;
+            }
+            progress(self);
+        }
+        if !self.interrupted {
+            self.horizon = self.horizon.max(limit);
+        }
         Ok(())
+    }
+
+    /// The statistics window as a checkpoint stores it.
+    pub fn window_state(&self) -> super::run::WindowState {
+        self.window.snapshot(self.transitions, self.stale)
+    }
+
+    /// Continues the statistics window `w` of the run this one resumes.
+    pub fn restore_window(&mut self, w: super::run::WindowState) {
+        self.window = Window::restore(w, self.transitions);
     }
 
     /// Runs every event up to and including `until`.
@@ -1174,6 +1216,128 @@ impl AnyTpsRun {
         match self {
             AnyTpsRun::Sequential(r) => r.interrupted(),
             AnyTpsRun::Sectors(r) => r.interrupted,
+        }
+    }
+
+    /// The run continuing from a checkpoint's `state` and `trace` on the engine `engine`
+    /// names (`sequential` or `parallel`), and its statistics `window` if one had begun.
+    pub fn resume(
+        system: &System,
+        engine: &str,
+        threads: Option<usize>,
+        state: TpsState,
+        trace: PhysicsTrace,
+        window: Option<super::run::WindowState>,
+    ) -> Result<AnyTpsRun, String> {
+        let keep = trace.keeps_bytes();
+        let mut run = match engine {
+            "sequential" => {
+                let root = system.build_from_state("TPS", [1, 1, 1], &state, None)?;
+                let r = super::run::TpsRun::new(root, Engine::Sequential, keep)
+                    .map_err(|e| e.to_string())?;
+                AnyTpsRun::Sequential(Box::new(r))
+            }
+            "parallel" => {
+                let opts = SectorOptions {
+                    threads,
+                    ..SectorOptions::default()
+                };
+                AnyTpsRun::Sectors(Box::new(SectorRun::from_state(system, state, &opts, keep)?))
+            }
+            other => return Err(format!("unknown engine '{other}' in the checkpoint")),
+        };
+        match &mut run {
+            AnyTpsRun::Sequential(r) => {
+                let i = r.responder;
+                r.trace = trace;
+                r.trace.rebind(i);
+                if let Some(w) = window {
+                    r.restore_window(w);
+                }
+            }
+            AnyTpsRun::Sectors(r) => {
+                r.trace = trace;
+                if let Some(w) = window {
+                    r.restore_window(w);
+                }
+            }
+        }
+        Ok(run)
+    }
+
+    /// `sequential` or `parallel`: the engine this run is on, as [`AnyTpsRun::resume`]
+    /// takes it.
+    pub fn engine_kind(&self) -> &'static str {
+        match self {
+            AnyTpsRun::Sequential(_) => "sequential",
+            AnyTpsRun::Sectors(_) => "parallel",
+        }
+    }
+
+    pub fn threads(&self) -> Option<usize> {
+        match self {
+            AnyTpsRun::Sequential(_) => None,
+            AnyTpsRun::Sectors(r) => Some(r.threads()),
+        }
+    }
+
+    pub fn physics_events(&self) -> u64 {
+        match self {
+            AnyTpsRun::Sequential(r) => r.physics_events(),
+            AnyTpsRun::Sectors(r) => r.physics_events(),
+        }
+    }
+
+    /// See [`super::run::TpsRun::run_events_to`].
+    pub fn run_events_to(
+        &mut self,
+        target: u64,
+        limit: Time,
+        mut progress: impl FnMut(Time, u64),
+    ) -> Result<bool, String> {
+        match self {
+            AnyTpsRun::Sequential(r) => r
+                .run_events_to(target, limit, |r| progress(r.now(), r.physics_events()))
+                .map_err(|e| e.to_string()),
+            AnyTpsRun::Sectors(r) => {
+                r.run_events_to(target, limit, |r| progress(r.now(), r.physics_events()))
+            }
+        }
+    }
+
+    /// See [`super::run::TpsRun::run_to_boundary`].
+    pub fn run_to_boundary(
+        &mut self,
+        limit: Time,
+        mut progress: impl FnMut(Time, u64),
+    ) -> Result<(), String> {
+        match self {
+            AnyTpsRun::Sequential(r) => r
+                .run_to_boundary(limit, |r| progress(r.now(), r.physics_events()))
+                .map_err(|e| e.to_string()),
+            AnyTpsRun::Sectors(r) => {
+                r.run_to_boundary(limit, |r| progress(r.now(), r.physics_events()))
+            }
+        }
+    }
+
+    /// The boundary the run stands at and its state there; a sequential run stopped between
+    /// two steps of one instant first finishes that instant.
+    pub fn take_state(&mut self) -> Result<TpsState, String> {
+        match self {
+            AnyTpsRun::Sequential(r) => {
+                let b = r.finish_instant().map_err(|e| e.to_string())?;
+                Ok(r.export_state(b))
+            }
+            AnyTpsRun::Sectors(r) => Ok(r.state().clone()),
+        }
+    }
+
+    /// The statistics window as a checkpoint stores it.
+    pub fn window_state(&self) -> super::run::WindowState {
+        match self {
+            AnyTpsRun::Sequential(r) => r.window_state(),
+            AnyTpsRun::Sectors(r) => r.window_state(),
         }
     }
 
