@@ -179,6 +179,13 @@ fn run_loaded(scene: Scene, text: &str, args: &RunArgs) -> AppResult<RunEnd> {
         )
         .into());
     }
+    let session = tps_session(&scene, text, args)?;
+    drive_session(session, &scene, args.stop.clone(), args.quiet)
+}
+
+/// A TPS run of `scene` (whose file holds `text`) as `args` ask for it, not yet started:
+/// [`Session::drive`] takes it to its end.
+pub fn tps_session(scene: &Scene, text: &str, args: &RunArgs) -> AppResult<Session> {
     let every = checkpoint_period(args.checkpoint_every, args.checkpoint.as_deref())?;
     let goal = match (args.until, args.events) {
         (Some(_), Some(_)) => return Err("give --until or --events, not both".into()),
@@ -209,13 +216,12 @@ fn run_loaded(scene: Scene, text: &str, args: &RunArgs) -> AppResult<RunEnd> {
         stats: args.stats.clone(),
         trace: args.trace.clone(),
     };
-    let session = Session {
+    Ok(Session {
         run,
         plan,
         windowed: false,
         written: Vec::new(),
-    };
-    drive_session(session, &scene, args.stop.clone(), args.quiet)
+    })
 }
 
 /// The checkpoint period asked for, checked.
@@ -321,9 +327,9 @@ pub fn load_tps_checkpoint(path: &Path) -> AppResult<(TpsCheckpoint, Scene)> {
     Ok((ck, scene))
 }
 
-/// `resume CHECKPOINT`: continues the run a checkpoint holds to its goal (or the one
-/// given), writing whole-run stats and, with a period, more checkpoints.
-pub fn resume_file(path: &Path, args: &ResumeArgs) -> AppResult<RunEnd> {
+/// The run checkpoint `path` holds, continued as `args` ask (not yet driven), and its
+/// scene.
+pub fn resume_session(path: &Path, args: &ResumeArgs) -> AppResult<(Session, Scene)> {
     let (ck, scene) = load_tps_checkpoint(path)?;
     let mut plan = ck.plan;
     match (args.until, args.events) {
@@ -366,6 +372,13 @@ pub fn resume_file(path: &Path, args: &ResumeArgs) -> AppResult<RunEnd> {
         windowed,
         written: Vec::new(),
     };
+    Ok((session, scene))
+}
+
+/// `resume CHECKPOINT`: continues the run a checkpoint holds to its goal (or the one
+/// given), writing whole-run stats and, with a period, more checkpoints.
+pub fn resume_file(path: &Path, args: &ResumeArgs) -> AppResult<RunEnd> {
+    let (session, scene) = resume_session(path, args)?;
     drive_session(session, &scene, args.stop.clone(), args.quiet)
 }
 
