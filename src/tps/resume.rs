@@ -122,7 +122,8 @@ impl Session {
     ) -> Result<(), String> {
         loop {
             let c = self.next_checkpoint();
-            if self.run.run_events_to(target, c, &mut *progress)? || self.run.interrupted() {
+            let done = self.run.run_events_to(target, c, &mut *progress)?;
+            if done || self.run.interrupted() || c.is_infinite() {
                 return Ok(());
             }
             self.periodic(c)?;

@@ -378,7 +378,12 @@ impl TpsRun {
         let finish = self.physics_events() < target;
         let mut k = 0u32;
         while self.physics_events() < target {
-            if self.sim.next_time() >= limit {
+            let next = self.sim.next_time();
+            if next.is_infinite() {
+                // Nothing is left to do: done, wherever the next checkpoint would be.
+                break;
+            }
+            if next >= limit {
                 self.horizon = self.horizon.max(limit);
                 return Ok(false);
             }
