@@ -206,3 +206,16 @@ fn run_until_matches_sequential() {
     assert_same(&a, &b, "run_until");
     assert!(a.events > 1000);
 }
+
+/// A scene where nothing ever happens ends instead of committing empty windows forever.
+#[test]
+fn a_scene_at_rest_ends() {
+    let s = scene(
+        "seed = 1\n[space]\nbox = [10.0, 10.0, 10.0]\n\n[[species]]\nname = \"A\"\nradius = 0.5\n\n\
+         [[particles]]\nspecies = \"A\"\nposition = [2.0, 5.0, 5.0]\nvelocity = [0.0, 0.0, 0.0]\n\
+         [[particles]]\nspecies = \"A\"\nposition = [8.0, 5.0, 5.0]\nvelocity = [0.0, 0.0, 0.0]\n",
+    );
+    let mut run = SectorRun::new(&s.system, &opts(2), false).unwrap();
+    run.run_events(100, |_| {}).unwrap();
+    assert_eq!(run.physics_events(), 0);
+}

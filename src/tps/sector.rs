@@ -63,6 +63,8 @@ pub struct SectorStats {
     pub failed_windows: u64,
     /// Of those, the ones a halo copy failed (the rest: a displacement allowance).
     pub halo_failures: u64,
+    /// Windows that stopped early because a sector's log outgrew its budget.
+    pub budget_stops: u64,
     /// Windows that built their sectors' models afresh (the first, and after failures).
     pub rebuilds: u64,
     /// Rounds that ran one instant on the whole system, because a window failed at once.
@@ -321,6 +323,22 @@ impl SectorSim {
         Ok(())
     }
 
+    /// Runs every step before `t`, unless the window's log grows past `budget` records
+    /// first: then it finishes the current instant and returns the boundary after it.
+    fn run_before_within(&mut self, t: Time, budget: usize) -> Result<Option<Time>, DevsError> {
+        while self.sim.next_time() < t {
+            if self.rec.records.len() >= budget {
+                let now = self.sim.now();
+                while self.sim.next_time() == now {
+                    self.sim.step(&mut self.rec)?;
+                }
+                return Ok(Some(now.next_up()));
+            }
+            self.sim.step(&mut self.rec)?;
+        }
+        Ok(None)
+    }
+
     fn responder(&self) -> &Responder {
         self.sim
             .model::<Responder>(self.responder)
@@ -455,6 +473,8 @@ struct Speculation {
     /// The particles the models held at the window's start.
     present: Vec<bool>,
     snapshots: Vec<Snapshot>,
+    /// Where the sector stopped short of the window's end, its log full.
+    stopped: Option<Time>,
     /// Each own particle's largest displacement from its place at the window's start.
     disp: Vec<(u32, f64)>,
     /// Own particles that went beyond their allowance, and when.
@@ -804,9 +824,21 @@ impl SectorRun {
         self.stats.seconds_speculate += clock.elapsed().as_secs_f64();
         let clock = std::time::Instant::now();
         let owner = self.owners(&plans);
-        let t_disp = self.reach_failure(&specs, &owner, t_e);
         let speculated: usize = specs.iter().map(|s| s.sim.rec.records.len()).sum();
-        let mut t_star = t_disp;
+        if speculated == 0
+            && !limit.is_finite()
+            && specs.iter().all(|s| !s.sim.sim.next_time().is_finite())
+        {
+            // Nothing will ever happen again.
+            self.live = None;
+            return Ok(false);
+        }
+        let t_stop = specs.iter().filter_map(|s| s.stopped).min();
+        if t_stop.is_some() {
+            self.stats.budget_stops += 1;
+        }
+        let t_disp = self.reach_failure(&specs, &owner, t_stop.unwrap_or(t_e));
+        let mut t_star = t_disp.min(t_stop.unwrap_or(t_e));
         // Dependencies on halo copies, against their owners.
         for (k, spec) in specs.iter().enumerate() {
             let plan = &plans[k];
@@ -1059,17 +1091,35 @@ impl SectorRun {
                     // a window that fails later commits up to the last one before its t*
                     // without running anything again.
                     let mut snapshots = Vec::new();
+                    // A window whose log outgrows a few events per particle stops early (a
+                    // first window far too long for a stiff scene, say).
+                    let budget = if check {
+                        8 * present.iter().filter(|&&p| p).count() + 1024
+                    } else {
+                        usize::MAX
+                    };
+                    let mut stopped = None;
                     if check {
                         for k in 1..STAGES {
                             let b = t_w.plus(t_e.since(t_w) * k as f64 / STAGES as f64);
                             if b <= t_w || b >= t_e {
                                 continue;
                             }
-                            sim.run_before(b).map_err(|e| e.to_string())?;
+                            stopped = sim
+                                .run_before_within(b, budget)
+                                .map_err(|e| e.to_string())?;
+                            if stopped.is_some() {
+                                break;
+                            }
                             snapshots.push(sim.snapshot(b, &plan.own, sim.rec.records.len()));
                         }
                     }
-                    sim.run_before(t_e).map_err(|e| e.to_string())?;
+                    if stopped.is_none() {
+                        stopped = sim
+                            .run_before_within(t_e, budget)
+                            .map_err(|e| e.to_string())?;
+                    }
+                    let t_end = stopped.unwrap_or(t_e);
                     let log = sim.take_updates();
                     let (by_particle, first) = index_updates(n, log);
                     let mut spec = Speculation {
@@ -1080,6 +1130,7 @@ impl SectorRun {
                         rebuilt,
                         present,
                         snapshots,
+                        stopped,
                         disp: Vec::new(),
                         violators: Vec::new(),
                     };
@@ -1094,11 +1145,11 @@ impl SectorRun {
                         segs.push((p.traj.t0, p.traj));
                         segs.extend(spec.history(i).iter().filter(|u| u.3).map(|u| (u.1, u.2)));
                         let start = p.traj.at(t_w);
-                        let d = max_displacement(world, start, t_e, &segs);
+                        let d = max_displacement(world, start, t_end, &segs);
                         spec.disp.push((i, d));
                         if d > allow {
                             if let Some(f) =
-                                displacement_failure(world, start, t_w, t_e, &segs, allow)
+                                displacement_failure(world, start, t_w, t_end, &segs, allow)
                             {
                                 spec.violators.push((i, f));
                             }
