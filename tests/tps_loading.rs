@@ -36,20 +36,24 @@ fn loaded_groups_of_three_and_more_conserve_momentum_and_stay_a_forest() {
         let s = parse_scene(&scene(0.05), "loading.toml").unwrap();
         let mut run = TpsRun::new(s.system.build("TPS"), Engine::Sequential, false).unwrap();
         // Walls take momentum, so compare only between wall hits: check the pair law by
-        // the momentum change of each step excluding wall collisions.
+        // the momentum change of each step excluding wall collisions. A wall collision's
+        // record is output one step after the responder applied it, so a step's change is
+        // checked once the next step has shown no new wall record either.
         let mut last_walls = 0;
         let (mut p0, _) = momentum(run.responder());
+        let mut unchecked: Option<(f64, f64)> = None;
         for _ in 0..200_000 {
             run.step().unwrap();
+            let walls = run.trace.tally().wall_collisions;
             let r = run.responder();
-            let walls = r.stats().wall_collisions;
             let (p, scale) = momentum(r);
             if walls == last_walls {
-                assert!(
-                    (p - p0).length() <= 1e-10 * scale,
-                    "{share}: momentum moved by {}",
-                    (p - p0).length()
-                );
+                if let Some((moved, scale)) = unchecked {
+                    assert!(moved <= 1e-10 * scale, "{share}: momentum moved by {moved}");
+                }
+                unchecked = Some(((p - p0).length(), scale));
+            } else {
+                unchecked = None;
             }
             last_walls = walls;
             p0 = p;

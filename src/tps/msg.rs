@@ -48,6 +48,20 @@ pub enum EventKind {
     Insertion = 10,
 }
 
+impl EventKind {
+    /// Physics events as DESIGN counts them (events per second, `--events`): collisions of
+    /// every kind and random impulses.
+    pub fn is_physics(self) -> bool {
+        matches!(
+            self,
+            EventKind::Collision
+                | EventKind::TetherCollision
+                | EventKind::WallCollision
+                | EventKind::Impulse
+        )
+    }
+}
+
 /// The other end of a tether: a particle, or a fixed point (a docking site on a wall).
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub enum TetherEnd {

@@ -25,7 +25,8 @@ pub struct PhysicsTally {
     pub attachments: u64,
     pub detachments: u64,
     pub escapes: u64,
-    /// Σ r_ij · Δp_i over blocking collisions, for the collision virial.
+    /// Σ r_ij · Δp_i over the momentum exchanged between particles (blocking collisions,
+    /// loads and restitutions), for the collision virial.
     pub virial: f64,
     pub max_overlap: f64,
     pub max_tether_excess: f64,
@@ -149,13 +150,7 @@ impl PhysicsTrace {
             self.instant = t;
             self.at_instant = 0;
         }
-        if matches!(
-            r.kind,
-            EventKind::Collision
-                | EventKind::TetherCollision
-                | EventKind::WallCollision
-                | EventKind::Impulse
-        ) {
+        if r.kind.is_physics() {
             self.physics_events += 1;
             self.at_instant += 1;
             self.max_at_instant = self.max_at_instant.max(self.at_instant);

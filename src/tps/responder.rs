@@ -90,24 +90,11 @@ pub struct Particle {
     pub links: Vec<Link>,
 }
 
-/// Physics counters and diagnostics of the statistics window.
+/// The responder's own counters of the statistics window. Physics counts and diagnostics
+/// (collisions, virial, overlap, tether excess) are not here: they are reduced from the
+/// physics records in canonical order ([`super::observe::PhysicsTally`]), for every engine.
 #[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct ResponderStats {
-    pub collisions: u64,
-    pub tether_collisions: u64,
-    pub wall_collisions: u64,
-    pub impulses: u64,
-    pub attachments: u64,
-    pub detachments: u64,
-    pub escapes: u64,
-    /// Σ x_i · Δp_i over the momentum exchanged between particles (blocking collisions,
-    /// loads and restitutions), for the collision virial; for a pair it is r_ij · Δp_i with
-    /// r_ij = x_i − x_j.
-    pub virial: f64,
-    /// Largest penetration at a blocking collision, relative to the blocking distance.
-    pub max_overlap: f64,
-    /// Largest stretch beyond d_t at a tethering collision, relative to d_t.
-    pub max_tether_excess: f64,
     /// Collisions that arrived after one of their particles had moved on.
     pub stale: u64,
     /// Collisions that were loaded, and group restitutions.
@@ -117,12 +104,6 @@ pub struct ResponderStats {
     pub max_group_size: u64,
     /// Removed particles put back.
     pub insertions: u64,
-}
-
-impl ResponderStats {
-    pub fn physics_events(&self) -> u64 {
-        self.collisions + self.tether_collisions + self.wall_collisions + self.impulses
-    }
 }
 
 /// One pending load: the collision it stands for and the relative motion it took away.
@@ -435,7 +416,6 @@ impl Responder {
                         .pair(self.parts[i].species, self.parts[j].species)
                         .blocking;
                     strain = (d - dist) / d;
-                    self.stats.max_overlap = self.stats.max_overlap.max(strain);
                     let loading = self.world.loading.filter(|l| l.restitution_time > 0.0);
                     if approaching && dist > 0.0 {
                         let n = dx / dist;
@@ -446,20 +426,16 @@ impl Responder {
                             let jimp = physics::collision_impulse(n, dv, inv_i, inv_j, e);
                             (vi, vj) = physics::apply_pair_impulse(vi, vj, inv_i, inv_j, jimp);
                             virial = (-dx).dot(jimp);
-                            self.stats.virial += virial;
                         }
                     }
-                    self.stats.collisions += 1;
                 } else {
                     let d = tethered.expect("checked");
                     strain = (dist - d) / d;
-                    self.stats.max_tether_excess = self.stats.max_tether_excess.max(strain);
                     if !approaching && dist > 0.0 {
                         let n = dx / dist;
                         let jimp = physics::collision_impulse(n, dv, inv_i, inv_j, e);
                         (vi, vj) = physics::apply_pair_impulse(vi, vj, inv_i, inv_j, jimp);
                     }
-                    self.stats.tether_collisions += 1;
                 }
                 // A load has already moved every member at the group's velocity.
                 if !loaded {
@@ -489,14 +465,12 @@ impl Responder {
                 let dist = dx.length();
                 let mut v = self.parts[i].traj.v;
                 let strain = (dist - link.tether.length) / link.tether.length;
-                self.stats.max_tether_excess = self.stats.max_tether_excess.max(strain);
                 // Δv = 0 − v; separating when Δx·Δv > 0.
                 if dx.dot(-v) > 0.0 && dist > 0.0 {
                     let jimp =
                         physics::collision_impulse(dx / dist, -v, self.parts[i].inv_mass, 0.0, e);
                     v = physics::apply_impulse(v, self.parts[i].inv_mass, jimp);
                 }
-                self.stats.tether_collisions += 1;
                 self.respond(c.i, x, v, t);
                 self.record_with(
                     port::COLLISION,
@@ -525,7 +499,6 @@ impl Responder {
                 } else {
                     DVec3::ZERO
                 };
-                self.stats.wall_collisions += 1;
                 if !self.kick_group(c.i, jw, t) {
                     v = physics::apply_impulse(v, self.parts[i].inv_mass, jw);
                     self.respond(c.i, x, v, t);
@@ -601,9 +574,7 @@ impl Responder {
             .zip(&members)
             .map(|(&m, &(_, u))| (m, v - u))
             .collect();
-        let w = self.exchange_virial(&exchange, t);
-        self.stats.virial += w;
-        self.pending_virial += w;
+        self.pending_virial += self.exchange_virial(&exchange, t);
         let given = self.groups[g as usize]
             .members
             .iter()
@@ -739,9 +710,7 @@ impl Responder {
             .iter()
             .map(|&(m, vm)| (m, vm - self.parts[m as usize].traj.v))
             .collect();
-        let w = self.exchange_virial(&exchange, t);
-        self.stats.virial += w;
-        self.pending_virial += w;
+        self.pending_virial += self.exchange_virial(&exchange, t);
         for &(m, vm) in &v {
             self.group_of[m as usize] = NONE;
             if self.parts[m as usize].present {
@@ -855,7 +824,6 @@ impl Responder {
             let at = t.plus(exponential(&mut rng, off_rate));
             self.breaks.push(Reverse((at, i, serial)));
         }
-        self.stats.attachments += 1;
         self.out.push(
             port::RESPONSE,
             Msg::Tether(TetherChange {
@@ -887,7 +855,6 @@ impl Responder {
             }
             TetherEnd::Anchor(_) => NONE,
         };
-        self.stats.detachments += 1;
         self.out.push(
             port::RESPONSE,
             Msg::Tether(TetherChange {
@@ -910,7 +877,6 @@ impl Responder {
         let x = p.traj.at(t);
         let v = physics::random_impulse_velocity(p.traj.v, ri.alpha, ri.kt, p.mass, xi);
         let dp = (v - p.traj.v) * p.mass;
-        self.stats.impulses += 1;
         // A loaded member passes its kick to the whole group.
         if !self.kick_group(id, dp, t) {
             self.respond(id, x, v, t);
@@ -938,7 +904,6 @@ impl Responder {
         let x = self.parts[id as usize].traj.at(t);
         self.parts[id as usize].present = false;
         self.respond(id, x, DVec3::ZERO, t);
-        self.stats.escapes += 1;
         self.record(port::ESCAPE, kind, id, NONE);
     }
 

@@ -11,7 +11,6 @@ use serde::{Deserialize, Serialize};
 use super::msg::Msg;
 use super::observe::{PhysicsTally, PhysicsTrace};
 use super::responder::{unwrapped_position, Particle, Responder};
-use super::ri::RandomImpulseGenerator;
 use super::state::TpsState;
 use super::world::World;
 use crate::devs::{hex16, Coupled, DevsError, Engine, Observer, Simulator, Time};
@@ -256,13 +255,11 @@ impl TpsRun {
     /// Flattens `root`, which must contain exactly one atomic model named `responder`.
     pub fn new(root: Coupled<Msg>, engine: Engine, keep_trace: bool) -> Result<TpsRun, DevsError> {
         let flat = root.flatten()?;
-        let responder = (0..flat.len())
-            .find(|&i| flat.name(i).ends_with(".responder"))
-            .ok_or_else(|| DevsError::UnknownModel {
-                coupled: "root".into(),
-                model: "responder".into(),
-            })?;
-        let ri = (0..flat.len()).find(|&i| flat.name(i).ends_with(".RI"));
+        let (responder, ri) = super::state::locate(&flat);
+        let responder = responder.ok_or_else(|| DevsError::UnknownModel {
+            coupled: "root".into(),
+            model: "responder".into(),
+        })?;
         let start = {
             let m: &dyn crate::devs::Atomic<Msg> = flat.models[responder].as_ref();
             m.as_any()
@@ -302,17 +299,7 @@ impl TpsRun {
     /// The TPS state at boundary `t`. Only meaningful when every event before `t` has
     /// happened and none at or after it, which [`TpsRun::run_before`] leaves.
     pub fn export_state(&self, t: Time) -> TpsState {
-        let (particles, responder) = self.responder().export();
-        let ri = self
-            .ri
-            .and_then(|i| self.sim.model::<RandomImpulseGenerator>(i))
-            .map_or_else(Vec::new, |g| g.streams());
-        TpsState {
-            t,
-            particles,
-            responder,
-            ri,
-        }
+        super::state::export(&self.sim, self.responder, self.ri, t)
     }
 
     /// Runs every step before `t` (none at `t`): afterwards the run is at boundary `t`.

@@ -28,10 +28,9 @@ use glam::DVec3;
 use serde::Serialize;
 
 use super::build::System;
-use super::msg::{EventKind, Msg, PhysicsRecord, Trajectory, NONE};
+use super::msg::{Msg, PhysicsRecord, Trajectory, NONE};
 use super::observe::PhysicsTrace;
 use super::responder::Responder;
-use super::ri::RandomImpulseGenerator;
 use super::run::{window_stats, Provenance, RunStats, Window, WindowEnd, TPS_LIVELOCK_BOUND};
 use super::state::TpsState;
 use super::world::World;
@@ -225,10 +224,8 @@ impl SectorSim {
     fn build(system: &System, state: &TpsState, mask: Option<&[bool]>) -> Result<Self, String> {
         let root = system.build_from_state("TPS", [1, 1, 1], state, mask)?;
         let flat = root.flatten().map_err(|e| e.to_string())?;
-        let responder = (0..flat.len())
-            .find(|&i| flat.name(i).ends_with(".responder"))
-            .ok_or("no responder")?;
-        let ri = (0..flat.len()).find(|&i| flat.name(i).ends_with(".RI"));
+        let (responder, ri) = super::state::locate(&flat);
+        let responder = responder.ok_or("no responder")?;
         let mut sim =
             Simulator::from_flat(flat, Engine::Sequential, state.t).map_err(|e| e.to_string())?;
         sim.set_livelock_bound(TPS_LIVELOCK_BOUND);
@@ -248,10 +245,7 @@ impl SectorSim {
     /// The own particles' states at boundary `t` (the models stand there).
     fn snapshot(&self, t: Time, own: &[u32], records: usize) -> Snapshot {
         let parts = self.responder().particles();
-        let streams = self
-            .ri
-            .and_then(|i| self.sim.model::<RandomImpulseGenerator>(i))
-            .map(|g| g.streams());
+        let streams = super::state::ri_streams(&self.sim, self.ri);
         Snapshot {
             t,
             particles: own
@@ -346,28 +340,8 @@ impl SectorSim {
     }
 
     fn export(&self, t: Time) -> TpsState {
-        let (particles, responder) = self.responder().export();
-        let ri = self
-            .ri
-            .and_then(|i| self.sim.model::<RandomImpulseGenerator>(i))
-            .map_or_else(Vec::new, |g| g.streams());
-        TpsState {
-            t,
-            particles,
-            responder,
-            ri,
-        }
+        super::state::export(&self.sim, self.responder, self.ri, t)
     }
-}
-
-fn is_physics(kind: EventKind) -> bool {
-    matches!(
-        kind,
-        EventKind::Collision
-            | EventKind::TetherCollision
-            | EventKind::WallCollision
-            | EventKind::Impulse
-    )
 }
 
 /// Earliest time at which the displacement of a particle that started the window at
@@ -873,7 +847,7 @@ impl SectorRun {
             let mut times: Vec<Time> = Vec::new();
             for (k, spec) in specs.iter().enumerate() {
                 for &(t, rec) in &spec.sim.rec.records {
-                    if t < t_star && owner[rec.ids[0] as usize] == k as u32 && is_physics(rec.kind)
+                    if t < t_star && owner[rec.ids[0] as usize] == k as u32 && rec.kind.is_physics()
                     {
                         times.push(t);
                     }
@@ -1185,7 +1159,7 @@ impl SectorRun {
                 debug_assert!(t < t_star);
                 if owner[rec.ids[0] as usize] == k as u32 {
                     records.push((t, rec));
-                } else if is_physics(rec.kind) {
+                } else if rec.kind.is_physics() {
                     self.halo_events += 1;
                 }
             }
@@ -1206,10 +1180,7 @@ impl SectorRun {
                 continue;
             }
             let parts = sim.responder().particles();
-            let streams = sim
-                .ri
-                .and_then(|i| sim.sim.model::<RandomImpulseGenerator>(i))
-                .map(|g| g.streams());
+            let streams = super::state::ri_streams(&sim.sim, sim.ri);
             for &i in &plans[k].own {
                 let i = i as usize;
                 let mut p = parts[i].clone();

@@ -8,9 +8,10 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::responder::{Particle, ResponderState};
-use super::ri::RiStream;
-use crate::devs::Time;
+use super::msg::Msg;
+use super::responder::{Particle, Responder, ResponderState};
+use super::ri::{RandomImpulseGenerator, RiStream};
+use crate::devs::{FlatModel, Simulator, Time};
 
 /// A TPS system's state at boundary `t`: every event before `t` has happened, none at or
 /// after it.
@@ -21,4 +22,37 @@ pub struct TpsState {
     pub responder: ResponderState,
     /// One stream per particle; empty when the system has no random impulses.
     pub ri: Vec<RiStream>,
+}
+
+/// The flattened indices of a TPS model's responder and RI model (if it has random
+/// impulses): what every engine needs to take a state from its models.
+pub(crate) fn locate(flat: &FlatModel<Msg>) -> (Option<usize>, Option<usize>) {
+    let find = |suffix: &str| (0..flat.len()).find(|&i| flat.name(i).ends_with(suffix));
+    (find(".responder"), find(".RI"))
+}
+
+/// Every RI stream of the models, if they have an RI model.
+pub(crate) fn ri_streams(sim: &Simulator<Msg>, ri: Option<usize>) -> Option<Vec<RiStream>> {
+    ri.and_then(|i| sim.model::<RandomImpulseGenerator>(i))
+        .map(|g| g.streams())
+}
+
+/// The state of TPS models standing at boundary `t` (every event before it done, none at
+/// or after it).
+pub(crate) fn export(
+    sim: &Simulator<Msg>,
+    responder: usize,
+    ri: Option<usize>,
+    t: Time,
+) -> TpsState {
+    let (particles, responder) = sim
+        .model::<Responder>(responder)
+        .expect("the responder index names the responder")
+        .export();
+    TpsState {
+        t,
+        particles,
+        responder,
+        ri: ri_streams(sim, ri).unwrap_or_default(),
+    }
 }
