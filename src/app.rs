@@ -7,9 +7,11 @@ use std::sync::Arc;
 
 use serde_json::json;
 
+use crate::checkpoint::RunCheckpoint;
 use crate::devs::{Engine, Time};
 use crate::output;
-use crate::pnt::observe::{run_pnt, PntRunOptions};
+use crate::pnt::observe::{resume_pnt, run_pnt, PntResult, PntRunOptions};
+use crate::pnt::resume::{PntCheckpoint, PntPlan};
 use crate::pnt::{Pnt, DEFAULT_SCENE};
 use crate::scene::gas::{gas_scene, GasOptions};
 use crate::scene::{load_scene, parse_scene, Scene};
@@ -41,10 +43,6 @@ pub struct RunArgs {
     /// Folder of the checkpoints [default: `OUT/checkpoints`].
     pub checkpoint: Option<PathBuf>,
 }
-
-/// Why nerve-terminal scenes cannot be checkpointed.
-pub const PNT_CHECKPOINT_REFUSAL: &str = "checkpoints of nerve-terminal scenes are not supported \
-    yet: the upper models' state is not captured";
 
 /// How a run ended.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -117,60 +115,51 @@ pub fn run_file(path: &Path, args: &RunArgs) -> AppResult<RunEnd> {
 }
 
 fn run_loaded(scene: Scene, text: &str, args: &RunArgs) -> AppResult<RunEnd> {
-    if scene.spec.pnt.is_some() && (args.checkpoint_every.is_some() || args.checkpoint.is_some()) {
-        return Err(format!(
-            "{}: --checkpoint-every: {PNT_CHECKPOINT_REFUSAL}",
-            scene.file
-        )
-        .into());
-    }
     if scene.spec.pnt.is_some() {
         // PNT scenes run on the kernel's engines; the sector windows do not yet reach the
         // upper hierarchy (docs/parallel.md).
-        let eng = engine(
-            if args.engine == "auto" {
-                "sequential"
-            } else {
-                &args.engine
-            },
-            args.threads,
-        )?;
+        let engine_name = if args.engine == "auto" {
+            "sequential"
+        } else {
+            &args.engine
+        };
+        let eng = engine(engine_name, args.threads)?;
+        let every = checkpoint_period(args.checkpoint_every, args.checkpoint.as_deref())?;
+        if args.events.is_some() {
+            return Err(format!(
+                "{}: --events: a nerve-terminal run goes to a time (--until or the scene's pnt.until)",
+                scene.file
+            )
+            .into());
+        }
+        let seed = args.seed;
         let pnt = Pnt::from_scene(scene)?;
-        let res = run_pnt(
-            &pnt,
-            &PntRunOptions {
-                engine: eng,
-                engine_name: args.engine.clone(),
-                out: Some(args.out.clone()),
-                until: args.until,
-                progress: !args.quiet,
-                xyz_every: args.xyz_every,
-                stop: args.stop.clone(),
-            },
-        )?;
-        if let Some(p) = &args.stats {
-            output::write_atomic_bytes(
-                p,
-                (serde_json::to_string_pretty(&res.stats)? + "\n").as_bytes(),
-            )?;
-        }
-        if !args.quiet {
-            for f in &res.files {
-                eprintln!("wrote {}", f.display());
-            }
-            let last = res.samples.last().expect("at least one sample");
-            eprintln!(
-                "t = {}: {} vesicles remain, {} released, {} docked; {} physics events in {:.1} s",
-                last.t,
-                last.vesicles_remaining,
-                last.released_total,
-                last.docked,
-                res.stats.events,
-                res.stats.wall_seconds
-            );
-        }
-        println!("{}", serde_json::to_string(&res.stats)?);
-        return Ok(end_of(res.stats.interrupted, args.quiet));
+        let plan = PntPlan {
+            scene_text: text.to_owned(),
+            scene_file: pnt.scene.file.clone(),
+            seed,
+            engine: engine_name.to_owned(),
+            threads: args.threads,
+            until: args.until.unwrap_or(pnt.spec.until),
+            xyz_every: args.xyz_every,
+            every,
+            next: 1,
+            checkpoint_dir: checkpoint_dir(args.checkpoint.as_deref(), &args.out),
+            out: Some(args.out.clone()),
+            stats: args.stats.clone(),
+        };
+        let options = PntRunOptions {
+            engine: eng,
+            engine_name: args.engine.clone(),
+            out: Some(args.out.clone()),
+            until: args.until,
+            progress: !args.quiet,
+            xyz_every: args.xyz_every,
+            stop: args.stop.clone(),
+            checkpoints: Some(plan),
+        };
+        let res = run_pnt(&pnt, &options)?;
+        return finish_pnt(res, args.stats.as_deref(), args.quiet);
     }
     if args.xyz_every.is_some() {
         return Err(format!(
@@ -181,6 +170,42 @@ fn run_loaded(scene: Scene, text: &str, args: &RunArgs) -> AppResult<RunEnd> {
     }
     let session = tps_session(&scene, text, args)?;
     drive_session(session, &scene, args.stop.clone(), args.quiet)
+}
+
+/// Writes a finished (or interrupted) PNT run's stats copy and prints its summary.
+fn finish_pnt(res: PntResult, stats: Option<&Path>, quiet: bool) -> AppResult<RunEnd> {
+    if let Some(p) = stats {
+        output::write_atomic_bytes(
+            p,
+            (serde_json::to_string_pretty(&res.stats)? + "\n").as_bytes(),
+        )?;
+    }
+    if !quiet {
+        for f in &res.files {
+            eprintln!("wrote {}", f.display());
+        }
+        if let Some(last) = res.samples.last() {
+            eprintln!(
+                "t = {}: {} vesicles remain, {} released, {} docked; {} physics events in {:.1} s",
+                last.t,
+                last.vesicles_remaining,
+                last.released_total,
+                last.docked,
+                res.stats.events,
+                res.stats.wall_seconds
+            );
+        }
+        if res.stats.interrupted {
+            if let Some(p) = res.checkpoints.last() {
+                eprintln!(
+                    "wrote {} (resume with `tps-devs resume` on it)",
+                    p.display()
+                );
+            }
+        }
+    }
+    println!("{}", serde_json::to_string(&res.stats)?);
+    Ok(end_of(res.stats.interrupted, quiet))
 }
 
 /// A TPS run of `scene` (whose file holds `text`) as `args` ask for it, not yet started:
@@ -315,16 +340,28 @@ pub struct ResumeArgs {
     pub stop: Option<Arc<AtomicBool>>,
 }
 
-/// Reads a checkpoint (refusing a bad file with the reason) and the scene, models and
-/// window it holds.
-pub fn load_tps_checkpoint(path: &Path) -> AppResult<(TpsCheckpoint, Scene)> {
-    let ck: TpsCheckpoint = crate::checkpoint::read_checkpoint(path)?;
-    let plan = &ck.plan;
-    let scene = with_seed(&plan.scene_text, &plan.scene_file, plan.seed)?;
-    if scene.spec.pnt.is_some() {
-        return Err(format!("{}: {PNT_CHECKPOINT_REFUSAL}", path.display()).into());
-    }
+/// Reads a checkpoint (refusing a bad file with the reason) and the scene it was taken of.
+pub fn load_checkpoint(path: &Path) -> AppResult<(RunCheckpoint, Scene)> {
+    let ck: RunCheckpoint = crate::checkpoint::read_checkpoint(path)?;
+    let (text, file, seed) = match &ck {
+        RunCheckpoint::Tps(c) => (&c.plan.scene_text, &c.plan.scene_file, c.plan.seed),
+        RunCheckpoint::Pnt(c) => (&c.plan.scene_text, &c.plan.scene_file, c.plan.seed),
+    };
+    let scene = with_seed(text, file, seed)?;
     Ok((ck, scene))
+}
+
+/// Reads the checkpoint of a TPS run (refusing a bad file, or one of a nerve-terminal run,
+/// with the reason) and the scene it was taken of.
+pub fn load_tps_checkpoint(path: &Path) -> AppResult<(TpsCheckpoint, Scene)> {
+    match load_checkpoint(path)? {
+        (RunCheckpoint::Tps(ck), scene) => Ok((*ck, scene)),
+        (RunCheckpoint::Pnt(_), _) => Err(format!(
+            "{}: a nerve-terminal run's checkpoint: resume it with `tps-devs resume`",
+            path.display()
+        )
+        .into()),
+    }
 }
 
 /// The run checkpoint `path` holds, continued as `args` ask (not yet driven), and its
@@ -378,8 +415,52 @@ pub fn resume_session(path: &Path, args: &ResumeArgs) -> AppResult<(Session, Sce
 /// `resume CHECKPOINT`: continues the run a checkpoint holds to its goal (or the one
 /// given), writing whole-run stats and, with a period, more checkpoints.
 pub fn resume_file(path: &Path, args: &ResumeArgs) -> AppResult<RunEnd> {
+    if let (RunCheckpoint::Pnt(ck), scene) = load_checkpoint(path)? {
+        return resume_pnt_file(*ck, scene, args);
+    }
     let (session, scene) = resume_session(path, args)?;
     drive_session(session, &scene, args.stop.clone(), args.quiet)
+}
+
+/// Continues a nerve-terminal run from its checkpoint `ck`, as `args` ask.
+fn resume_pnt_file(ck: PntCheckpoint, scene: Scene, args: &ResumeArgs) -> AppResult<RunEnd> {
+    if args.events.is_some() {
+        return Err("--events: a nerve-terminal run goes to a time (give --until)".into());
+    }
+    let pnt = Pnt::from_scene(scene)?;
+    let mut plan = ck.plan.clone();
+    let from = plan.out.clone();
+    if let Some(t) = args.until {
+        plan.until = t;
+    }
+    if let Some(out) = &args.out {
+        plan.out = Some(out.clone());
+    }
+    if let Some(s) = &args.stats {
+        plan.stats = Some(s.clone());
+    }
+    if let Some(every) = checkpoint_period(args.checkpoint_every, None)? {
+        // A new period: its multiples still count from time zero, the first one after here.
+        plan.every = Some(every);
+        plan.next = (ck.state.tps.t.as_f64() / every).floor() as u64 + 1;
+    }
+    if let Some(dir) = &args.checkpoint {
+        plan.checkpoint_dir = dir.clone();
+    } else if let Some(out) = &args.out {
+        plan.checkpoint_dir = checkpoint_dir(None, out);
+    }
+    let options = PntRunOptions {
+        engine: engine(&plan.engine, plan.threads)?,
+        engine_name: plan.engine.clone(),
+        out: plan.out.clone(),
+        until: Some(plan.until),
+        progress: !args.quiet,
+        xyz_every: plan.xyz_every,
+        stop: args.stop.clone(),
+        checkpoints: Some(plan.clone()),
+    };
+    let res = resume_pnt(&pnt, ck, from.as_deref(), &options)?;
+    finish_pnt(res, plan.stats.as_deref(), args.quiet)
 }
 
 fn end_of(interrupted: bool, quiet: bool) -> RunEnd {

@@ -337,3 +337,10 @@ mod tests {
         assert_eq!(checkpoint_time(&one), None);
     }
 }
+
+/// What a checkpoint file of this program holds: a TPS run or a nerve-terminal run.
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
+pub enum RunCheckpoint {
+    Tps(Box<crate::tps::resume::TpsCheckpoint>),
+    Pnt(Box<crate::pnt::resume::PntCheckpoint>),
+}

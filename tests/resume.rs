@@ -1,8 +1,8 @@
 //! Checkpoint and resume of TPS runs: a run resumed from any of its checkpoints commits the
 //! uninterrupted run's trace bit for bit and reports the same whole-run physics stats, on
 //! the sequential engine and the sector engine at 1 and 3 threads; taking the checkpoints
-//! changes nothing; bad checkpoint files and nerve-terminal scenes are refused with the
-//! reason; a run stopped by SIGINT leaves a checkpoint that resumes to the same end.
+//! changes nothing; bad checkpoint files, and a nerve-terminal checkpoint where a TPS run
+//! is expected, are refused with the reason; a run stopped by SIGINT leaves a checkpoint that resumes to the same end.
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
@@ -339,21 +339,26 @@ fn the_command_line_resumes_with_the_same_stats_and_trace_bytes() {
 }
 
 #[test]
-fn nerve_terminal_scenes_refuse_checkpoints() {
+fn a_nerve_terminal_checkpoint_is_refused_where_a_tps_run_is_expected() {
     let dir = scratch("pnt");
     let o = cli(&[
         "run",
         PNT,
+        "--until",
+        "2",
         "--checkpoint-every",
         "1",
         "--out",
         dir.to_str().unwrap(),
         "--quiet",
     ]);
-    let err = String::from_utf8_lossy(&o.stderr);
-    assert!(!o.status.success());
+    assert!(o.status.success(), "{o:?}");
+    let files = list_checkpoints(&dir.join("checkpoints")).unwrap();
+    assert_eq!(files.len(), 2, "{files:?}");
+    let err = tps_devs::app::load_tps_checkpoint(&files[0].1).unwrap_err();
     assert!(
-        err.contains("checkpoints of nerve-terminal scenes are not supported yet"),
+        err.to_string()
+            .contains("a nerve-terminal run's checkpoint"),
         "{err}"
     );
     let _ = std::fs::remove_dir_all(&dir);

@@ -134,6 +134,11 @@ impl AtomicFile {
         &mut self.file
     }
 
+    /// The temporary file the bytes go to until commit.
+    pub(crate) fn temp(&self) -> &Path {
+        &self.guard.temp
+    }
+
     /// The file this will become.
     pub(crate) fn target(&self) -> &Path {
         &self.target

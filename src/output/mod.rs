@@ -22,7 +22,7 @@ pub use error::OutputError;
 pub use numfmt::format_f64;
 pub use plot::{figure15, xy_plot, Figure15Data, XySeries, PLOT_SIZE};
 pub use snapshot::{render_snapshot, SnapParticle, SnapshotData};
-pub use xyz::{read_xyz, XyzAtom, XyzCell, XyzFrame, XyzWriter};
+pub use xyz::{read_xyz, XyzAtom, XyzCell, XyzFrame, XyzProgress, XyzWriter};
 
 #[cfg(test)]
 pub(crate) mod testutil {

@@ -15,7 +15,7 @@ use plotters::prelude::*;
 use std::path::Path;
 
 /// One particle of a snapshot.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct SnapParticle {
     /// Centre position (world units, same as the membrane's).
     pub pos: [f64; 3],
@@ -28,7 +28,7 @@ pub struct SnapParticle {
 }
 
 /// Everything a snapshot shows.
-#[derive(Clone, Debug, Default, PartialEq)]
+#[derive(Clone, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct SnapshotData {
     /// The particles, in any order (they are depth-sorted here).
     pub particles: Vec<SnapParticle>,

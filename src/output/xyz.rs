@@ -13,7 +13,8 @@
 use super::atomic::AtomicFile;
 use super::numfmt::format_f64;
 use super::OutputError;
-use std::io::{BufRead, BufReader, Write};
+use crate::devs::Fnv64;
+use std::io::{BufRead, BufReader, Read, Write};
 use std::path::{Path, PathBuf};
 
 /// The simulation cell written on each frame's second line.
@@ -63,6 +64,10 @@ pub struct XyzWriter {
     atom_count: usize,
     cell: XyzCell,
     frames: usize,
+    /// Bytes written so far and their FNV-1a hash: what a checkpoint records, so that a
+    /// resumed run can check the file it appends to.
+    bytes: u64,
+    hash: Fnv64,
     // Reused across frames: one formatted line at a time keeps memory flat.
     line: String,
 }
@@ -79,8 +84,104 @@ impl XyzWriter {
             atom_count,
             cell,
             frames: 0,
+            bytes: 0,
+            hash: Fnv64::new(),
             line: String::new(),
         })
+    }
+
+    /// A trajectory at `path` continuing the one at `from` (often the same file) after the
+    /// frames `progress` records (taken by [`XyzWriter::publish`] at a checkpoint): `from`
+    /// must start with exactly those bytes, which are kept; anything after them (frames of a
+    /// run that went on past the checkpoint) is dropped. Nothing at `path` changes until
+    /// [`finish`](XyzWriter::finish).
+    pub fn resume(
+        from: &Path,
+        path: &Path,
+        atom_count: usize,
+        cell: XyzCell,
+        progress: &XyzProgress,
+    ) -> Result<Self, OutputError> {
+        let mut w = Self::create(path, atom_count, cell)?;
+        let mut src = std::fs::File::open(from).map_err(|e| {
+            OutputError::io(
+                from,
+                "opening the trajectory to append to after a resume",
+                e,
+            )
+        })?;
+        let mut left = progress.bytes;
+        let mut buf = vec![0u8; 1 << 16];
+        while left > 0 {
+            let want = buf.len().min(left as usize);
+            let got = src
+                .read(&mut buf[..want])
+                .map_err(|e| OutputError::io(from, "reading", e))?;
+            if got == 0 {
+                return Err(OutputError::new(
+                    from,
+                    format!(
+                        "the trajectory is {} bytes long, but the checkpoint's {} frames take {} bytes: \
+                         it is not the file this run wrote",
+                        progress.bytes - left,
+                        progress.frames,
+                        progress.bytes
+                    ),
+                ));
+            }
+            w.put(&buf[..got])?;
+            left -= got as u64;
+        }
+        if w.hash != progress.hash {
+            return Err(OutputError::new(
+                from,
+                format!(
+                    "its first {} frames differ from those the checkpoint recorded: it is not \
+                     the file this run wrote",
+                    progress.frames
+                ),
+            ));
+        }
+        w.frames = progress.frames;
+        Ok(w)
+    }
+
+    /// Appends raw bytes, keeping the count and hash.
+    fn put(&mut self, bytes: &[u8]) -> Result<(), OutputError> {
+        self.file
+            .writer()
+            .write_all(bytes)
+            .map_err(|e| OutputError::io(self.file.target(), "writing trajectory frame", e))?;
+        self.bytes += bytes.len() as u64;
+        self.hash.write(bytes);
+        Ok(())
+    }
+
+    /// Where the trajectory stands.
+    pub fn progress(&self) -> XyzProgress {
+        XyzProgress {
+            frames: self.frames,
+            bytes: self.bytes,
+            hash: self.hash,
+        }
+    }
+
+    /// Puts the frames so far at the target path, whole (a checkpoint's companion: a run
+    /// killed afterwards still leaves the trajectory up to its last checkpoint, which a
+    /// resume appends to), and keeps writing.
+    pub fn publish(&mut self) -> Result<XyzProgress, OutputError> {
+        let target = self.file.target().to_path_buf();
+        self.file
+            .writer()
+            .flush()
+            .map_err(|e| OutputError::io(&target, "flushing", e))?;
+        let temp = self.file.temp().to_path_buf();
+        let bytes = self.bytes;
+        super::atomic::write_atomic(&target, |w| {
+            let mut f = std::fs::File::open(&temp)?.take(bytes);
+            std::io::copy(&mut f, w).map(|_| ())
+        })?;
+        Ok(self.progress())
     }
 
     /// Frames written so far.
@@ -143,19 +244,22 @@ impl XyzWriter {
             v(time),
             pbc.join(" ")
         );
-        let w = self.file.writer();
-        let io_err = |e| OutputError::io(&path, "writing trajectory frame", e);
-        w.write_all(header.as_bytes()).map_err(io_err)?;
+        self.put(header.as_bytes())?;
+        let mut line = std::mem::take(&mut self.line);
         for a in atoms {
-            self.line.clear();
-            self.line.push_str(a.species);
+            line.clear();
+            line.push_str(a.species);
             for x in a.pos.iter().chain(std::iter::once(&a.radius)) {
-                self.line.push(' ');
-                self.line.push_str(&format_f64(*x));
+                line.push(' ');
+                line.push_str(&format_f64(*x));
             }
-            self.line.push_str(if a.present { " 1\n" } else { " 0\n" });
-            w.write_all(self.line.as_bytes()).map_err(io_err)?;
+            line.push_str(if a.present { " 1\n" } else { " 0\n" });
+            if let Err(e) = self.put(line.as_bytes()) {
+                self.line = line;
+                return Err(e);
+            }
         }
+        self.line = line;
         self.frames += 1;
         Ok(())
     }
@@ -166,6 +270,14 @@ impl XyzWriter {
         self.file.commit()?;
         Ok(path)
     }
+}
+
+/// How far a trajectory has been written: frames, bytes and their FNV-1a hash.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+pub struct XyzProgress {
+    pub frames: usize,
+    pub bytes: u64,
+    pub hash: Fnv64,
 }
 
 /// One frame read back by [`read_xyz`].

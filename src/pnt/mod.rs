@@ -5,6 +5,7 @@
 pub mod membrane;
 pub mod models;
 pub mod observe;
+pub mod resume;
 pub mod sweep;
 
 use glam::DVec3;
@@ -304,12 +305,7 @@ impl Pnt {
     /// The PNT coupled model of Figure 12 with its own `action` model, which fires the
     /// scene's action potentials.
     pub fn build(&self) -> Coupled<Msg> {
-        let times = self
-            .action_potentials
-            .iter()
-            .map(|&t| Time::new(t).expect("validated"))
-            .collect();
-        self.build_with(Action::new(times))
+        self.build_with(self.action())
     }
 
     /// The PNT coupled model with `stimulus` in the place of `action`: any atomic model with
@@ -317,26 +313,60 @@ impl Pnt {
     /// Couplings: `action -> fusion`, `action -> kinase -> TPS.transition`,
     /// `fusion -> TPS.remove`, TPS attachment/detachment/escape -> fusion.
     pub fn build_with(&self, stimulus: impl Atomic<Msg> + 'static) -> Coupled<Msg> {
+        self.assemble(self.scene.system.build("TPS"), stimulus, None)
+    }
+
+    /// The PNT coupled model continuing from a checkpoint's state at its boundary time:
+    /// TPS from `state.tps`, the upper models from `state.upper`.
+    pub fn build_from_state(&self, state: &resume::PntModelState) -> Result<Coupled<Msg>, String> {
+        let tps = self
+            .scene
+            .system
+            .build_from_state("TPS", [1, 1, 1], &state.tps, None)?;
+        let mut action = self.action();
+        action.restore(state.upper.fired);
+        Ok(self.assemble(tps, action, Some(&state.upper)))
+    }
+
+    /// The scene's own `action` model.
+    fn action(&self) -> Action {
+        let times = self
+            .action_potentials
+            .iter()
+            .map(|&t| Time::new(t).expect("validated"))
+            .collect();
+        Action::new(times)
+    }
+
+    /// The PNT coupled model around the TPS model `tps`, its upper models fresh or, with
+    /// `upper`, continuing from a checkpoint.
+    fn assemble(
+        &self,
+        tps: Coupled<Msg>,
+        stimulus: impl Atomic<Msg> + 'static,
+        upper: Option<&resume::UpperState>,
+    ) -> Coupled<Msg> {
         let sys = &self.scene.system;
         let seed = sys.world.seed;
         let mut pnt = Coupled::new("PNT");
         pnt.output("escape").output("fusion");
-        pnt.add_coupled(sys.build("TPS"));
+        pnt.add_coupled(tps);
         pnt.add_atomic("action", stimulus);
         let is_vesicle = sys
             .particles
             .iter()
             .map(|p| p.species == self.vesicle)
             .collect();
-        pnt.add_atomic(
-            "fusion",
-            Fusion::new(
-                seed,
-                is_vesicle,
-                self.spec.release_probability,
-                self.spec.fusion_delay,
-            ),
+        let mut fusion = Fusion::new(
+            seed,
+            is_vesicle,
+            self.spec.release_probability,
+            self.spec.fusion_delay,
         );
+        if let Some(u) = upper {
+            fusion.restore(&u.fusion);
+        }
+        pnt.add_atomic("fusion", fusion);
         pnt.ic("action", "ap", "fusion", "ap");
         pnt.ic("fusion", "remove", "TPS", "remove");
         for p in ["attachment", "detachment", "escape"] {
@@ -350,19 +380,21 @@ impl Pnt {
                 .filter(|(_, p)| p.species == s)
                 .map(|(i, _)| i as u32)
                 .collect();
-            pnt.add_atomic(
-                "kinase",
-                Kinase::new(seed, s, ids, self.spec.affinity_recovery_rate),
-            );
+            let mut kinase = Kinase::new(seed, s, ids, self.spec.affinity_recovery_rate);
+            if let Some(u) = upper {
+                kinase.restore(&u.kinase);
+            }
+            pnt.add_atomic("kinase", kinase);
             pnt.ic("action", "ap", "kinase", "ap");
             pnt.ic("kinase", "transition", "TPS", "transition");
         }
         if let Some(delay) = self.spec.recycle_delay {
             let vesicle_radius = sys.world.species[self.vesicle as usize].radius;
-            pnt.add_atomic(
-                "recycle",
-                Recycle::new(delay, self.center, self.radius - vesicle_radius),
-            );
+            let mut recycle = Recycle::new(delay, self.center, self.radius - vesicle_radius);
+            if let Some(u) = upper {
+                recycle.restore(&u.recycle);
+            }
+            pnt.add_atomic("recycle", recycle);
             pnt.ic("TPS", "escape", "recycle", "escape");
             pnt.ic("recycle", "insert", "TPS", "insert");
         }

@@ -5,6 +5,8 @@
 use std::cmp::Reverse;
 use std::collections::{BTreeSet, BinaryHeap};
 
+use serde::{Deserialize, Serialize};
+
 use crate::devs::{Atomic, Bag, Outbox, Outgoing, PortId, Time};
 use crate::tps::msg::{EventKind, Msg, Signal, NONE};
 use crate::tps::rng::{exponential, keyed_rng, uniform01, DrawKind};
@@ -12,6 +14,30 @@ use crate::tps::rng::{exponential, keyed_rng, uniform01, DrawKind};
 /// Time of the earliest entry of a queue of particle ids.
 fn next_due(q: &BinaryHeap<Reverse<(Time, u32)>>) -> Time {
     q.peek().map_or(Time::INFINITY, |r| r.0 .0)
+}
+
+/// A queue of particle ids due at times, as a checkpoint stores it: ascending.
+fn queue_entries(q: &BinaryHeap<Reverse<(Time, u32)>>) -> Vec<(Time, u32)> {
+    let mut v: Vec<(Time, u32)> = q.iter().map(|r| r.0).collect();
+    v.sort();
+    v
+}
+
+/// The queue a checkpoint's entries describe.
+fn queue_from(entries: &[(Time, u32)]) -> BinaryHeap<Reverse<(Time, u32)>> {
+    entries.iter().map(|&e| Reverse(e)).collect()
+}
+
+/// Why an upper model's state cannot be taken now: outputs decided but not yet sent exist
+/// only inside an instant, never at the boundary between two.
+fn at_boundary<M: Clone>(model: &str, out: &Outgoing<M>) -> Result<(), String> {
+    if out.is_empty() {
+        Ok(())
+    } else {
+        Err(format!(
+            "the {model} model has outputs pending: its state is taken between instants only"
+        ))
+    }
 }
 
 /// Takes the ids due by `t` off a queue, in id order (the canonical order of one instant).
@@ -38,6 +64,17 @@ impl Action {
     pub fn new(mut times: Vec<Time>) -> Action {
         times.sort();
         Action { times, next: 0 }
+    }
+
+    /// How many action potentials have fired: the whole dynamic state, since the times
+    /// come from the scene.
+    pub fn fired(&self) -> usize {
+        self.next
+    }
+
+    /// Continues after `fired` action potentials.
+    pub fn restore(&mut self, fired: usize) {
+        self.next = fired.min(self.times.len());
     }
 }
 
@@ -81,6 +118,17 @@ impl Kinase {
             out: Outgoing::default(),
             pending: BinaryHeap::new(),
         }
+    }
+
+    /// The recoveries still due, at an instant boundary.
+    pub fn export(&self) -> Result<Vec<(Time, u32)>, String> {
+        at_boundary("kinase", &self.out)?;
+        Ok(queue_entries(&self.pending))
+    }
+
+    /// Continues with the recoveries [`Kinase::export`] took.
+    pub fn restore(&mut self, pending: &[(Time, u32)]) {
+        self.pending = queue_from(pending);
     }
 }
 
@@ -173,6 +221,30 @@ impl Fusion {
     pub fn docked(&self) -> usize {
         self.docked.len()
     }
+
+    /// The docked vesicles and the fusions scheduled, at an instant boundary.
+    pub fn export(&self) -> Result<FusionState, String> {
+        at_boundary("fusion", &self.out)?;
+        Ok(FusionState {
+            docked: self.docked.iter().copied().collect(),
+            scheduled: queue_entries(&self.scheduled),
+        })
+    }
+
+    /// Continues from a state [`Fusion::export`] took.
+    pub fn restore(&mut self, s: &FusionState) {
+        self.docked = s.docked.iter().copied().collect();
+        self.scheduled = queue_from(&s.scheduled);
+    }
+}
+
+/// The dynamic state of [`Fusion`] between instants.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct FusionState {
+    /// Docked vesicles, ascending.
+    pub docked: Vec<u32>,
+    /// Fusions due, ascending by time then id.
+    pub scheduled: Vec<(Time, u32)>,
 }
 
 impl Atomic<Msg> for Fusion {
@@ -261,6 +333,17 @@ impl Recycle {
             due: BinaryHeap::new(),
             out: Outgoing::default(),
         }
+    }
+
+    /// The returns still due, at an instant boundary.
+    pub fn export(&self) -> Result<Vec<(Time, u32)>, String> {
+        at_boundary("recycle", &self.out)?;
+        Ok(queue_entries(&self.due))
+    }
+
+    /// Continues with the returns [`Recycle::export`] took.
+    pub fn restore(&mut self, due: &[(Time, u32)]) {
+        self.due = queue_from(due);
     }
 }
 

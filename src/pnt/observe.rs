@@ -4,11 +4,15 @@
 
 use std::path::{Path, PathBuf};
 
+use serde::{Deserialize, Serialize};
+
+use super::resume::{take_state, upper_state, PntCheckpoint, PntModelState, PntPlan};
 use super::Pnt;
+use crate::checkpoint::{checkpoint_file_name, write_checkpoint, RunCheckpoint};
 use crate::devs::{Engine, Observer, PortId, Time};
 use crate::output::{
     self, EventLog, Figure15Data, OutputError, SeriesTable, SnapParticle, SnapshotData, XyzAtom,
-    XyzCell, XyzWriter,
+    XyzCell, XyzProgress, XyzWriter,
 };
 use crate::tps::msg::{EventKind, Msg, Signal, TetherEnd};
 use crate::tps::responder::Responder;
@@ -28,7 +32,7 @@ pub const SERIES_COLUMNS: [&str; 9] = [
 ];
 
 /// One row of observables.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Sample {
     pub t: f64,
     pub vesicles_remaining: usize,
@@ -127,8 +131,8 @@ pub fn sample(pnt: &Pnt, r: &Responder, t: Time, released_total: usize) -> Sampl
 
 /// Counts fusions, logs events as they cross the responder, and notes each action
 /// potential when its model sends it (so a user's own stimulus model is logged too).
-#[derive(Default)]
-struct EventCounter {
+#[derive(Clone, Debug, Default, Serialize, Deserialize)]
+pub struct EventCounter {
     responder: u32,
     fusions: usize,
     log: Vec<(f64, String, String)>,
@@ -171,6 +175,8 @@ pub struct PntResult {
     pub action_potentials: Vec<f64>,
     pub stats: RunStats,
     pub files: Vec<PathBuf>,
+    /// Checkpoint files written, in order.
+    pub checkpoints: Vec<PathBuf>,
 }
 
 /// Options of a PNT run.
@@ -186,6 +192,9 @@ pub struct PntRunOptions {
     /// Stops the run at the next event once set (see [`crate::interrupt`]); the outputs then
     /// hold what ran, and the stats say `interrupted`.
     pub stop: Option<std::sync::Arc<std::sync::atomic::AtomicBool>>,
+    /// Where and how often to checkpoint; with a plan, an interrupted run also writes a
+    /// final checkpoint.
+    pub checkpoints: Option<PntPlan>,
 }
 
 impl Default for PntRunOptions {
@@ -198,6 +207,7 @@ impl Default for PntRunOptions {
             progress: false,
             xyz_every: None,
             stop: None,
+            checkpoints: None,
         }
     }
 }
@@ -252,6 +262,20 @@ impl Stops {
     }
 }
 
+/// What a PNT run has observed so far. Its checkpoints carry it, so that a resumed run
+/// writes the whole run's outputs: every sample, event and snapshot since the start, and
+/// the trajectory frames already on disk.
+#[derive(Clone, Debug, Default, Serialize, Deserialize)]
+pub struct Observed {
+    pub samples: Vec<Sample>,
+    pub counter: EventCounter,
+    pub snapshots: Vec<(f64, SnapshotData)>,
+    /// The last stop (sample, frame or snapshot time) done; `None` before the first.
+    pub done: Option<f64>,
+    /// Trajectory frames written, if the run writes a trajectory.
+    pub xyz: Option<XyzProgress>,
+}
+
 /// Runs `model` (a PNT coupled model built from `pnt`, e.g. by [`Pnt::build_with`]) and
 /// observes it as [`run_pnt`] does.
 pub fn run_pnt_model(
@@ -259,11 +283,42 @@ pub fn run_pnt_model(
     model: crate::devs::Coupled<Msg>,
     o: &PntRunOptions,
 ) -> Result<PntResult, Box<dyn std::error::Error>> {
-    let mut run = TpsRun::new(model, o.engine, false)?;
+    let run = TpsRun::new(model, o.engine, false)?;
+    drive(pnt, run, Observed::default(), None, o)
+}
+
+/// Continues the run checkpoint `ck` holds, as `o` asks (its `until`, `out` and
+/// checkpoint plan override the checkpoint's). The trajectory, if the run writes one, is
+/// appended to the one in `trajectory_from` (the folder the run wrote into), which must
+/// start with the frames the checkpoint recorded.
+pub fn resume_pnt(
+    pnt: &Pnt,
+    ck: PntCheckpoint,
+    trajectory_from: Option<&Path>,
+    o: &PntRunOptions,
+) -> Result<PntResult, Box<dyn std::error::Error>> {
+    let model = pnt.build_from_state(&ck.state)?;
+    let mut run = TpsRun::new(model, o.engine, ck.trace.keeps_bytes())?;
+    let i = run.responder;
+    run.trace = ck.trace;
+    run.trace.rebind(i);
+    run.restore_window(ck.window);
+    drive(pnt, run, ck.observed, trajectory_from, o)
+}
+
+/// Takes a PNT run from where it stands (fresh, or resumed with what it had `observed`)
+/// to its end, sampling at every stop and checkpointing as `o.checkpoints` plans.
+fn drive(
+    pnt: &Pnt,
+    mut run: TpsRun,
+    mut observed: Observed,
+    trajectory_from: Option<&Path>,
+    o: &PntRunOptions,
+) -> Result<PntResult, Box<dyn std::error::Error>> {
     run.stop = o.stop.clone();
     let counter = std::sync::Arc::new(parking_lot::Mutex::new(EventCounter {
         responder: run.responder as u32,
-        ..EventCounter::default()
+        ..std::mem::take(&mut observed.counter)
     }));
     struct Shared(std::sync::Arc<parking_lot::Mutex<EventCounter>>);
     impl Observer<Msg> for Shared {
@@ -295,10 +350,19 @@ pub fn run_pnt_model(
             let (c, r) = (pnt.center, pnt.radius);
             let cell = XyzCell::aligned_box((c - r).to_array(), (c + r).to_array());
             let n = run.responder().particles().len();
-            Some(XyzWriter::create(&dir.join("trajectory.xyz"), n, cell)?)
+            let path = dir.join(TRAJECTORY);
+            Some(match &observed.xyz {
+                Some(progress) => {
+                    let from = trajectory_from.unwrap_or(dir).join(TRAJECTORY);
+                    XyzWriter::resume(&from, &path, n, cell, progress)?
+                }
+                None => XyzWriter::create(&path, n, cell)?,
+            })
         }
         _ => None,
     };
+    let mut plan = o.checkpoints.clone();
+    let mut written = Vec::new();
     let bar = if o.progress {
         let b = indicatif::ProgressBar::new(1000);
         b.set_style(
@@ -309,33 +373,63 @@ pub fn run_pnt_model(
     } else {
         None
     };
-    let mut samples = Vec::new();
-    let mut snapshots: Vec<(f64, SnapshotData)> = Vec::new();
-    let (mut next_sample, mut next_frame, mut next_snap) = (0, 0, 0);
     let started = std::time::Instant::now();
-    for ts in stops.all() {
+    let on = |list: &[f64], t: f64| list.binary_search_by(|x| x.total_cmp(&t)).is_ok();
+    let due: Vec<f64> = stops
+        .all()
+        .into_iter()
+        .filter(|&t| observed.done.map_or(true, |d| t > d))
+        .collect();
+    for ts in due {
         let t = Time::new(ts)?;
-        run.run_until(t, |_| {})?;
+        // Periodic checkpoints at or before this stop, each at the boundary before its time.
+        while let Some(p) = plan.as_mut() {
+            let c = p.next_checkpoint();
+            if c > t {
+                break;
+            }
+            run.run_to_boundary(c, |_| {})?;
+            if run.interrupted() {
+                break;
+            }
+            p.next += 1;
+            let state = PntModelState {
+                tps: run.export_state(c),
+                upper: upper_state(&run)?,
+            };
+            written.push(checkpoint(
+                p,
+                state,
+                &mut run,
+                &counter,
+                &mut observed,
+                &mut xyz,
+            )?);
+        }
+        if !run.interrupted() {
+            run.run_until(t, |_| {})?;
+        }
         if run.interrupted() {
             // The series ends at the last stop reached, so that it stays on its grid.
-            // HOOK(checkpoint): the final checkpoint of an interrupted PNT run goes here.
             break;
         }
-        if stops.samples.get(next_sample) == Some(&ts) {
-            next_sample += 1;
+        if on(&stops.samples, ts) {
             let released = counter.lock().fusions;
-            samples.push(sample(pnt, run.responder(), t, released));
+            observed
+                .samples
+                .push(sample(pnt, run.responder(), t, released));
         }
-        if stops.frames.get(next_frame) == Some(&ts) {
-            next_frame += 1;
+        if on(&stops.frames, ts) {
             if let Some(w) = xyz.as_mut() {
                 write_frame(w, run.responder(), t)?;
             }
         }
-        if stops.snapshots.get(next_snap) == Some(&ts) {
-            next_snap += 1;
-            snapshots.push((ts, snapshot(pnt, run.responder(), t)));
+        if on(&stops.snapshots, ts) {
+            observed
+                .snapshots
+                .push((ts, snapshot(pnt, run.responder(), t)));
         }
+        observed.done = Some(ts);
         if let Some(b) = &bar {
             b.set_position((ts / until.max(f64::MIN_POSITIVE) * 1000.0) as u64);
             let rate = run.physics_events() as f64 / started.elapsed().as_secs_f64().max(1e-9);
@@ -344,6 +438,19 @@ pub fn run_pnt_model(
     }
     if let Some(b) = bar {
         b.finish_and_clear();
+    }
+    if run.interrupted() {
+        if let Some(p) = plan.as_ref() {
+            let state = take_state(&mut run)?;
+            written.push(checkpoint(
+                p,
+                state,
+                &mut run,
+                &counter,
+                &mut observed,
+                &mut xyz,
+            )?);
+        }
     }
     let stats = run.stats(Provenance {
         scene_hash: pnt.scene.hash.clone(),
@@ -356,10 +463,10 @@ pub fn run_pnt_model(
         files = write_outputs(
             pnt,
             dir,
-            &samples,
+            &observed.samples,
             &action_potentials,
             &counter.log,
-            &snapshots,
+            &observed.snapshots,
             &stats,
         )?;
         if let Some(w) = xyz {
@@ -367,11 +474,46 @@ pub fn run_pnt_model(
         }
     }
     Ok(PntResult {
-        samples,
+        samples: observed.samples,
         action_potentials,
         stats,
         files,
+        checkpoints: written,
     })
+}
+
+/// File name of the trajectory in the output folder.
+const TRAJECTORY: &str = "trajectory.xyz";
+
+/// Writes a checkpoint of the run standing at the boundary `state` was taken at: first the
+/// trajectory so far (so the checkpoint never expects frames the disk lacks), then the
+/// checkpoint file, named by its time, into the plan's folder.
+fn checkpoint(
+    plan: &PntPlan,
+    state: PntModelState,
+    run: &mut TpsRun,
+    counter: &parking_lot::Mutex<EventCounter>,
+    observed: &mut Observed,
+    xyz: &mut Option<XyzWriter>,
+) -> Result<PathBuf, Box<dyn std::error::Error>> {
+    if let Some(w) = xyz.as_mut() {
+        observed.xyz = Some(w.publish()?);
+    }
+    let mut observed = observed.clone();
+    observed.counter = counter.lock().clone();
+    let t = state.tps.t;
+    let ck = RunCheckpoint::Pnt(Box::new(PntCheckpoint {
+        plan: plan.clone(),
+        state,
+        trace: run.trace.clone(),
+        window: run.window_state(),
+        observed,
+    }));
+    let dir = &plan.checkpoint_dir;
+    std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
+    let path = dir.join(checkpoint_file_name(t));
+    write_checkpoint(&path, &ck)?;
+    Ok(path)
 }
 
 /// One trajectory frame: every particle ever in the system, in id order, so the atom

@@ -12,7 +12,7 @@ use super::observe::PhysicsTrace;
 use super::run::WindowState;
 use super::sector::AnyTpsRun;
 use super::state::TpsState;
-use crate::checkpoint::{checkpoint_file_name, write_checkpoint};
+use crate::checkpoint::{checkpoint_file_name, write_checkpoint, RunCheckpoint};
 use crate::devs::Time;
 
 /// How far a run goes after its warm-up.
@@ -91,7 +91,7 @@ impl Session {
         };
         std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
         let path = dir.join(checkpoint_file_name(ck.state.t));
-        write_checkpoint(&path, &ck).map_err(|e| e.to_string())?;
+        write_checkpoint(&path, &RunCheckpoint::Tps(Box::new(ck))).map_err(|e| e.to_string())?;
         self.written.push(path.clone());
         Ok(path)
     }

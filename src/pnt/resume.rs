@@ -1,0 +1,130 @@
+//! Checkpointing a nerve-terminal run and resuming it: the state of the upper models
+//! (action, kinase, fusion, recycle) beside the TPS state, what the run has observed so far
+//! (samples, event log, snapshots, trajectory frames) and how it was asked to go. Like a TPS
+//! checkpoint it is taken at an event boundary, so a resumed run commits the uninterrupted
+//! run's trace bit for bit and appends to the same output series.
+
+use std::path::PathBuf;
+
+use serde::{Deserialize, Serialize};
+
+use super::models::{Action, Fusion, FusionState, Kinase, Recycle};
+use super::observe::Observed;
+use crate::devs::{Simulator, Time};
+use crate::tps::msg::Msg;
+use crate::tps::observe::PhysicsTrace;
+use crate::tps::run::{TpsRun, WindowState};
+use crate::tps::state::TpsState;
+
+/// The upper models' dynamic state between instants (their parameters come from the scene).
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct UpperState {
+    /// Action potentials fired so far.
+    pub fired: usize,
+    /// Synapsin affinity recoveries due (empty without synapsin).
+    pub kinase: Vec<(Time, u32)>,
+    pub fusion: FusionState,
+    /// Vesicle returns due (empty without recycling).
+    pub recycle: Vec<(Time, u32)>,
+}
+
+/// Every model's state of a PNT coupled model at boundary `tps.t`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct PntModelState {
+    pub tps: TpsState,
+    pub upper: UpperState,
+}
+
+/// How a PNT run was asked to go: everything a resume needs besides the dynamic state.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct PntPlan {
+    /// The scene file's text and name, so a resume needs no other file.
+    pub scene_text: String,
+    pub scene_file: String,
+    pub seed: Option<u64>,
+    /// The engine's name as `run --engine` takes it, and its thread count.
+    pub engine: String,
+    pub threads: Option<usize>,
+    /// The simulated time the run ends at.
+    pub until: f64,
+    /// Trajectory frame interval asked for on the command line (the scene's otherwise).
+    pub xyz_every: Option<f64>,
+    /// Checkpoint period in simulated time; the next checkpoint is at `next * every`.
+    pub every: Option<f64>,
+    pub next: u64,
+    pub checkpoint_dir: PathBuf,
+    /// Output folder and stats copy of the run.
+    pub out: Option<PathBuf>,
+    pub stats: Option<PathBuf>,
+}
+
+impl PntPlan {
+    /// The time of the next periodic checkpoint, or infinity without a period.
+    pub fn next_checkpoint(&self) -> Time {
+        match self.every {
+            Some(dt) => Time::ZERO.plus(dt * self.next as f64),
+            None => Time::INFINITY,
+        }
+    }
+}
+
+/// A checkpoint of a PNT run.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct PntCheckpoint {
+    pub plan: PntPlan,
+    pub state: PntModelState,
+    pub trace: PhysicsTrace,
+    pub window: WindowState,
+    pub observed: Observed,
+}
+
+/// The flattened index of the upper model named `name` (`PNT.<name>`), if the model has it.
+fn find(sim: &Simulator<Msg>, name: &str) -> Option<usize> {
+    let flat = sim.flat();
+    let suffix = format!("PNT.{name}");
+    (0..flat.len()).find(|&i| flat.name(i) == suffix)
+}
+
+/// The upper models' state of a PNT run standing at an instant boundary. Fails for a run
+/// whose stimulus is not the scene's own `action` model (a sweep's), which a resume could
+/// not rebuild.
+pub fn upper_state(run: &TpsRun) -> Result<UpperState, String> {
+    let sim = &run.sim;
+    let action = find(sim, "action")
+        .and_then(|i| sim.model::<Action>(i))
+        .ok_or("only a run of the scene's own action potentials can be checkpointed")?;
+    let fusion = find(sim, "fusion")
+        .and_then(|i| sim.model::<Fusion>(i))
+        .ok_or("the model has no fusion")?;
+    let kinase = match find(sim, "kinase") {
+        Some(i) => sim
+            .model::<Kinase>(i)
+            .ok_or("the kinase model is not a Kinase")?
+            .export()?,
+        None => Vec::new(),
+    };
+    let recycle = match find(sim, "recycle") {
+        Some(i) => sim
+            .model::<Recycle>(i)
+            .ok_or("the recycle model is not a Recycle")?
+            .export()?,
+        None => Vec::new(),
+    };
+    Ok(UpperState {
+        fired: action.fired(),
+        kinase,
+        fusion: fusion.export()?,
+        recycle,
+    })
+}
+
+/// Every model's state of a PNT run, after finishing the instant it stands in: the state at
+/// the boundary just after it.
+pub fn take_state(run: &mut TpsRun) -> Result<PntModelState, String> {
+    let b = run.finish_instant().map_err(|e| e.to_string())?;
+    let upper = upper_state(run)?;
+    Ok(PntModelState {
+        tps: run.export_state(b),
+        upper,
+    })
+}
