@@ -402,7 +402,8 @@ pub fn resume_session(path: &Path, args: &ResumeArgs) -> AppResult<(Session, Sce
         ck.state,
         ck.trace,
         ck.window,
-    )?;
+    )
+    .map_err(|e| format!("{}: {e}", path.display()))?;
     let session = Session {
         run,
         plan,
@@ -416,18 +417,29 @@ pub fn resume_session(path: &Path, args: &ResumeArgs) -> AppResult<(Session, Sce
 /// given), writing whole-run stats and, with a period, more checkpoints.
 pub fn resume_file(path: &Path, args: &ResumeArgs) -> AppResult<RunEnd> {
     if let (RunCheckpoint::Pnt(ck), scene) = load_checkpoint(path)? {
-        return resume_pnt_file(*ck, scene, args);
+        return resume_pnt_file(path, *ck, scene, args);
     }
     let (session, scene) = resume_session(path, args)?;
     drive_session(session, &scene, args.stop.clone(), args.quiet)
 }
 
 /// Continues a nerve-terminal run from its checkpoint `ck`, as `args` ask.
-fn resume_pnt_file(ck: PntCheckpoint, scene: Scene, args: &ResumeArgs) -> AppResult<RunEnd> {
+fn resume_pnt_file(
+    path: &Path,
+    ck: PntCheckpoint,
+    scene: Scene,
+    args: &ResumeArgs,
+) -> AppResult<RunEnd> {
     if args.events.is_some() {
         return Err("--events: a nerve-terminal run goes to a time (give --until)".into());
     }
     let pnt = Pnt::from_scene(scene)?;
+    let n = pnt.scene.system.particles.len();
+    ck.state
+        .tps
+        .check(pnt.scene.system.world.species.len())
+        .and_then(|()| ck.state.upper.check(n, pnt.action_potentials.len()))
+        .map_err(|e| format!("{}: {e}", path.display()))?;
     let mut plan = ck.plan.clone();
     let from = plan.out.clone();
     if let Some(t) = args.until {

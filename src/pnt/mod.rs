@@ -319,6 +319,9 @@ impl Pnt {
     /// The PNT coupled model continuing from a checkpoint's state at its boundary time:
     /// TPS from `state.tps`, the upper models from `state.upper`.
     pub fn build_from_state(&self, state: &resume::PntModelState) -> Result<Coupled<Msg>, String> {
+        let n = self.scene.system.particles.len();
+        state.tps.check(self.scene.system.world.species.len())?;
+        state.upper.check(n, self.action_potentials.len())?;
         let tps = self
             .scene
             .system

@@ -28,6 +28,40 @@ pub struct UpperState {
     pub recycle: Vec<(Time, u32)>,
 }
 
+impl UpperState {
+    /// Checks that a system of `n` particles and `aps` action potentials can continue from
+    /// this state: every particle id in range, every time finite, no more action potentials
+    /// fired than there are (see [`crate::tps::state::TpsState::check`] for why).
+    pub fn check(&self, n: usize, aps: usize) -> Result<(), String> {
+        if self.fired > aps {
+            return Err(format!(
+                "{} action potentials fired, but the scene has {aps}",
+                self.fired
+            ));
+        }
+        let queues = [
+            ("kinase", &self.kinase),
+            ("fusion", &self.fusion.scheduled),
+            ("recycle", &self.recycle),
+        ];
+        for (model, q) in queues {
+            for &(t, id) in q.iter() {
+                if id as usize >= n || !t.is_finite() {
+                    return Err(format!(
+                        "the {model} model has particle {id} due at {t}, with {n} particles"
+                    ));
+                }
+            }
+        }
+        if let Some(&id) = self.fusion.docked.iter().find(|&&id| id as usize >= n) {
+            return Err(format!(
+                "docked vesicle {id} is not one of the {n} particles"
+            ));
+        }
+        Ok(())
+    }
+}
+
 /// Every model's state of a PNT coupled model at boundary `tps.t`.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct PntModelState {

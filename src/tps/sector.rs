@@ -1462,6 +1462,7 @@ impl AnyTpsRun {
         trace: PhysicsTrace,
         window: Option<super::run::WindowState>,
     ) -> Result<AnyTpsRun, String> {
+        state.check(system.world.species.len())?;
         let keep = trace.keeps_bytes();
         let mut run = match engine {
             "sequential" => {

@@ -56,3 +56,123 @@ pub(crate) fn export(
         ri: ri_streams(sim, ri).unwrap_or_default(),
     }
 }
+
+impl TpsState {
+    /// Checks that the state is one a TPS system of `n_species` species can continue from:
+    /// every number finite where it must be, every particle, group and species index in
+    /// range, every particle–particle tether held by both ends. A checkpoint passes its
+    /// checksum before it is decoded, so this only stops a state that was wrong when it was
+    /// written (a bug) or edited since: it is refused with the reason instead of a panic
+    /// deep inside the models.
+    pub fn check(&self, n_species: usize) -> Result<(), String> {
+        let n = self.particles.len();
+        if !self.t.is_finite() {
+            return Err(format!("the state's time {} is not finite", self.t));
+        }
+        let id = |what: &str, i: u32| {
+            if (i as usize) < n {
+                Ok(())
+            } else {
+                Err(format!("{what} names particle {i}, but there are {n}"))
+            }
+        };
+        let finite = |what: &str, i: usize, v: glam::DVec3| {
+            if v.is_finite() {
+                Ok(())
+            } else {
+                Err(format!("particle {i}: {what} {v} is not finite"))
+            }
+        };
+        for (i, p) in self.particles.iter().enumerate() {
+            if p.species as usize >= n_species {
+                return Err(format!(
+                    "particle {i} has species {}, but the scene has {n_species}",
+                    p.species
+                ));
+            }
+            finite("position", i, p.traj.x0)?;
+            finite("velocity", i, p.traj.v)?;
+            if !p.traj.t0.is_finite() {
+                return Err(format!("particle {i}: trajectory time is not finite"));
+            }
+            if !(p.mass.is_finite() && p.mass >= 0.0 && p.inv_mass.is_finite() && p.inv_mass >= 0.0)
+            {
+                return Err(format!(
+                    "particle {i}: mass {} or inverse mass {} is not a finite non-negative number",
+                    p.mass, p.inv_mass
+                ));
+            }
+            for l in &p.links {
+                if !(l.tether.length.is_finite() && l.tether.length > 0.0) {
+                    return Err(format!("particle {i}: tether length {}", l.tether.length));
+                }
+                match l.tether.other {
+                    super::msg::TetherEnd::Particle(j) => {
+                        id(&format!("a tether of particle {i}"), j)?;
+                        let back = self.particles[j as usize].links.iter().any(|m| {
+                            m.serial == l.serial
+                                && m.tether.other == super::msg::TetherEnd::Particle(i as u32)
+                        });
+                        if j as usize == i || !back {
+                            return Err(format!(
+                                "the tether between particles {i} and {j} is not held by both"
+                            ));
+                        }
+                    }
+                    super::msg::TetherEnd::Anchor(a) => finite("tether anchor", i, a)?,
+                }
+            }
+        }
+        let r = &self.responder;
+        for &(_, i, _) in &r.breaks {
+            id("a scheduled tether break", i)?;
+        }
+        let groups = r.groups.len();
+        let group = |what: &str, g: u32| {
+            if (g as usize) < groups {
+                Ok(())
+            } else {
+                Err(format!("{what} names group {g}, but there are {groups}"))
+            }
+        };
+        for g in &r.groups {
+            for &m in &g.members {
+                id("a loaded group", m)?;
+            }
+            for l in &g.loads {
+                for &m in [l.a, l.b]
+                    .iter()
+                    .chain(&l.side_a)
+                    .chain(&l.side_b)
+                    .chain(l.given.iter().map(|(m, _)| m))
+                {
+                    id("a load", m)?;
+                }
+            }
+        }
+        if !r.group_of.is_empty() && r.group_of.len() != n {
+            return Err(format!(
+                "the group index has {} entries for {n} particles",
+                r.group_of.len()
+            ));
+        }
+        for &g in &r.group_of {
+            if g != super::msg::NONE {
+                group("a particle's group", g)?;
+            }
+        }
+        for &g in &r.free_groups {
+            group("the free group list", g)?;
+        }
+        for &(_, g, _) in &r.restitutions {
+            group("a scheduled restitution", g)?;
+        }
+        if !self.ri.is_empty() && self.ri.len() != n {
+            return Err(format!(
+                "the state has {} random-impulse streams for {n} particles",
+                self.ri.len()
+            ));
+        }
+        Ok(())
+    }
+}
