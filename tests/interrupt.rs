@@ -160,7 +160,7 @@ fn a_second_signal_exits_at_once_without_leaving_a_temporary_file() {
         "run",
         DEFAULT_SCENE,
         "--until",
-        "10000000",
+        "1000000",
         "--out",
         out.to_str().unwrap(),
         "--xyz-every",

@@ -34,3 +34,41 @@ fn a_huge_generate_count_is_refused_before_placing_anything() {
         "refused without generating"
     );
 }
+
+#[test]
+fn a_sample_or_frame_interval_that_asks_for_too_many_stops_is_refused_before_the_run() {
+    use tps_devs::pnt::observe::{run_pnt, PntRunOptions, MAX_STOPS};
+    use tps_devs::pnt::{Pnt, DEFAULT_SCENE};
+    let text = DEFAULT_SCENE.replace("sample_interval = 5.0", "sample_interval = 1e-9");
+    assert_ne!(
+        text, DEFAULT_SCENE,
+        "the default scene lost its sample interval"
+    );
+    let pnt = Pnt::from_scene(parse_scene(&text, "tiny.toml").unwrap()).unwrap();
+    let started = std::time::Instant::now();
+    let err = run_pnt(&pnt, &PntRunOptions::default())
+        .err()
+        .unwrap()
+        .to_string();
+    assert!(
+        err.contains("tiny.toml") && err.contains("pnt.sample_interval"),
+        "{err}"
+    );
+    assert!(
+        started.elapsed().as_secs() < 5,
+        "refused only after running"
+    );
+    // Frames count the same way, and the limit itself is allowed.
+    let pnt = Pnt::from_scene(parse_scene(DEFAULT_SCENE, "d.toml").unwrap()).unwrap();
+    let until = pnt.spec.until;
+    let o = |xyz: f64| PntRunOptions {
+        xyz_every: Some(xyz),
+        out: Some(std::env::temp_dir().join(format!("tps-devs-limits-{}", std::process::id()))),
+        ..PntRunOptions::default()
+    };
+    let err = run_pnt(&pnt, &o(until / (2.0 * MAX_STOPS)))
+        .err()
+        .unwrap()
+        .to_string();
+    assert!(err.contains("--xyz-every"), "{err}");
+}

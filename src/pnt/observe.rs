@@ -227,24 +227,41 @@ struct Stops {
     snapshots: Vec<f64>,
 }
 
+/// Most stops of one kind a run may ask for: a typo in an interval must not exhaust the
+/// memory the stop lists (and the samples) take.
+pub const MAX_STOPS: f64 = 1e7;
+
 impl Stops {
-    fn new(until: f64, dt: f64, frame_dt: Option<f64>, snapshots: &[f64]) -> Stops {
-        let grid = |step: f64| {
+    fn new(until: f64, dt: f64, frame_dt: Option<f64>, snapshots: &[f64]) -> Result<Stops, String> {
+        let grid = |step: f64, key: &str| {
+            let count = (until / step).ceil() + 1.0;
+            if count > MAX_STOPS {
+                return Err(format!(
+                    "{key} = {step} asks for {count:.3e} stops up to t = {until}; at most \
+                     {MAX_STOPS:.0e} are allowed: raise the interval"
+                ));
+            }
             let mut v: Vec<f64> = (0..)
                 .map(|k| k as f64 * step)
                 .take_while(|&t| t < until)
                 .collect();
             v.push(until);
-            v
+            Ok(v)
         };
         let mut snaps: Vec<f64> = snapshots.iter().copied().filter(|&t| t <= until).collect();
         snaps.sort_by(f64::total_cmp);
         snaps.dedup();
-        Stops {
-            samples: grid(dt),
-            frames: frame_dt.map(grid).unwrap_or_default(),
+        Ok(Stops {
+            samples: grid(dt, "pnt.sample_interval")?,
+            frames: match frame_dt {
+                Some(f) => grid(
+                    f,
+                    "the trajectory interval (--xyz-every or pnt.trajectory_interval)",
+                )?,
+                None => Vec::new(),
+            },
             snapshots: snaps,
-        }
+        })
     }
 
     /// Every stop, ascending, without repeats.
@@ -342,7 +359,8 @@ fn drive(
         pnt.spec.sample_interval,
         frame_dt,
         &pnt.spec.snapshots,
-    );
+    )
+    .map_err(|e| format!("{}: {e}", pnt.scene.file))?;
     let mut xyz = match (&o.out, frame_dt) {
         (Some(dir), Some(_)) => {
             std::fs::create_dir_all(dir)
