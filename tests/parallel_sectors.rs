@@ -219,3 +219,21 @@ fn a_scene_at_rest_ends() {
     run.run_events(100, |_| {}).unwrap();
     assert_eq!(run.physics_events(), 0);
 }
+
+/// Dynamic binding (with off-rates and valence), docking to the wall and Brownian motion:
+/// the TPS part of the default nerve terminal, at every thread count the issue names. The
+/// windows split it (no serial rounds), and tethers were made and broken in the run.
+#[test]
+fn binding_and_docking_match_sequential() {
+    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/scenes/pnt-default.toml");
+    let s = tps_devs::scene::load_scene(std::path::Path::new(path)).unwrap();
+    for threads in [1, 2, 3, 4, 8] {
+        let par = check(&s, 20_000, opts(threads), &format!("{threads} threads"));
+        assert!(par.attachments > 100, "{par:?}");
+        let p = par.parallel.unwrap();
+        assert_eq!(p.mode, "sectors", "{p:?}");
+        if threads > 1 {
+            assert!(p.serial_fraction.unwrap() < 0.5, "{p:?}");
+        }
+    }
+}

@@ -94,6 +94,7 @@ impl System {
                 },
                 serial: serial as u64 + 1,
                 dynamic: false,
+                breaks_at: None,
             };
             parts[t.a as usize].links.push(link(t.other));
             if let TetherEnd::Particle(b) = t.other {

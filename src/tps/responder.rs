@@ -67,6 +67,11 @@ pub struct Link {
     pub serial: u64,
     /// Made by a binding rule (breaks on affinity loss); static tethers never break.
     pub dynamic: bool,
+    /// When the tether breaks at its off-rate, on the end that made it (the other end and
+    /// tethers that never break: `None`). The schedule lives with the particle, so that a
+    /// state assembled particle by particle (the sector engine) carries it along.
+    #[serde(default)]
+    pub breaks_at: Option<Time>,
 }
 
 #[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -192,13 +197,18 @@ pub struct ResponderState {
 }
 
 impl ResponderState {
-    /// Whether the state holds anything a window over part of space could split: loaded
-    /// groups, pending restitutions or scheduled tether breaks.
+    /// Whether the state holds anything a window over part of space cannot split: loaded
+    /// groups or pending restitutions (tether breaks ride on their particles' links).
     pub fn has_shared_schedule(&self) -> bool {
-        !self.breaks.is_empty()
-            || !self.restitutions.is_empty()
-            || self.groups.iter().any(|g| !g.members.is_empty())
+        !self.restitutions.is_empty() || self.groups.iter().any(|g| !g.members.is_empty())
     }
+}
+
+/// The serial of a tether made by particle `i` at its event count `counter`: unique (a
+/// particle makes at most one tether per event), above every static tether's, and the same
+/// whichever set of models makes it (a global count would differ between sectors).
+fn dynamic_serial(i: u32, counter: u32) -> u64 {
+    (1 << 63) | ((i as u64) << 32) | counter as u64
 }
 
 /// Unwrapped position of `p` at `t`: its trajectory plus the periodic images it crossed.
@@ -251,7 +261,8 @@ impl Responder {
         (
             self.parts.clone(),
             ResponderState {
-                breaks: sorted(&self.breaks),
+                // The links carry their breaks (see `Link::breaks_at`).
+                breaks: Vec::new(),
                 next_serial: self.next_serial,
                 groups: self.groups.clone(),
                 group_of: self.group_of.clone(),
@@ -266,7 +277,22 @@ impl Responder {
     /// A responder continuing from an exported state.
     pub fn restore(world: Arc<World>, parts: Vec<Particle>, s: ResponderState) -> Responder {
         let mut r = Responder::new(world, parts);
-        r.breaks = s.breaks.into_iter().map(Reverse).collect();
+        // Older states list the breaks beside the particles; newer ones carry them on the
+        // links. A break of a particle these models do not hold is not theirs to make.
+        let mut breaks: Vec<(Time, u32, u64)> = s.breaks;
+        for (i, p) in r.parts.iter().enumerate() {
+            if !p.present {
+                continue;
+            }
+            for l in &p.links {
+                if let Some(at) = l.breaks_at {
+                    breaks.push((at, i as u32, l.serial));
+                }
+            }
+        }
+        breaks.sort();
+        breaks.dedup();
+        r.breaks = breaks.into_iter().map(Reverse).collect();
         r.next_serial = s.next_serial;
         r.groups = s.groups;
         if s.group_of.len() == r.parts.len() {
@@ -788,29 +814,13 @@ impl Responder {
 
     /// Makes a tether and schedules its break at the off-rate.
     pub fn attach(&mut self, i: u32, other: TetherEnd, length: f64, off_rate: f64, t: Time) {
-        let serial = self.next_serial;
-        self.next_serial += 1;
+        let serial = dynamic_serial(i, self.parts[i as usize].counter);
         let tether = Tether { other, length };
-        let link = Link {
-            tether,
-            serial,
-            dynamic: true,
-        };
-        self.parts[i as usize].links.push(link);
         let j = match other {
-            TetherEnd::Particle(j) => {
-                self.parts[j as usize].links.push(Link {
-                    tether: Tether {
-                        other: TetherEnd::Particle(i),
-                        length,
-                    },
-                    ..link
-                });
-                j
-            }
+            TetherEnd::Particle(j) => j,
             TetherEnd::Anchor(_) => NONE,
         };
-        if off_rate > 0.0 {
+        let breaks_at = (off_rate > 0.0).then(|| {
             // Keyed by the pair and i's own event counter, not by the global serial: a
             // draw must not depend on how many tethers were made elsewhere first (which a
             // sector of the parallel engine cannot know).
@@ -821,7 +831,26 @@ impl Responder {
                 j as u64,
                 self.parts[i as usize].counter as u64,
             );
-            let at = t.plus(exponential(&mut rng, off_rate));
+            t.plus(exponential(&mut rng, off_rate))
+        });
+        let link = Link {
+            tether,
+            serial,
+            dynamic: true,
+            breaks_at,
+        };
+        self.parts[i as usize].links.push(link);
+        if j != NONE {
+            self.parts[j as usize].links.push(Link {
+                tether: Tether {
+                    other: TetherEnd::Particle(i),
+                    length,
+                },
+                breaks_at: None,
+                ..link
+            });
+        }
+        if let Some(at) = breaks_at {
             self.breaks.push(Reverse((at, i, serial)));
         }
         self.out.push(

@@ -21,8 +21,10 @@
 //!   allowances both hold stays more than `reach` apart. The first excess fails the owner's
 //!   sector at the exact time it happens.
 //!
-//! What the windows cannot split (loaded groups, dynamic binding, docking) runs in serial
-//! rounds, and the stats say so.
+//! - **Tethers.** A halo copy's tether history must equal its owner's too (`bonds`).
+//!
+//! What the windows cannot split (loaded groups) runs in serial rounds, and the stats say
+//! so. The upper hierarchy of a PNT drives a sector run through `upper`.
 
 use glam::DVec3;
 use serde::Serialize;
@@ -35,6 +37,9 @@ use super::run::{window_stats, Provenance, RunStats, Window, WindowEnd, TPS_LIVE
 use super::state::TpsState;
 use super::world::World;
 use crate::devs::{DevsError, Engine, Observer, PortId, Simulator, Time};
+
+mod bonds;
+pub mod upper;
 
 /// How the sector engine is set up. `None` fields take their defaults.
 #[derive(Clone, Debug, Default)]
@@ -193,6 +198,8 @@ struct Recorder {
     records: Vec<(Time, PhysicsRecord)>,
     /// Trajectory updates (particle, time, new trajectory, still present), in order.
     updates: Vec<Update>,
+    /// Tether changes, per particle end.
+    links: Vec<bonds::LinkUpdate>,
 }
 
 impl Observer<Msg> for Recorder {
@@ -203,6 +210,7 @@ impl Observer<Msg> for Recorder {
         match msg {
             Msg::Physics(r) => self.records.push((t, *r)),
             Msg::Response(r) => self.updates.push((r.id, t, r.traj, r.present)),
+            Msg::Tether(c) => bonds::log(&mut self.links, t, c),
             _ => {}
         }
     }
@@ -264,7 +272,16 @@ impl SectorSim {
     }
 
     /// Sets every present copy that differs from `state` to it, at boundary `state.t`.
-    fn sync_to(&mut self, state: &TpsState) -> Result<(), String> {
+    /// False (nothing done) if a copy's tethers or affinity differ: those need a rebuild.
+    fn sync_to(&mut self, state: &TpsState) -> Result<bool, String> {
+        let parts = self.responder().particles();
+        if parts
+            .iter()
+            .zip(&state.particles)
+            .any(|(mine, truth)| mine.present && !bonds::same_bonds(mine, truth))
+        {
+            return Ok(false);
+        }
         let mut msgs = Vec::new();
         for (i, (mine, truth)) in self
             .responder()
@@ -295,7 +312,7 @@ impl SectorSim {
                 .inject(state.t, super::build::tps_port::IN_SYNC_PORT, Msg::Sync(m))
                 .map_err(|e| e.to_string())?;
         }
-        Ok(())
+        Ok(true)
     }
 
     /// This window's trajectory updates, without the engine's re-synchronisations.
@@ -441,6 +458,8 @@ struct Speculation {
     /// log sorted by particle.
     by_particle: Vec<Update>,
     first: Vec<u32>,
+    /// Tether changes, by particle.
+    links: bonds::LinkIndex,
     /// Seconds spent building the models.
     built: f64,
     rebuilt: bool,
@@ -835,6 +854,7 @@ impl SectorRun {
                 let div = *div_cache.entry(halo).or_insert_with(|| {
                     let o = owner[halo as usize] as usize;
                     divergence(spec.history(halo), specs[o].history(halo))
+                        .min(spec.links.divergence(&specs[o].links, halo))
                 });
                 if div <= t {
                     t_star = t_star.min(t);
@@ -1096,10 +1116,12 @@ impl SectorRun {
                     let t_end = stopped.unwrap_or(t_e);
                     let log = sim.take_updates();
                     let (by_particle, first) = index_updates(n, log);
+                    let links = bonds::LinkIndex::new(n, std::mem::take(&mut sim.rec.links));
                     let mut spec = Speculation {
                         sim,
                         by_particle,
                         first,
+                        links,
                         built,
                         rebuilt,
                         present,
@@ -1223,10 +1245,13 @@ impl SectorRun {
             return Ok(());
         }
         let state = &self.state;
-        let res: Result<Vec<()>, String> = self
+        let res: Result<Vec<bool>, String> = self
             .pool
             .install(|| sims.par_iter_mut().map(|s| s.sync_to(state)).collect());
-        res?;
+        if !res?.into_iter().all(|synced| synced) {
+            self.live = None;
+            return Ok(());
+        }
         self.live = Some(sims);
         Ok(())
     }
@@ -1584,11 +1609,9 @@ impl AnyTpsRun {
 
 /// Why a scene runs in serial rounds only on the sector engine, if it does.
 fn serial_reason(world: &World) -> Option<String> {
-    if world.loading.is_some_and(|l| l.restitution_time > 0.0) {
-        Some("loading (groups span sectors)".to_string())
-    } else if world.has_binding() {
-        Some("dynamic binding or docking".to_string())
-    } else {
-        None
-    }
+    // Tethers, dynamic binding, off-rates and docking run in windows (see `bonds`).
+    world
+        .loading
+        .is_some_and(|l| l.restitution_time > 0.0)
+        .then(|| "loading (groups span sectors)".to_string())
 }
