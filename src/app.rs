@@ -125,16 +125,22 @@ fn run_loaded(scene: Scene, text: &str, args: &RunArgs) -> AppResult<RunEnd> {
         .into());
     }
     if scene.spec.pnt.is_some() {
-        // PNT scenes run on the kernel's engines; the sector windows do not yet reach the
-        // upper hierarchy (docs/parallel.md).
+        // `parallel` is the sector engine (upper models sequential, TPS in windows);
+        // `auto` runs the kernel's sequential engine.
         let eng = engine(
-            if args.engine == "auto" {
+            if args.engine == "parallel" {
+                "sequential"
+            } else if args.engine == "auto" {
                 "sequential"
             } else {
                 &args.engine
             },
             args.threads,
         )?;
+        let sectors = (args.engine == "parallel").then(|| SectorOptions {
+            threads: args.threads,
+            ..SectorOptions::default()
+        });
         let pnt = Pnt::from_scene(scene)?;
         let res = run_pnt(
             &pnt,
@@ -146,6 +152,7 @@ fn run_loaded(scene: Scene, text: &str, args: &RunArgs) -> AppResult<RunEnd> {
                 progress: !args.quiet,
                 xyz_every: args.xyz_every,
                 stop: args.stop.clone(),
+                sectors,
             },
         )?;
         if let Some(p) = &args.stats {
@@ -477,22 +484,72 @@ fn bench_both(scene: &Scene, events: u64, opts: &SectorOptions) -> AppResult<Str
     .to_string())
 }
 
-/// `bench pnt`: times a PNT scene.
+/// `bench pnt`: times a PNT scene (to `until`, default the scene's); with `--engine both`,
+/// the kernel's sequential engine and then the sector engine, in one process, as one JSON
+/// line like `bench gas`'s.
 pub fn bench_pnt(
     scene: Option<&Path>,
     engine_name: &str,
     threads: Option<usize>,
+    until: Option<f64>,
 ) -> AppResult<String> {
     let scene = match scene {
         Some(p) => load_scene(p)?,
         None => parse_scene(DEFAULT_SCENE, "<default PNT scene>")?,
     };
     let pnt = Pnt::from_scene(scene)?;
+    let sector_opts = SectorOptions {
+        threads,
+        ..SectorOptions::default()
+    };
+    if engine_name == "both" {
+        let seq = run_pnt(
+            &pnt,
+            &PntRunOptions {
+                until,
+                ..PntRunOptions::default()
+            },
+        )?;
+        let par = run_pnt(
+            &pnt,
+            &PntRunOptions {
+                until,
+                engine_name: "parallel".into(),
+                sectors: Some(sector_opts),
+                ..PntRunOptions::default()
+            },
+        )?;
+        let (s, p) = (&seq.stats, &par.stats);
+        let ps = p.parallel.clone().unwrap_or_default();
+        return Ok(json!({
+            "particles": s.particles,
+            "events": p.events,
+            "sim_time": p.sim_time,
+            "sequential_events_per_second": s.events_per_second,
+            "parallel_events_per_second": p.events_per_second,
+            "speedup": s.wall_seconds / p.wall_seconds,
+            "hashes_match": s.trace_hash == p.trace_hash && s.events == p.events,
+            "sequential_trace_hash": s.trace_hash,
+            "parallel_trace_hash": p.trace_hash,
+            "threads": p.threads,
+            "sectors": ps.sectors,
+            "windows": ps.windows,
+            "validation_failure_rate": ps.validation_failure_rate,
+            "halo_fraction": ps.halo_fraction,
+            "serial_fraction": ps.serial_fraction,
+            "discarded_fraction": ps.discarded_fraction,
+            "mode": ps.mode,
+            "sector_stats": ps,
+        })
+        .to_string());
+    }
     let res = run_pnt(
         &pnt,
         &PntRunOptions {
-            engine: engine(engine_name, threads)?,
+            engine: engine(if engine_name == "parallel" { "sequential" } else { engine_name }, threads)?,
             engine_name: engine_name.into(),
+            until,
+            sectors: (engine_name == "parallel").then_some(sector_opts),
             ..PntRunOptions::default()
         },
     )?;

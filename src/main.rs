@@ -255,10 +255,14 @@ enum BenchCmd {
     Pnt {
         #[arg(long)]
         scene: Option<std::path::PathBuf>,
+        /// sequential, parallel (the sector engine) or both (one JSON line comparing them).
         #[arg(long, default_value = "sequential")]
         engine: String,
         #[arg(long)]
         threads: Option<usize>,
+        /// Simulated time to run to (default: the scene's `pnt.until`).
+        #[arg(long)]
+        until: Option<f64>,
     },
 }
 
@@ -389,8 +393,12 @@ fn run(command: Option<Command>) -> Result<ExitCode, Box<dyn std::error::Error>>
             scene,
             engine,
             threads,
+            until,
         })) => {
-            println!("{}", app::bench_pnt(scene.as_deref(), &engine, threads)?)
+            println!(
+                "{}",
+                app::bench_pnt(scene.as_deref(), &engine, threads, until)?
+            )
         }
         Some(Command::Accuracy(a)) => app::accuracy(&a.suite, &a.out, a.quick, a.quiet)?,
         Some(Command::Sweep(s)) => app::sweep(

@@ -5,6 +5,7 @@
 pub mod membrane;
 pub mod models;
 pub mod observe;
+pub mod parallel;
 pub mod sweep;
 
 use glam::DVec3;
@@ -304,45 +305,24 @@ impl Pnt {
     /// The PNT coupled model of Figure 12 with its own `action` model, which fires the
     /// scene's action potentials.
     pub fn build(&self) -> Coupled<Msg> {
+        self.build_from(self.scene.system.build("TPS"), self.uppers())
+    }
+
+    /// The upper models (action, kinase, fusion, recycle) as they start.
+    pub fn uppers(&self) -> Uppers {
         let times = self
             .action_potentials
             .iter()
             .map(|&t| Time::new(t).expect("validated"))
             .collect();
-        self.build_with(Action::new(times))
-    }
-
-    /// The PNT coupled model with `stimulus` in the place of `action`: any atomic model with
-    /// an output port `ap` that sends `Signal::ActionPotential(k)`, numbered from 0.
-    /// Couplings: `action -> fusion`, `action -> kinase -> TPS.transition`,
-    /// `fusion -> TPS.remove`, TPS attachment/detachment/escape -> fusion.
-    pub fn build_with(&self, stimulus: impl Atomic<Msg> + 'static) -> Coupled<Msg> {
         let sys = &self.scene.system;
         let seed = sys.world.seed;
-        let mut pnt = Coupled::new("PNT");
-        pnt.output("escape").output("fusion");
-        pnt.add_coupled(sys.build("TPS"));
-        pnt.add_atomic("action", stimulus);
         let is_vesicle = sys
             .particles
             .iter()
             .map(|p| p.species == self.vesicle)
             .collect();
-        pnt.add_atomic(
-            "fusion",
-            Fusion::new(
-                seed,
-                is_vesicle,
-                self.spec.release_probability,
-                self.spec.fusion_delay,
-            ),
-        );
-        pnt.ic("action", "ap", "fusion", "ap");
-        pnt.ic("fusion", "remove", "TPS", "remove");
-        for p in ["attachment", "detachment", "escape"] {
-            pnt.ic("TPS", p, "fusion", p);
-        }
-        if let Some(s) = self.synapsin {
+        let kinase = self.synapsin.map(|s| {
             let ids = sys
                 .particles
                 .iter()
@@ -350,23 +330,116 @@ impl Pnt {
                 .filter(|(_, p)| p.species == s)
                 .map(|(i, _)| i as u32)
                 .collect();
-            pnt.add_atomic(
-                "kinase",
-                Kinase::new(seed, s, ids, self.spec.affinity_recovery_rate),
-            );
-            pnt.ic("action", "ap", "kinase", "ap");
-            pnt.ic("kinase", "transition", "TPS", "transition");
-        }
-        if let Some(delay) = self.spec.recycle_delay {
+            Kinase::new(seed, s, ids, self.spec.affinity_recovery_rate)
+        });
+        let recycle = self.spec.recycle_delay.map(|delay| {
             let vesicle_radius = sys.world.species[self.vesicle as usize].radius;
-            pnt.add_atomic(
-                "recycle",
-                Recycle::new(delay, self.center, self.radius - vesicle_radius),
-            );
-            pnt.ic("TPS", "escape", "recycle", "escape");
-            pnt.ic("recycle", "insert", "TPS", "insert");
+            Recycle::new(delay, self.center, self.radius - vesicle_radius)
+        });
+        Uppers {
+            action: Action::new(times),
+            kinase,
+            fusion: Fusion::new(
+                seed,
+                is_vesicle,
+                self.spec.release_probability,
+                self.spec.fusion_delay,
+            ),
+            recycle,
         }
+    }
+
+    /// The PNT coupled model with `stimulus` in the place of `action`: any atomic model with
+    /// an output port `ap` that sends `Signal::ActionPotential(k)`, numbered from 0.
+    /// Couplings: `action -> fusion`, `action -> kinase -> TPS.transition`,
+    /// `fusion -> TPS.remove`, TPS attachment/detachment/escape -> fusion.
+    pub fn build_with(&self, stimulus: impl Atomic<Msg> + 'static) -> Coupled<Msg> {
+        let u = self.uppers();
+        let mut pnt = Coupled::new("PNT");
+        pnt.add_coupled(self.scene.system.build("TPS"));
+        pnt.add_atomic("action", stimulus);
+        couple_uppers(&mut pnt, "TPS", u.kinase, u.fusion, u.recycle);
+        pnt.output("escape").output("fusion");
         pnt.eoc("TPS", "escape", "escape");
         pnt
+    }
+
+    /// The PNT coupled model around `tps` (a TPS coupled model named `TPS`, e.g. built from
+    /// a state) with the upper models `u` as they stand.
+    pub fn build_from(&self, tps: Coupled<Msg>, u: Uppers) -> Coupled<Msg> {
+        let mut pnt = Coupled::new("PNT");
+        pnt.output("escape").output("fusion");
+        pnt.add_coupled(tps);
+        pnt.add_atomic("action", u.action);
+        couple_uppers(&mut pnt, "TPS", u.kinase, u.fusion, u.recycle);
+        pnt.eoc("TPS", "escape", "escape");
+        pnt
+    }
+
+    /// The upper models alone, coupled as in the PNT, with the TPS model's ports as the
+    /// coupled model's own: inputs `attachment`, `detachment`, `escape`; outputs
+    /// `transition`, `remove`, `insert`. The sector engine runs the upper hierarchy on it.
+    pub fn build_upper(&self, u: Uppers) -> Coupled<Msg> {
+        let mut up = Coupled::new("UPPER");
+        for p in ["attachment", "detachment", "escape"] {
+            up.input(p);
+        }
+        for p in ["transition", "remove", "insert"] {
+            up.output(p);
+        }
+        up.add_atomic("action", u.action);
+        couple_uppers(&mut up, "", u.kinase, u.fusion, u.recycle);
+        up
+    }
+}
+
+/// The PNT's models above TPS, as they stand at a boundary.
+#[derive(Clone)]
+pub struct Uppers {
+    pub action: Action,
+    pub kinase: Option<Kinase>,
+    pub fusion: Fusion,
+    pub recycle: Option<Recycle>,
+}
+
+/// Adds kinase, fusion and recycle to `c` (which holds `action`) and couples them with
+/// the TPS model `tps`, or with `c`'s own ports when `tps` is empty (the upper model alone).
+fn couple_uppers(
+    c: &mut Coupled<Msg>,
+    tps: &str,
+    kinase: Option<Kinase>,
+    fusion: Fusion,
+    recycle: Option<Recycle>,
+) {
+    // A coupling to or from TPS: an internal coupling, or one with c's own port.
+    let to_tps = |c: &mut Coupled<Msg>, from: &str, port: &str, tps_port: &str| {
+        if tps.is_empty() {
+            c.eoc(from, port, tps_port);
+        } else {
+            c.ic(from, port, tps, tps_port);
+        }
+    };
+    let from_tps = |c: &mut Coupled<Msg>, tps_port: &str, to: &str, port: &str| {
+        if tps.is_empty() {
+            c.eic(tps_port, to, port);
+        } else {
+            c.ic(tps, tps_port, to, port);
+        }
+    };
+    c.add_atomic("fusion", fusion);
+    c.ic("action", "ap", "fusion", "ap");
+    to_tps(c, "fusion", "remove", "remove");
+    for p in ["attachment", "detachment", "escape"] {
+        from_tps(c, p, "fusion", p);
+    }
+    if let Some(k) = kinase {
+        c.add_atomic("kinase", k);
+        c.ic("action", "ap", "kinase", "ap");
+        to_tps(c, "kinase", "transition", "transition");
+    }
+    if let Some(r) = recycle {
+        c.add_atomic("recycle", r);
+        from_tps(c, "escape", "recycle", "escape");
+        to_tps(c, "recycle", "insert", "insert");
     }
 }

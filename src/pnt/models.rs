@@ -29,6 +29,7 @@ fn take_due(q: &mut BinaryHeap<Reverse<(Time, u32)>>, t: Time) -> Vec<u32> {
 }
 
 /// Fires action potentials at given times, numbered from 0.
+#[derive(Clone)]
 pub struct Action {
     times: Vec<Time>,
     next: usize,
@@ -62,6 +63,7 @@ impl Atomic<Msg> for Action {
 
 /// Phosphorylation: at an action potential every synapsin loses its affinity (which breaks
 /// its tethers); each regains it after an exponential time at `recovery_rate`.
+#[derive(Clone)]
 pub struct Kinase {
     seed: u64,
     species: u16,
@@ -144,6 +146,7 @@ impl Atomic<Msg> for Kinase {
 /// Exocytosis: tracks which vesicles are docked (tethered to the active zone) from TPS's
 /// attachment and detachment outputs; at an action potential each docked vesicle fuses with
 /// the release probability after the fusion delay, and is removed from TPS.
+#[derive(Clone)]
 pub struct Fusion {
     seed: u64,
     vesicle: Vec<bool>,
@@ -244,6 +247,7 @@ impl Atomic<Msg> for Fusion {
 
 /// Vesicle recycling: a fused vesicle comes back `delay` after its fusion, at a free spot
 /// of the compartment (TPS's responder picks it).
+#[derive(Clone)]
 pub struct Recycle {
     delay: f64,
     center: glam::DVec3,

@@ -186,6 +186,8 @@ pub struct PntRunOptions {
     /// Stops the run at the next event once set (see [`crate::interrupt`]); the outputs then
     /// hold what ran, and the stats say `interrupted`.
     pub stop: Option<std::sync::Arc<std::sync::atomic::AtomicBool>>,
+    /// Run on the sector engine with these options (`engine` is then not used).
+    pub sectors: Option<crate::tps::sector::SectorOptions>,
 }
 
 impl Default for PntRunOptions {
@@ -198,6 +200,7 @@ impl Default for PntRunOptions {
             progress: false,
             xyz_every: None,
             stop: None,
+            sectors: None,
         }
     }
 }
@@ -205,7 +208,90 @@ impl Default for PntRunOptions {
 /// Runs the nerve terminal, sampling every `sample_interval`, and writes the outputs into
 /// `out` if given.
 pub fn run_pnt(pnt: &Pnt, o: &PntRunOptions) -> Result<PntResult, Box<dyn std::error::Error>> {
+    if let Some(so) = &o.sectors {
+        let mut run = super::parallel::PntSectorRun::new(pnt, so)?;
+        run.tps.stop = o.stop.clone();
+        return observe_pnt(pnt, Driver::Sectors(Box::new(run)), o);
+    }
     run_pnt_model(pnt, pnt.build(), o)
+}
+
+/// A responder to look at: the kernel run's own, or one made from the committed state.
+enum View<'a> {
+    Borrowed(&'a Responder),
+    Owned(Box<Responder>),
+}
+
+impl std::ops::Deref for View<'_> {
+    type Target = Responder;
+    fn deref(&self) -> &Responder {
+        match self {
+            View::Borrowed(r) => r,
+            View::Owned(r) => r,
+        }
+    }
+}
+
+/// The engine a PNT run is on: the kernel's, or the sector engine (upper models on their
+/// own simulator, TPS in windows).
+enum Driver {
+    Kernel(Box<TpsRun>, std::sync::Arc<parking_lot::Mutex<EventCounter>>),
+    Sectors(Box<super::parallel::PntSectorRun>),
+}
+
+impl Driver {
+    fn run_until(&mut self, t: Time) -> Result<(), Box<dyn std::error::Error>> {
+        match self {
+            Driver::Kernel(r, _) => Ok(r.run_until(t, |_| {})?),
+            Driver::Sectors(r) => Ok(r.run_until(t)?),
+        }
+    }
+    fn interrupted(&self) -> bool {
+        match self {
+            Driver::Kernel(r, _) => r.interrupted(),
+            Driver::Sectors(r) => r.interrupted(),
+        }
+    }
+    fn responder(&self) -> View<'_> {
+        match self {
+            Driver::Kernel(r, _) => View::Borrowed(r.responder()),
+            Driver::Sectors(r) => View::Owned(Box::new(r.responder())),
+        }
+    }
+    fn physics_events(&self) -> u64 {
+        match self {
+            Driver::Kernel(r, _) => r.physics_events(),
+            Driver::Sectors(r) => r.physics_events(),
+        }
+    }
+    fn fusions(&self) -> usize {
+        match self {
+            Driver::Kernel(_, c) => c.lock().fusions,
+            Driver::Sectors(r) => r.log.fusions,
+        }
+    }
+    fn stats(&mut self, p: Provenance) -> RunStats {
+        match self {
+            Driver::Kernel(r, _) => r.stats(p),
+            Driver::Sectors(r) => r.stats(p),
+        }
+    }
+    /// Action potential times, and the log of fusions and escapes.
+    fn log(&self) -> (Vec<f64>, Vec<(f64, String, String)>) {
+        match self {
+            Driver::Kernel(_, c) => {
+                let c = c.lock();
+                (
+                    c.action_potentials.iter().map(|a| a.0).collect(),
+                    c.log.clone(),
+                )
+            }
+            Driver::Sectors(r) => (
+                r.log.action_potentials.iter().map(|a| a.0).collect(),
+                r.log.log.clone(),
+            ),
+        }
+    }
 }
 
 /// The times at which a run stops to look: samples every `dt` (and at the end), trajectory
@@ -272,6 +358,15 @@ pub fn run_pnt_model(
         }
     }
     run.extra = Some(Box::new(Shared(counter.clone())));
+    observe_pnt(pnt, Driver::Kernel(Box::new(run), counter), o)
+}
+
+/// Runs a PNT on `run`, stopping to sample, write frames and take snapshots.
+fn observe_pnt(
+    pnt: &Pnt,
+    mut run: Driver,
+    o: &PntRunOptions,
+) -> Result<PntResult, Box<dyn std::error::Error>> {
     let until = o.until.unwrap_or(pnt.spec.until);
     if !(until.is_finite() && until >= 0.0) {
         return Err(format!("--until must be a non-negative number, got {until}").into());
@@ -294,7 +389,7 @@ pub fn run_pnt_model(
                 .map_err(|e| format!("{}: cannot create the output folder: {e}", dir.display()))?;
             let (c, r) = (pnt.center, pnt.radius);
             let cell = XyzCell::aligned_box((c - r).to_array(), (c + r).to_array());
-            let n = run.responder().particles().len();
+            let n = pnt.scene.system.n();
             Some(XyzWriter::create(&dir.join("trajectory.xyz"), n, cell)?)
         }
         _ => None,
@@ -315,7 +410,7 @@ pub fn run_pnt_model(
     let started = std::time::Instant::now();
     for ts in stops.all() {
         let t = Time::new(ts)?;
-        run.run_until(t, |_| {})?;
+        run.run_until(t)?;
         if run.interrupted() {
             // The series ends at the last stop reached, so that it stays on its grid.
             // HOOK(checkpoint): the final checkpoint of an interrupted PNT run goes here.
@@ -323,18 +418,18 @@ pub fn run_pnt_model(
         }
         if stops.samples.get(next_sample) == Some(&ts) {
             next_sample += 1;
-            let released = counter.lock().fusions;
-            samples.push(sample(pnt, run.responder(), t, released));
+            let released = run.fusions();
+            samples.push(sample(pnt, &run.responder(), t, released));
         }
         if stops.frames.get(next_frame) == Some(&ts) {
             next_frame += 1;
             if let Some(w) = xyz.as_mut() {
-                write_frame(w, run.responder(), t)?;
+                write_frame(w, &run.responder(), t)?;
             }
         }
         if stops.snapshots.get(next_snap) == Some(&ts) {
             next_snap += 1;
-            snapshots.push((ts, snapshot(pnt, run.responder(), t)));
+            snapshots.push((ts, snapshot(pnt, &run.responder(), t)));
         }
         if let Some(b) = &bar {
             b.set_position((ts / until.max(f64::MIN_POSITIVE) * 1000.0) as u64);
@@ -349,8 +444,7 @@ pub fn run_pnt_model(
         scene_hash: pnt.scene.hash.clone(),
         engine: o.engine_name.clone(),
     });
-    let counter = counter.lock();
-    let action_potentials: Vec<f64> = counter.action_potentials.iter().map(|a| a.0).collect();
+    let (action_potentials, log) = run.log();
     let mut files = Vec::new();
     if let Some(dir) = &o.out {
         files = write_outputs(
@@ -358,7 +452,7 @@ pub fn run_pnt_model(
             dir,
             &samples,
             &action_potentials,
-            &counter.log,
+            &log,
             &snapshots,
             &stats,
         )?;

@@ -559,6 +559,8 @@ pub struct SectorRun {
     /// Set by a signal: the run stops at the next round's boundary.
     pub stop: Option<std::sync::Arc<std::sync::atomic::AtomicBool>>,
     pub interrupted: bool,
+    /// Committed records an upper hierarchy listens to (see `upper`), when one does.
+    upper_log: Option<Vec<(Time, PhysicsRecord)>>,
 }
 
 impl SectorRun {
@@ -645,6 +647,7 @@ impl SectorRun {
             live: None,
             stop: None,
             interrupted: false,
+            upper_log: None,
         };
         run.begin_window();
         Ok(run)
@@ -1223,6 +1226,7 @@ impl SectorRun {
         let before = self.physics_events();
         let last = records.last().map(|r| r.0);
         for (t, r) in records {
+            self.tap(t, &r);
             self.trace.commit(t, r);
         }
         self.stats.committed_events += self.physics_events() - before;
@@ -1281,6 +1285,7 @@ impl SectorRun {
             boundary = t.next_up();
             self.horizon = self.horizon.max(t);
             for (rt, r) in sim.rec.records.drain(..) {
+                self.tap(rt, &r);
                 self.trace.commit(rt, r);
             }
             let done = self.physics_events() - before;

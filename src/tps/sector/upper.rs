@@ -1,2 +1,129 @@
-//! What the upper hierarchy of a PNT needs from a sector run: the committed records it
-//! listens to, inputs applied between windows, and instants run on the whole model.
+//! What the upper hierarchy of a PNT (action, kinase, fusion, recycle) needs from a sector
+//! run: the committed records that go up to it, in commit order; inputs that concern one
+//! particle each and make no output (affinity regained), applied at a boundary; and
+//! instants run on the whole system inside a model the caller builds around it (action
+//! potentials, fusions, insertions), committed like a serial round.
+
+use super::super::msg::{EventKind, Msg, PhysicsRecord, Signal};
+use super::SectorRun;
+use crate::devs::{Coupled, Engine, Observer, PortId, Simulator, Time};
+
+/// Whether a committed record leaves TPS on a port the upper hierarchy listens to
+/// (attachment, detachment, escape).
+pub fn goes_up(kind: EventKind) -> bool {
+    matches!(
+        kind,
+        EventKind::Attachment | EventKind::Detachment | EventKind::Escape | EventKind::Fusion
+    )
+}
+
+/// Every TPS record, to a caller's observer, with the responder's index in its model.
+struct Tee<'a> {
+    responder: u32,
+    records: Vec<(Time, PhysicsRecord)>,
+    extra: &'a mut dyn Observer<Msg>,
+}
+
+impl Observer<Msg> for Tee<'_> {
+    fn on_output(&mut self, t: Time, model: u32, port: PortId, msg: &Msg) {
+        if model == self.responder {
+            if let Msg::Physics(r) = msg {
+                self.records.push((t, *r));
+            }
+        }
+        self.extra.on_output(t, model, port, msg);
+    }
+}
+
+impl SectorRun {
+    /// From now on, keeps the committed records that go up (see [`goes_up`]).
+    pub fn listen_upward(&mut self) {
+        self.upper_log.get_or_insert_with(Vec::new);
+    }
+
+    /// The records that went up since the last call, in commit order.
+    pub fn take_upward(&mut self) -> Vec<(Time, PhysicsRecord)> {
+        self.upper_log.as_mut().map(std::mem::take).unwrap_or_default()
+    }
+
+    pub(super) fn tap(&mut self, t: Time, r: &PhysicsRecord) {
+        if let Some(log) = &mut self.upper_log {
+            if goes_up(r.kind) {
+                log.push((t, *r));
+            }
+        }
+    }
+
+    /// Gives particles `ids` their affinity back at the boundary the run stands at (`t`):
+    /// the kinase's recoveries, which change one flag each and emit nothing, so the kept
+    /// models take them as an input at `t` and windows go on.
+    pub fn regain_affinity(&mut self, t: Time, ids: &[u32]) -> Result<(), String> {
+        if t != self.state.t {
+            return Err(format!(
+                "sector engine: affinity input at {} but the run stands at {}",
+                t.as_f64(),
+                self.state.t.as_f64()
+            ));
+        }
+        for &id in ids {
+            self.state.particles[id as usize].affinity = true;
+        }
+        if let Some(live) = &mut self.live {
+            for s in live.iter_mut() {
+                let port = s
+                    .sim
+                    .flat()
+                    .root_input_port(super::super::build::tps_port::IN_TRANSITION)
+                    .ok_or("the TPS model has no transition port")?;
+                for &id in ids {
+                    let m = Msg::Signal(Signal::ParticleAffinity { id, on: true });
+                    s.sim.inject(t, port, m).map_err(|e| e.to_string())?;
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// Runs the instant the run stands at on the whole system, inside the model `wrap`
+    /// builds around the TPS model (built from the committed state), and commits it: every
+    /// step at that instant, the TPS records in the trace, the state just after it. Gives
+    /// the model back so that the caller can take its own models' states from it.
+    pub fn run_instant_within(
+        &mut self,
+        wrap: impl FnOnce(Coupled<Msg>) -> Coupled<Msg>,
+        obs: &mut dyn Observer<Msg>,
+    ) -> Result<Simulator<Msg>, String> {
+        let clock = std::time::Instant::now();
+        self.live = None;
+        let at = self.state.t;
+        let tps = self
+            .system
+            .build_from_state("TPS", [1, 1, 1], &self.state, None)?;
+        let flat = wrap(tps).flatten().map_err(|e| e.to_string())?;
+        let (responder, ri) = super::super::state::locate(&flat);
+        let responder = responder.ok_or("no responder")?;
+        let mut sim = Simulator::from_flat(flat, Engine::Sequential, at).map_err(|e| e.to_string())?;
+        sim.set_livelock_bound(super::super::run::TPS_LIVELOCK_BOUND);
+        let mut tee = Tee {
+            responder: responder as u32,
+            records: Vec::new(),
+            extra: obs,
+        };
+        while sim.next_time() <= at {
+            sim.step(&mut tee).map_err(|e| e.to_string())?;
+        }
+        let before = self.physics_events();
+        for (t, r) in std::mem::take(&mut tee.records) {
+            self.horizon = self.horizon.max(t);
+            self.tap(t, &r);
+            self.trace.commit(t, r);
+        }
+        self.serial_events += self.physics_events() - before;
+        self.transitions += sim.stats().transitions();
+        let end = at.next_up();
+        self.committed_sim_time += end.since(at);
+        self.state = super::super::state::export(&sim, responder, ri, end);
+        self.stats.seconds_serial += clock.elapsed().as_secs_f64();
+        Ok(sim)
+    }
+}

@@ -1,0 +1,259 @@
+//! The PNT on the sector engine. The upper hierarchy (action, kinase, fusion, recycle)
+//! stays sequential, on its own simulator of the upper models alone
+//! ([`Pnt::build_upper`]); TPS runs in sector windows that never cross an upper event:
+//!
+//! - a window ends at the upper models' next internal event;
+//! - the TPS records that go up (attachment, detachment, escape ports) are delivered to the
+//!   upper models at their times, in commit order, after the window commits. The upper
+//!   models only note them (fusion's docked set); a record that made an upper model act
+//!   before the committed boundary is an error, never a silent divergence;
+//! - at an upper event where only the kinase acts, its outputs (affinity regained, one
+//!   particle each, no output from TPS) are applied at the boundary and windows go on;
+//! - at any other upper event (an action potential, a fusion, an insertion) the instant
+//!   runs on the whole PNT model, built from the committed TPS state and the upper models'
+//!   states, exactly as the sequential simulator runs it.
+//!
+//! So every TPS event is committed as in the sequential PNT run, and the trace is its
+//! trace (docs/parallel.md).
+
+use std::sync::Arc;
+
+use super::models::{Action, Fusion, Kinase, Recycle};
+use super::{Pnt, Uppers};
+use crate::devs::{Engine, Observer, PortId, Simulator, Time};
+use crate::tps::msg::{EventKind, Msg, Signal};
+use crate::tps::responder::Responder;
+use crate::tps::run::{Provenance, RunStats};
+use crate::tps::sector::{SectorOptions, SectorRun};
+
+/// What the PNT run logs as the models speak: action potentials and fusions or escapes.
+#[derive(Default)]
+pub struct UpperLog {
+    pub action_potentials: Vec<(f64, u32)>,
+    pub fusions: usize,
+    pub log: Vec<(f64, String, String)>,
+}
+
+impl UpperLog {
+    fn record(&mut self, t: Time, kind: EventKind, id: u32) {
+        match kind {
+            EventKind::Fusion => {
+                self.fusions += 1;
+                self.log.push((t.as_f64(), "fusion".into(), id.to_string()));
+            }
+            EventKind::Escape => self.log.push((t.as_f64(), "escape".into(), id.to_string())),
+            _ => {}
+        }
+    }
+}
+
+/// Logs what a whole-model instant emits.
+struct InstantLog<'a> {
+    responder: u32,
+    log: &'a mut UpperLog,
+}
+
+impl Observer<Msg> for InstantLog<'_> {
+    fn on_output(&mut self, t: Time, model: u32, _port: PortId, msg: &Msg) {
+        match msg {
+            Msg::Signal(Signal::ActionPotential(k)) => {
+                if !self.log.action_potentials.iter().any(|&(_, j)| j == *k) {
+                    self.log.action_potentials.push((t.as_f64(), *k));
+                }
+            }
+            Msg::Physics(r) if model == self.responder => self.log.record(t, r.kind, r.ids[0]),
+            _ => {}
+        }
+    }
+}
+
+/// The kinase's outputs at an instant where it alone acts.
+#[derive(Default)]
+struct KinaseOut {
+    regained: Vec<u32>,
+    other: bool,
+}
+
+impl Observer<Msg> for KinaseOut {
+    fn on_output(&mut self, _t: Time, _model: u32, _port: PortId, msg: &Msg) {
+        match msg {
+            Msg::Signal(Signal::ParticleAffinity { id, on: true }) => self.regained.push(*id),
+            _ => self.other = true,
+        }
+    }
+}
+
+/// A PNT run on the sector engine.
+pub struct PntSectorRun {
+    pnt: Pnt,
+    pub tps: SectorRun,
+    upper: Simulator<Msg>,
+    pub log: UpperLog,
+    /// Instants run on the whole PNT model, and kinase-only instants applied at a boundary.
+    pub whole_instants: u64,
+    pub kinase_instants: u64,
+}
+
+/// Clones of the upper models a simulator holds (named `*.action`, `*.fusion`, ...).
+fn take_uppers(sim: &Simulator<Msg>) -> Result<Uppers, String> {
+    let flat = sim.flat();
+    let find = |name: &str| (0..flat.len()).find(|&i| flat.name(i).ends_with(name));
+    let action = find(".action")
+        .and_then(|i| sim.model::<Action>(i))
+        .ok_or("the PNT model has no standard action model")?
+        .clone();
+    let fusion = find(".fusion")
+        .and_then(|i| sim.model::<Fusion>(i))
+        .ok_or("the PNT model has no fusion model")?
+        .clone();
+    let kinase = find(".kinase").and_then(|i| sim.model::<Kinase>(i).cloned());
+    let recycle = find(".recycle").and_then(|i| sim.model::<Recycle>(i).cloned());
+    Ok(Uppers {
+        action,
+        kinase,
+        fusion,
+        recycle,
+    })
+}
+
+impl PntSectorRun {
+    pub fn new(pnt: &Pnt, opts: &SectorOptions) -> Result<PntSectorRun, String> {
+        let mut tps = SectorRun::new(&pnt.scene.system, opts, false)?;
+        tps.listen_upward();
+        let upper = Self::upper_sim(pnt, pnt.uppers(), tps.state().t)?;
+        Ok(PntSectorRun {
+            pnt: pnt.clone(),
+            tps,
+            upper,
+            log: UpperLog::default(),
+            whole_instants: 0,
+            kinase_instants: 0,
+        })
+    }
+
+    fn upper_sim(pnt: &Pnt, u: Uppers, t: Time) -> Result<Simulator<Msg>, String> {
+        let flat = pnt.build_upper(u).flatten().map_err(|e| e.to_string())?;
+        // Every upper model's schedule is absolute and nothing is pending at a boundary,
+        // so a simulator started at `t` continues the one it replaces.
+        Simulator::from_flat(flat, Engine::Sequential, t).map_err(|e| e.to_string())
+    }
+
+    pub fn now(&self) -> Time {
+        self.tps.now()
+    }
+
+    pub fn physics_events(&self) -> u64 {
+        self.tps.physics_events()
+    }
+
+    pub fn interrupted(&self) -> bool {
+        self.tps.interrupted
+    }
+
+    /// The responder's view of the committed state (for samples and frames).
+    pub fn responder(&self) -> Responder {
+        let s = self.tps.state();
+        Responder::restore(
+            Arc::clone(&self.pnt.scene.system.world),
+            s.particles.clone(),
+            s.responder.clone(),
+        )
+    }
+
+    /// Hands the records TPS committed upward to the upper models, at their times.
+    fn deliver(&mut self) -> Result<(), String> {
+        let flat = self.upper.flat();
+        let port = |name: &str| flat.root_input_port(name).ok_or("no upper input port");
+        let (att, det, esc) = (port("attachment")?, port("detachment")?, port("escape")?);
+        for (t, r) in self.tps.take_upward() {
+            self.log.record(t, r.kind, r.ids[0]);
+            let p = match r.kind {
+                EventKind::Attachment => att,
+                EventKind::Detachment => det,
+                _ => esc,
+            };
+            self.upper
+                .inject(t, p, Msg::Physics(r))
+                .map_err(|e| e.to_string())?;
+            while self.upper.next_time() <= t {
+                self.upper.step(&mut KinaseOut::default()).map_err(|e| e.to_string())?;
+            }
+        }
+        let b = self.tps.state().t;
+        if self.upper.next_time() < b {
+            return Err(format!(
+                "sector engine: an upper model acted at {} on a record from inside a window that ended at {}",
+                self.upper.next_time().as_f64(),
+                b.as_f64()
+            ));
+        }
+        Ok(())
+    }
+
+    /// Runs every event up to and including `until`.
+    pub fn run_until(&mut self, until: Time) -> Result<(), String> {
+        let end = until.next_up();
+        loop {
+            let tu = self.upper.next_time();
+            let limit = tu.min(end);
+            if self.tps.state().t < limit {
+                self.tps.run_to_boundary(limit, |_| {})?;
+                if self.tps.interrupted {
+                    return Ok(());
+                }
+            }
+            self.deliver()?;
+            if self.upper.next_time() != tu {
+                continue;
+            }
+            if tu >= end {
+                return Ok(());
+            }
+            self.upper_instant(tu)?;
+        }
+    }
+
+    /// The upper event at `t`, where the committed TPS state stands.
+    fn upper_instant(&mut self, t: Time) -> Result<(), String> {
+        let flat = self.upper.flat();
+        let imminent: Vec<usize> = (0..flat.len())
+            .filter(|&i| self.upper.model_times(i).1 <= t)
+            .collect();
+        let kinase_only = imminent.len() == 1
+            && self.upper.model::<Kinase>(imminent[0]).is_some();
+        if kinase_only {
+            let mut out = KinaseOut::default();
+            while self.upper.next_time() <= t {
+                self.upper.step(&mut out).map_err(|e| e.to_string())?;
+            }
+            if out.other {
+                return Err("sector engine: the kinase sent something other than affinity".into());
+            }
+            self.kinase_instants += 1;
+            return self.tps.regain_affinity(t, &out.regained);
+        }
+        let uppers = take_uppers(&self.upper)?;
+        let pnt = &self.pnt;
+        // Fusions and escapes are logged from the committed records below; the observer
+        // notes the action potentials.
+        let mut obs = InstantLog {
+            responder: u32::MAX,
+            log: &mut self.log,
+        };
+        let sim = self
+            .tps
+            .run_instant_within(|tps| pnt.build_from(tps, uppers), &mut obs)?;
+        self.whole_instants += 1;
+        // The instant's upward records reached the upper models inside the whole model.
+        for (t, r) in self.tps.take_upward() {
+            self.log.record(t, r.kind, r.ids[0]);
+        }
+        let uppers = take_uppers(&sim)?;
+        self.upper = Self::upper_sim(&self.pnt, uppers, self.tps.state().t)?;
+        Ok(())
+    }
+
+    pub fn stats(&mut self, provenance: Provenance) -> RunStats {
+        self.tps.stats(provenance)
+    }
+}
