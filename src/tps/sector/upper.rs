@@ -112,13 +112,14 @@ impl SectorRun {
         while sim.next_time() <= at {
             sim.step(&mut tee).map_err(|e| e.to_string())?;
         }
-        let before = self.physics_events();
-        for (t, r) in std::mem::take(&mut tee.records) {
+        // Counted here: the trace holds an instant's records until the next instant.
+        let records = std::mem::take(&mut tee.records);
+        self.serial_events += records.iter().filter(|r| r.1.kind.is_physics()).count() as u64;
+        for (t, r) in records {
             self.horizon = self.horizon.max(t);
             self.tap(t, &r);
             self.trace.commit(t, r);
         }
-        self.serial_events += self.physics_events() - before;
         self.transitions += sim.stats().transitions();
         let end = at.next_up();
         self.committed_sim_time += end.since(at);
