@@ -80,7 +80,8 @@ impl Default for RunArgs {
 pub fn engine(name: &str, threads: Option<usize>) -> AppResult<Engine> {
     match name {
         "sequential" => Ok(Engine::Sequential),
-        // The simultaneous-event engine; the sector engine of DESIGN is not built yet.
+        // The kernel's simultaneous-event engine (callers that run TPS or PNT scenes take
+        // the sector engine for `parallel` instead).
         "parallel" => Ok(match (Engine::parallel_default(), threads) {
             (Engine::Parallel { threshold, .. }, Some(threads)) => {
                 Engine::Parallel { threads, threshold }
@@ -128,9 +129,7 @@ fn run_loaded(scene: Scene, text: &str, args: &RunArgs) -> AppResult<RunEnd> {
         // `parallel` is the sector engine (upper models sequential, TPS in windows);
         // `auto` runs the kernel's sequential engine.
         let eng = engine(
-            if args.engine == "parallel" {
-                "sequential"
-            } else if args.engine == "auto" {
+            if matches!(args.engine.as_str(), "parallel" | "auto") {
                 "sequential"
             } else {
                 &args.engine
@@ -546,7 +545,14 @@ pub fn bench_pnt(
     let res = run_pnt(
         &pnt,
         &PntRunOptions {
-            engine: engine(if engine_name == "parallel" { "sequential" } else { engine_name }, threads)?,
+            engine: engine(
+                if engine_name == "parallel" {
+                    "sequential"
+                } else {
+                    engine_name
+                },
+                threads,
+            )?,
             engine_name: engine_name.into(),
             until,
             sectors: (engine_name == "parallel").then_some(sector_opts),

@@ -102,8 +102,16 @@ fn assert_same(seq: &PntResult, par: &PntResult, what: &str) {
     assert_eq!(seq.samples.len(), par.samples.len(), "{what}: samples");
     for (a, b) in seq.samples.iter().zip(&par.samples) {
         assert_eq!(a.docked, b.docked, "{what}: docked at {}", a.t);
-        assert_eq!(a.released_total, b.released_total, "{what}: released at {}", a.t);
-        assert_eq!(a.recycled_total, b.recycled_total, "{what}: recycled at {}", a.t);
+        assert_eq!(
+            a.released_total, b.released_total,
+            "{what}: released at {}",
+            a.t
+        );
+        assert_eq!(
+            a.recycled_total, b.recycled_total,
+            "{what}: recycled at {}",
+            a.t
+        );
         assert_eq!(
             a.mean_normalized_distance.to_bits(),
             b.mean_normalized_distance.to_bits(),

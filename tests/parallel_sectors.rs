@@ -237,3 +237,44 @@ fn binding_and_docking_match_sequential() {
         }
     }
 }
+
+/// The default nerve terminal's TPS with fast off-rates: tethers made and broken all the
+/// time (valence counts change near sector edges), over seeds.
+fn fast_binding(seed: u64) -> Scene {
+    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/scenes/pnt-default.toml");
+    let text = std::fs::read_to_string(path)
+        .unwrap()
+        .replace("seed = 1", &format!("seed = {seed}"))
+        .replace("off_rate = 0.0005", "off_rate = 0.5");
+    scene(&text)
+}
+
+#[test]
+fn fast_off_rates_match_sequential_over_seeds() {
+    for seed in [2, 3, 4] {
+        let s = fast_binding(seed);
+        let par = check(&s, 15_000, opts(2), &format!("seed {seed}"));
+        assert!(par.detachments > 50, "{par:?}");
+        assert_eq!(par.parallel.unwrap().mode, "sectors");
+    }
+}
+
+/// Thin halos and long windows force failures in a scene with binding; the trace stays.
+#[test]
+fn forced_failures_with_binding_keep_the_trace() {
+    let s = fast_binding(6);
+    let par = check(
+        &s,
+        15_000,
+        SectorOptions {
+            threads: Some(3),
+            delta: Some(0.02),
+            window: Some(3.0),
+            ..Default::default()
+        },
+        "forced",
+    );
+    let p = par.parallel.clone().unwrap();
+    assert!(p.failed_windows > 0, "{p:?}");
+    assert!(par.detachments > 50, "{par:?}");
+}

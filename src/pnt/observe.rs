@@ -235,7 +235,10 @@ impl std::ops::Deref for View<'_> {
 /// The engine a PNT run is on: the kernel's, or the sector engine (upper models on their
 /// own simulator, TPS in windows).
 enum Driver {
-    Kernel(Box<TpsRun>, std::sync::Arc<parking_lot::Mutex<EventCounter>>),
+    Kernel(
+        Box<TpsRun>,
+        std::sync::Arc<parking_lot::Mutex<EventCounter>>,
+    ),
     Sectors(Box<super::parallel::PntSectorRun>),
 }
 

@@ -176,7 +176,9 @@ impl PntSectorRun {
                 .inject(t, p, Msg::Physics(r))
                 .map_err(|e| e.to_string())?;
             while self.upper.next_time() <= t {
-                self.upper.step(&mut KinaseOut::default()).map_err(|e| e.to_string())?;
+                self.upper
+                    .step(&mut KinaseOut::default())
+                    .map_err(|e| e.to_string())?;
             }
         }
         let b = self.tps.state().t;
@@ -219,8 +221,7 @@ impl PntSectorRun {
         let imminent: Vec<usize> = (0..flat.len())
             .filter(|&i| self.upper.model_times(i).1 <= t)
             .collect();
-        let kinase_only = imminent.len() == 1
-            && self.upper.model::<Kinase>(imminent[0]).is_some();
+        let kinase_only = imminent.len() == 1 && self.upper.model::<Kinase>(imminent[0]).is_some();
         if kinase_only {
             let mut out = KinaseOut::default();
             while self.upper.next_time() <= t {

@@ -43,7 +43,10 @@ impl SectorRun {
 
     /// The records that went up since the last call, in commit order.
     pub fn take_upward(&mut self) -> Vec<(Time, PhysicsRecord)> {
-        self.upper_log.as_mut().map(std::mem::take).unwrap_or_default()
+        self.upper_log
+            .as_mut()
+            .map(std::mem::take)
+            .unwrap_or_default()
     }
 
     pub(super) fn tap(&mut self, t: Time, r: &PhysicsRecord) {
@@ -102,7 +105,8 @@ impl SectorRun {
         let flat = wrap(tps).flatten().map_err(|e| e.to_string())?;
         let (responder, ri) = super::super::state::locate(&flat);
         let responder = responder.ok_or("no responder")?;
-        let mut sim = Simulator::from_flat(flat, Engine::Sequential, at).map_err(|e| e.to_string())?;
+        let mut sim =
+            Simulator::from_flat(flat, Engine::Sequential, at).map_err(|e| e.to_string())?;
         sim.set_livelock_bound(super::super::run::TPS_LIVELOCK_BOUND);
         let mut tee = Tee {
             responder: responder as u32,
