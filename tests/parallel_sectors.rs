@@ -278,3 +278,54 @@ fn forced_failures_with_binding_keep_the_trace() {
     assert!(p.failed_windows > 0, "{p:?}");
     assert!(par.detachments > 50, "{par:?}");
 }
+
+/// A gas of valence-1 particles that bind on every free collision and break fast: whether
+/// a partner is free is read at every collision.
+fn valence_gas(seed: u64) -> Scene {
+    let text = gas_scene(&GasOptions {
+        n: 3000,
+        eta: 0.3,
+        seed,
+        lattice: Lattice::Random,
+        kt: 1.0,
+        ri_rate: None,
+        ri_alpha: 0.5,
+    })
+    .unwrap()
+    .replace("mass = 1.0\n", "mass = 1.0\nvalence = 1\n")
+        + "\n[[binding]]\nspecies = [\"A\", \"A\"]\nprobability = 1.0\nlength = 1.3\noff_rate = 5.0\n";
+    scene(&text)
+}
+
+#[test]
+fn valence_limited_binding_gas_matches_sequential() {
+    for seed in [1, 2] {
+        let s = valence_gas(seed);
+        for threads in [2, 3] {
+            let par = check(
+                &s,
+                40_000,
+                opts(threads),
+                &format!("seed {seed}, {threads} threads"),
+            );
+            assert!(par.detachments > 1000, "{par:?}");
+        }
+    }
+}
+
+/// Thin halos over many sectors: a tethered partner of a halo copy is often outside the
+/// sector, so the copy's off-rate breaks are not scheduled there and its valence goes
+/// wrong. Only the tether-history check sees it (without it this run's trace differs).
+#[test]
+fn wrong_valence_of_halo_copies_is_caught() {
+    let s = valence_gas(2);
+    let thin = SectorOptions {
+        threads: Some(4),
+        sectors: Some(8),
+        delta: Some(0.02),
+        window: Some(0.1),
+    };
+    let par = check(&s, 40_000, thin, "thin halos");
+    let p = par.parallel.unwrap();
+    assert!(p.halo_failures > 0, "{p:?}");
+}
