@@ -47,22 +47,20 @@ impl UpperLog {
     }
 }
 
-/// Logs what a whole-model instant emits.
+/// Notes the action potentials a whole-model instant fires (fusions and escapes are
+/// logged from the committed records).
 struct InstantLog<'a> {
-    responder: u32,
     log: &'a mut UpperLog,
 }
 
 impl Observer<Msg> for InstantLog<'_> {
-    fn on_output(&mut self, t: Time, model: u32, _port: PortId, msg: &Msg) {
-        match msg {
-            Msg::Signal(Signal::ActionPotential(k)) => {
-                if !self.log.action_potentials.iter().any(|&(_, j)| j == *k) {
-                    self.log.action_potentials.push((t.as_f64(), *k));
-                }
-            }
-            Msg::Physics(r) if model == self.responder => self.log.record(t, r.kind, r.ids[0]),
-            _ => {}
+    fn on_output(&mut self, t: Time, _model: u32, _port: PortId, msg: &Msg) {
+        let Msg::Signal(Signal::ActionPotential(k)) = msg else {
+            return;
+        };
+        // One record per action potential, however many ports carry it.
+        if !self.log.action_potentials.iter().any(|&(_, j)| j == *k) {
+            self.log.action_potentials.push((t.as_f64(), *k));
         }
     }
 }
@@ -235,12 +233,7 @@ impl PntSectorRun {
         }
         let uppers = take_uppers(&self.upper)?;
         let pnt = &self.pnt;
-        // Fusions and escapes are logged from the committed records below; the observer
-        // notes the action potentials.
-        let mut obs = InstantLog {
-            responder: u32::MAX,
-            log: &mut self.log,
-        };
+        let mut obs = InstantLog { log: &mut self.log };
         let sim = self
             .tps
             .run_instant_within(|tps| pnt.build_from(tps, uppers), &mut obs)?;
