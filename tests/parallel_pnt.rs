@@ -153,7 +153,7 @@ fn pnt_over_seeds_matches_sequential() {
     }
 }
 
-/// Kinase recoveries are taken at window boundaries without a whole-model instant; action
+/// Kinase recoveries are taken inside windows, without a whole-model instant; action
 /// potentials and fusions are whole-model instants.
 #[test]
 fn upper_events_take_the_path_they_need() {

@@ -86,6 +86,21 @@ impl Kinase {
     }
 }
 
+impl Kinase {
+    /// The recoveries due in `[from, to)`, by time and id: what the kinase will send (one
+    /// `ParticleAffinity { on: true }` each) unless an action potential comes first.
+    pub fn due_between(&self, from: Time, to: Time) -> Vec<(Time, u32)> {
+        let mut v: Vec<(Time, u32)> = self
+            .pending
+            .iter()
+            .map(|r| r.0)
+            .filter(|&(t, _)| t >= from && t < to)
+            .collect();
+        v.sort_unstable();
+        v
+    }
+}
+
 impl Atomic<Msg> for Kinase {
     fn input_ports(&self) -> Vec<String> {
         vec!["ap".into()]

@@ -2,13 +2,14 @@
 //! stays sequential, on its own simulator of the upper models alone
 //! ([`Pnt::build_upper`]); TPS runs in sector windows that never cross an upper event:
 //!
-//! - a window ends at the upper models' next internal event;
+//! - a window ends at the next internal event of an upper model other than the kinase;
 //! - the TPS records that go up (attachment, detachment, escape ports) are delivered to the
 //!   upper models at their times, in commit order, after the window commits. The upper
 //!   models only note them (fusion's docked set); a record that made an upper model act
 //!   before the committed boundary is an error, never a silent divergence;
-//! - at an upper event where only the kinase acts, its outputs (affinity regained, one
-//!   particle each, no output from TPS) are applied at the boundary and windows go on;
+//! - the kinase's recoveries (affinity regained, one particle each, no output from TPS)
+//!   are known ahead until the next action potential; they are inputs at their times to
+//!   every set of sector models, inside windows;
 //! - at any other upper event (an action potential, a fusion, an insertion) the instant
 //!   runs on the whole PNT model, built from the committed TPS state and the upper models'
 //!   states, exactly as the sequential simulator runs it.
@@ -87,9 +88,11 @@ pub struct PntSectorRun {
     pub tps: SectorRun,
     upper: Simulator<Msg>,
     pub log: UpperLog,
-    /// Instants run on the whole PNT model, and kinase-only instants applied at a boundary.
+    /// Instants run on the whole PNT model, and kinase recoveries taken inside windows.
     pub whole_instants: u64,
     pub kinase_instants: u64,
+    /// The kinase's recoveries before this are scheduled into the TPS run already.
+    scheduled_until: Time,
 }
 
 /// Clones of the upper models a simulator holds (named `*.action`, `*.fusion`, ...).
@@ -126,6 +129,7 @@ impl PntSectorRun {
             log: UpperLog::default(),
             whole_instants: 0,
             kinase_instants: 0,
+            scheduled_until: Time::ZERO,
         })
     }
 
@@ -158,7 +162,28 @@ impl PntSectorRun {
         )
     }
 
-    /// Hands the records TPS committed upward to the upper models, at their times.
+    /// Steps the upper models through every instant before `t`: kinase recoveries only
+    /// (everything else is a window's end), whose outputs the sector models took already.
+    fn kinase_before(&mut self, t: Time) -> Result<(), String> {
+        while self.upper.next_time() < t {
+            let mut out = KinaseOut::default();
+            let at = self.upper.next_time();
+            while self.upper.next_time() == at {
+                self.upper.step(&mut out).map_err(|e| e.to_string())?;
+            }
+            if out.other {
+                return Err(format!(
+                    "sector engine: an upper model other than the kinase acted at {} inside a window",
+                    at.as_f64()
+                ));
+            }
+            self.kinase_instants += 1;
+        }
+        Ok(())
+    }
+
+    /// Hands the records TPS committed upward to the upper models at their times, in
+    /// time order with the kinase's recoveries, up to the boundary TPS stands at.
     fn deliver(&mut self) -> Result<(), String> {
         let flat = self.upper.flat();
         let port = |name: &str| flat.root_input_port(name).ok_or("no upper input port");
@@ -170,6 +195,7 @@ impl PntSectorRun {
                 EventKind::Detachment => det,
                 _ => esc,
             };
+            self.kinase_before(t)?;
             self.upper
                 .inject(t, p, Msg::Physics(r))
                 .map_err(|e| e.to_string())?;
@@ -180,22 +206,49 @@ impl PntSectorRun {
             }
         }
         let b = self.tps.state().t;
-        if self.upper.next_time() < b {
-            return Err(format!(
-                "sector engine: an upper model acted at {} on a record from inside a window that ended at {}",
-                self.upper.next_time().as_f64(),
-                b.as_f64()
-            ));
+        self.kinase_before(b)
+    }
+
+    /// The next internal event time of the upper models other than the kinase.
+    fn next_upper_event(&self) -> Time {
+        let flat = self.upper.flat();
+        (0..flat.len())
+            .filter(|&i| self.upper.model::<Kinase>(i).is_none())
+            .map(|i| self.upper.model_times(i).1)
+            .min()
+            .unwrap_or(Time::INFINITY)
+    }
+
+    /// Gives the TPS run the kinase's recoveries before `limit` as inputs at their times.
+    fn schedule_recoveries(&mut self, limit: Time) -> Result<(), String> {
+        let from = self.scheduled_until.max(self.tps.state().t);
+        let flat = self.upper.flat();
+        let Some(k) = (0..flat.len()).find(|&i| self.upper.model::<Kinase>(i).is_some()) else {
+            return Ok(());
+        };
+        if from >= limit {
+            return Ok(());
         }
-        Ok(())
+        let due = self
+            .upper
+            .model::<Kinase>(k)
+            .expect("found")
+            .due_between(from, limit);
+        self.scheduled_until = limit;
+        let inputs = due
+            .into_iter()
+            .map(|(t, id)| (t, Msg::Signal(Signal::ParticleAffinity { id, on: true })))
+            .collect();
+        self.tps.schedule_inputs(inputs)
     }
 
     /// Runs every event up to and including `until`.
     pub fn run_until(&mut self, until: Time) -> Result<(), String> {
         let end = until.next_up();
         loop {
-            let tu = self.upper.next_time();
+            let tu = self.next_upper_event();
             let limit = tu.min(end);
+            self.schedule_recoveries(limit)?;
             if self.tps.state().t < limit {
                 self.tps.run_to_boundary(limit, |_| {})?;
                 if self.tps.interrupted {
@@ -203,34 +256,26 @@ impl PntSectorRun {
                 }
             }
             self.deliver()?;
-            if self.upper.next_time() != tu {
+            if self.next_upper_event() != tu {
+                if self.next_upper_event() < self.tps.state().t {
+                    return Err(format!(
+                        "sector engine: an upper model acted at {} on a record from inside a window that ended at {}",
+                        self.next_upper_event().as_f64(),
+                        self.tps.state().t.as_f64()
+                    ));
+                }
                 continue;
             }
             if tu >= end {
                 return Ok(());
             }
-            self.upper_instant(tu)?;
+            self.upper_instant()?;
         }
     }
 
-    /// The upper event at `t`, where the committed TPS state stands.
-    fn upper_instant(&mut self, t: Time) -> Result<(), String> {
-        let flat = self.upper.flat();
-        let imminent: Vec<usize> = (0..flat.len())
-            .filter(|&i| self.upper.model_times(i).1 <= t)
-            .collect();
-        let kinase_only = imminent.len() == 1 && self.upper.model::<Kinase>(imminent[0]).is_some();
-        if kinase_only {
-            let mut out = KinaseOut::default();
-            while self.upper.next_time() <= t {
-                self.upper.step(&mut out).map_err(|e| e.to_string())?;
-            }
-            if out.other {
-                return Err("sector engine: the kinase sent something other than affinity".into());
-            }
-            self.kinase_instants += 1;
-            return self.tps.regain_affinity(t, &out.regained);
-        }
+    /// The upper event at the boundary the committed TPS state stands at, on the whole
+    /// PNT model.
+    fn upper_instant(&mut self) -> Result<(), String> {
         let uppers = take_uppers(&self.upper)?;
         let pnt = &self.pnt;
         let mut obs = InstantLog { log: &mut self.log };

@@ -561,6 +561,8 @@ pub struct SectorRun {
     pub interrupted: bool,
     /// Committed records an upper hierarchy listens to (see `upper`), when one does.
     upper_log: Option<Vec<(Time, PhysicsRecord)>>,
+    /// Inputs an upper hierarchy scheduled, by time: every set of models gets them.
+    inputs: Vec<(Time, Msg)>,
 }
 
 impl SectorRun {
@@ -648,6 +650,7 @@ impl SectorRun {
             stop: None,
             interrupted: false,
             upper_log: None,
+            inputs: Vec::new(),
         };
         run.begin_window();
         Ok(run)
@@ -1055,7 +1058,7 @@ impl SectorRun {
         check: bool,
     ) -> Result<Vec<Speculation>, String> {
         use rayon::prelude::*;
-        let (system, state) = (&self.system, &self.state);
+        let (system, state, inputs) = (&self.system, &self.state, &self.inputs);
         let n = state.particles.len();
         let t_w = state.t;
         let mut live: Vec<Option<SectorSim>> = match live {
@@ -1076,6 +1079,7 @@ impl SectorRun {
                         Some(sim) if sim.holds(&plan.mask) => (sim, false),
                         _ => (SectorSim::build(system, state, Some(mask))?, true),
                     };
+                    upper::inject_inputs(&mut sim.sim, inputs, t_w, t_e)?;
                     // Who is in these models: a re-run to t* must simulate exactly these.
                     let present: Vec<bool> = sim
                         .responder()
@@ -1234,6 +1238,7 @@ impl SectorRun {
         if let Some(t) = last {
             self.horizon = self.horizon.max(t);
         }
+        self.drop_spent_inputs();
         sims
     }
 
@@ -1271,6 +1276,7 @@ impl SectorRun {
     ) -> Result<bool, String> {
         self.live = None;
         let mut sim = SectorSim::build(&self.system, &self.state, None)?;
+        upper::inject_inputs(&mut sim.sim, &self.inputs, self.state.t, limit)?;
         let before = self.physics_events();
         let mut boundary = self.state.t;
         loop {
@@ -1304,6 +1310,7 @@ impl SectorRun {
         }
         self.committed_sim_time += boundary.since(self.state.t);
         self.state = sim.export(boundary);
+        self.drop_spent_inputs();
         Ok(true)
     }
 

@@ -1,10 +1,10 @@
 //! What the upper hierarchy of a PNT (action, kinase, fusion, recycle) needs from a sector
 //! run: the committed records that go up to it, in commit order; inputs that concern one
-//! particle each and make no output (affinity regained), applied at a boundary; and
+//! particle each and make no output (affinity regained), taken inside windows; and
 //! instants run on the whole system inside a model the caller builds around it (action
 //! potentials, fusions, insertions), committed like a serial round.
 
-use super::super::msg::{EventKind, Msg, PhysicsRecord, Signal};
+use super::super::msg::{EventKind, Msg, PhysicsRecord};
 use super::SectorRun;
 use crate::devs::{Coupled, Engine, Observer, PortId, Simulator, Time};
 
@@ -35,6 +35,28 @@ impl Observer<Msg> for Tee<'_> {
     }
 }
 
+/// Injects the scheduled `inputs` in `[from, to)` into `sim` (a TPS model).
+pub(super) fn inject_inputs(
+    sim: &mut Simulator<Msg>,
+    inputs: &[(Time, Msg)],
+    from: Time,
+    to: Time,
+) -> Result<(), String> {
+    let a = inputs.partition_point(|x| x.0 < from);
+    let b = inputs.partition_point(|x| x.0 < to);
+    if a >= b {
+        return Ok(());
+    }
+    let port = sim
+        .flat()
+        .root_input_port(super::super::build::tps_port::IN_TRANSITION)
+        .ok_or("the TPS model has no transition port")?;
+    for (t, m) in &inputs[a..b] {
+        sim.inject(*t, port, m.clone()).map_err(|e| e.to_string())?;
+    }
+    Ok(())
+}
+
 impl SectorRun {
     /// From now on, keeps the committed records that go up (see [`goes_up`]).
     pub fn listen_upward(&mut self) {
@@ -57,34 +79,23 @@ impl SectorRun {
         }
     }
 
-    /// Gives particles `ids` their affinity back at the boundary the run stands at (`t`):
-    /// the kinase's recoveries, which change one flag each and emit nothing, so the kept
-    /// models take them as an input at `t` and windows go on.
-    pub fn regain_affinity(&mut self, t: Time, ids: &[u32]) -> Result<(), String> {
-        if t != self.state.t {
-            return Err(format!(
-                "sector engine: affinity input at {} but the run stands at {}",
-                t.as_f64(),
-                self.state.t.as_f64()
-            ));
+    /// Schedules inputs to the TPS model's `transition` port at given times, to be taken
+    /// inside windows: inputs that concern one particle each and make no output (the
+    /// kinase's affinity recoveries), so that every set of models that holds a copy of the
+    /// particle takes the input at its time, as the sequential run's responder does, and a
+    /// window need not end there.
+    pub fn schedule_inputs(&mut self, mut inputs: Vec<(Time, Msg)>) -> Result<(), String> {
+        if inputs.iter().any(|x| x.0 < self.state.t) {
+            return Err("sector engine: an input scheduled in the committed past".into());
         }
-        for &id in ids {
-            self.state.particles[id as usize].affinity = true;
-        }
-        if let Some(live) = &mut self.live {
-            for s in live.iter_mut() {
-                let port = s
-                    .sim
-                    .flat()
-                    .root_input_port(super::super::build::tps_port::IN_TRANSITION)
-                    .ok_or("the TPS model has no transition port")?;
-                for &id in ids {
-                    let m = Msg::Signal(Signal::ParticleAffinity { id, on: true });
-                    s.sim.inject(t, port, m).map_err(|e| e.to_string())?;
-                }
-            }
-        }
+        self.inputs.append(&mut inputs);
+        self.inputs.sort_by_key(|x| x.0);
         Ok(())
+    }
+
+    pub(super) fn drop_spent_inputs(&mut self) {
+        let t = self.state.t;
+        self.inputs.retain(|x| x.0 >= t);
     }
 
     /// Runs the instant the run stands at on the whole system, inside the model `wrap`
@@ -128,6 +139,7 @@ impl SectorRun {
         let end = at.next_up();
         self.committed_sim_time += end.since(at);
         self.state = super::super::state::export(&sim, responder, ri, end);
+        self.drop_spent_inputs();
         self.stats.seconds_serial += clock.elapsed().as_secs_f64();
         Ok(sim)
     }
