@@ -78,7 +78,8 @@ impl Default for RunArgs {
 pub fn engine(name: &str, threads: Option<usize>) -> AppResult<Engine> {
     match name {
         "sequential" => Ok(Engine::Sequential),
-        // The simultaneous-event engine; the sector engine of DESIGN is not built yet.
+        // The kernel's simultaneous-event engine (callers that run TPS or PNT scenes take
+        // the sector engine for `parallel` instead).
         "parallel" => Ok(match (Engine::parallel_default(), threads) {
             (Engine::Parallel { threshold, .. }, Some(threads)) => {
                 Engine::Parallel { threads, threshold }
@@ -116,14 +117,14 @@ pub fn run_file(path: &Path, args: &RunArgs) -> AppResult<RunEnd> {
 
 fn run_loaded(scene: Scene, text: &str, args: &RunArgs) -> AppResult<RunEnd> {
     if scene.spec.pnt.is_some() {
-        // PNT scenes run on the kernel's engines; the sector windows do not yet reach the
-        // upper hierarchy (docs/parallel.md).
+        // `parallel` is the sector engine (upper models sequential, TPS in windows);
+        // `auto` runs the kernel's sequential engine.
         let engine_name = if args.engine == "auto" {
             "sequential"
         } else {
             &args.engine
         };
-        let eng = engine(engine_name, args.threads)?;
+        let (eng, sectors) = pnt_engine(engine_name, args.threads)?;
         let every = checkpoint_period(args.checkpoint_every, args.checkpoint.as_deref())?;
         if args.events.is_some() {
             return Err(format!(
@@ -157,6 +158,7 @@ fn run_loaded(scene: Scene, text: &str, args: &RunArgs) -> AppResult<RunEnd> {
             xyz_every: args.xyz_every,
             stop: args.stop.clone(),
             checkpoints: Some(plan),
+            sectors,
         };
         let res = run_pnt(&pnt, &options)?;
         return finish_pnt(res, args.stats.as_deref(), args.quiet);
@@ -170,6 +172,19 @@ fn run_loaded(scene: Scene, text: &str, args: &RunArgs) -> AppResult<RunEnd> {
     }
     let session = tps_session(&scene, text, args)?;
     drive_session(session, &scene, args.stop.clone(), args.quiet)
+}
+
+/// The engine a PNT run on `name` uses: the kernel's, or (for `parallel`) the sector
+/// engine with the kernel's sequential engine for the whole-model instants.
+fn pnt_engine(name: &str, threads: Option<usize>) -> AppResult<(Engine, Option<SectorOptions>)> {
+    if name == "parallel" {
+        let sectors = SectorOptions {
+            threads,
+            ..SectorOptions::default()
+        };
+        return Ok((Engine::Sequential, Some(sectors)));
+    }
+    Ok((engine(name, threads)?, None))
 }
 
 /// Writes a finished (or interrupted) PNT run's stats copy and prints its summary.
@@ -461,8 +476,10 @@ fn resume_pnt_file(
     } else if let Some(out) = &args.out {
         plan.checkpoint_dir = checkpoint_dir(None, out);
     }
+    let (eng, sectors) = pnt_engine(&plan.engine, plan.threads)?;
     let options = PntRunOptions {
-        engine: engine(&plan.engine, plan.threads)?,
+        engine: eng,
+        sectors,
         engine_name: plan.engine.clone(),
         out: plan.out.clone(),
         until: Some(plan.until),
@@ -570,22 +587,79 @@ fn bench_both(scene: &Scene, events: u64, opts: &SectorOptions) -> AppResult<Str
     .to_string())
 }
 
-/// `bench pnt`: times a PNT scene.
+/// `bench pnt`: times a PNT scene (to `until`, default the scene's); with `--engine both`,
+/// the kernel's sequential engine and then the sector engine, in one process, as one JSON
+/// line like `bench gas`'s.
 pub fn bench_pnt(
     scene: Option<&Path>,
     engine_name: &str,
     threads: Option<usize>,
+    until: Option<f64>,
 ) -> AppResult<String> {
     let scene = match scene {
         Some(p) => load_scene(p)?,
         None => parse_scene(DEFAULT_SCENE, "<default PNT scene>")?,
     };
     let pnt = Pnt::from_scene(scene)?;
+    let sector_opts = SectorOptions {
+        threads,
+        ..SectorOptions::default()
+    };
+    if engine_name == "both" {
+        let seq = run_pnt(
+            &pnt,
+            &PntRunOptions {
+                until,
+                ..PntRunOptions::default()
+            },
+        )?;
+        let par = run_pnt(
+            &pnt,
+            &PntRunOptions {
+                until,
+                engine_name: "parallel".into(),
+                sectors: Some(sector_opts),
+                ..PntRunOptions::default()
+            },
+        )?;
+        let (s, p) = (&seq.stats, &par.stats);
+        let ps = p.parallel.clone().unwrap_or_default();
+        return Ok(json!({
+            "particles": s.particles,
+            "events": p.events,
+            "sim_time": p.sim_time,
+            "sequential_events_per_second": s.events_per_second,
+            "parallel_events_per_second": p.events_per_second,
+            "speedup": s.wall_seconds / p.wall_seconds,
+            "hashes_match": s.trace_hash == p.trace_hash && s.events == p.events,
+            "sequential_trace_hash": s.trace_hash,
+            "parallel_trace_hash": p.trace_hash,
+            "threads": p.threads,
+            "sectors": ps.sectors,
+            "windows": ps.windows,
+            "validation_failure_rate": ps.validation_failure_rate,
+            "halo_fraction": ps.halo_fraction,
+            "serial_fraction": ps.serial_fraction,
+            "discarded_fraction": ps.discarded_fraction,
+            "mode": ps.mode,
+            "sector_stats": ps,
+        })
+        .to_string());
+    }
     let res = run_pnt(
         &pnt,
         &PntRunOptions {
-            engine: engine(engine_name, threads)?,
+            engine: engine(
+                if engine_name == "parallel" {
+                    "sequential"
+                } else {
+                    engine_name
+                },
+                threads,
+            )?,
             engine_name: engine_name.into(),
+            until,
+            sectors: (engine_name == "parallel").then_some(sector_opts),
             ..PntRunOptions::default()
         },
     )?;

@@ -219,3 +219,113 @@ fn a_scene_at_rest_ends() {
     run.run_events(100, |_| {}).unwrap();
     assert_eq!(run.physics_events(), 0);
 }
+
+/// Dynamic binding (with off-rates and valence), docking to the wall and Brownian motion:
+/// the TPS part of the default nerve terminal, at every thread count the issue names. The
+/// windows split it (no serial rounds), and tethers were made and broken in the run.
+#[test]
+fn binding_and_docking_match_sequential() {
+    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/scenes/pnt-default.toml");
+    let s = tps_devs::scene::load_scene(std::path::Path::new(path)).unwrap();
+    for threads in [1, 2, 3, 4, 8] {
+        let par = check(&s, 20_000, opts(threads), &format!("{threads} threads"));
+        assert!(par.attachments > 100, "{par:?}");
+        let p = par.parallel.unwrap();
+        assert_eq!(p.mode, "sectors", "{p:?}");
+        if threads > 1 {
+            assert!(p.serial_fraction.unwrap() < 0.5, "{p:?}");
+        }
+    }
+}
+
+/// The default nerve terminal's TPS with fast off-rates: tethers made and broken all the
+/// time (valence counts change near sector edges), over seeds.
+fn fast_binding(seed: u64) -> Scene {
+    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/scenes/pnt-default.toml");
+    let text = std::fs::read_to_string(path)
+        .unwrap()
+        .replace("seed = 1", &format!("seed = {seed}"))
+        .replace("off_rate = 0.0005", "off_rate = 0.5");
+    scene(&text)
+}
+
+#[test]
+fn fast_off_rates_match_sequential_over_seeds() {
+    for seed in [2, 3, 4] {
+        let s = fast_binding(seed);
+        let par = check(&s, 15_000, opts(2), &format!("seed {seed}"));
+        assert!(par.detachments > 50, "{par:?}");
+        assert_eq!(par.parallel.unwrap().mode, "sectors");
+    }
+}
+
+/// Thin halos and long windows force failures in a scene with binding; the trace stays.
+#[test]
+fn forced_failures_with_binding_keep_the_trace() {
+    let s = fast_binding(6);
+    let par = check(
+        &s,
+        15_000,
+        SectorOptions {
+            threads: Some(3),
+            delta: Some(0.02),
+            window: Some(3.0),
+            ..Default::default()
+        },
+        "forced",
+    );
+    let p = par.parallel.clone().unwrap();
+    assert!(p.failed_windows > 0, "{p:?}");
+    assert!(par.detachments > 50, "{par:?}");
+}
+
+/// A gas of valence-1 particles that bind on every free collision and break fast: whether
+/// a partner is free is read at every collision.
+fn valence_gas(seed: u64) -> Scene {
+    let text = gas_scene(&GasOptions {
+        n: 3000,
+        eta: 0.3,
+        seed,
+        lattice: Lattice::Random,
+        kt: 1.0,
+        ri_rate: None,
+        ri_alpha: 0.5,
+    })
+    .unwrap()
+    .replace("mass = 1.0\n", "mass = 1.0\nvalence = 1\n")
+        + "\n[[binding]]\nspecies = [\"A\", \"A\"]\nprobability = 1.0\nlength = 1.3\noff_rate = 5.0\n";
+    scene(&text)
+}
+
+#[test]
+fn valence_limited_binding_gas_matches_sequential() {
+    for seed in [1, 2] {
+        let s = valence_gas(seed);
+        for threads in [2, 3] {
+            let par = check(
+                &s,
+                40_000,
+                opts(threads),
+                &format!("seed {seed}, {threads} threads"),
+            );
+            assert!(par.detachments > 1000, "{par:?}");
+        }
+    }
+}
+
+/// Thin halos over many sectors: a tethered partner of a halo copy is often outside the
+/// sector, so the copy's off-rate breaks are not scheduled there and its valence goes
+/// wrong. Only the tether-history check sees it (without it this run's trace differs).
+#[test]
+fn wrong_valence_of_halo_copies_is_caught() {
+    let s = valence_gas(2);
+    let thin = SectorOptions {
+        threads: Some(4),
+        sectors: Some(8),
+        delta: Some(0.02),
+        window: Some(0.1),
+    };
+    let par = check(&s, 40_000, thin, "thin halos");
+    let p = par.parallel.unwrap();
+    assert!(p.halo_failures > 0, "{p:?}");
+}

@@ -194,7 +194,7 @@ fn a_resumed_nerve_terminal_runs_on_past_the_original_end() {
 }
 
 #[test]
-fn the_kernel_parallel_engine_resumes_to_the_sequential_trace() {
+fn the_sector_engine_resumes_a_nerve_terminal_to_the_sequential_trace() {
     let dir = scratch("par");
     let scene = short_scene(&dir);
     let (seq, par) = (dir.join("seq"), dir.join("par"));

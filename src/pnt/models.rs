@@ -55,6 +55,7 @@ fn take_due(q: &mut BinaryHeap<Reverse<(Time, u32)>>, t: Time) -> Vec<u32> {
 }
 
 /// Fires action potentials at given times, numbered from 0.
+#[derive(Clone)]
 pub struct Action {
     times: Vec<Time>,
     next: usize,
@@ -99,6 +100,7 @@ impl Atomic<Msg> for Action {
 
 /// Phosphorylation: at an action potential every synapsin loses its affinity (which breaks
 /// its tethers); each regains it after an exponential time at `recovery_rate`.
+#[derive(Clone)]
 pub struct Kinase {
     seed: u64,
     species: u16,
@@ -129,6 +131,21 @@ impl Kinase {
     /// Continues with the recoveries [`Kinase::export`] took.
     pub fn restore(&mut self, pending: &[(Time, u32)]) {
         self.pending = queue_from(pending);
+    }
+}
+
+impl Kinase {
+    /// The recoveries due in `[from, to)`, by time and id: what the kinase will send (one
+    /// `ParticleAffinity { on: true }` each) unless an action potential comes first.
+    pub fn due_between(&self, from: Time, to: Time) -> Vec<(Time, u32)> {
+        let mut v: Vec<(Time, u32)> = self
+            .pending
+            .iter()
+            .map(|r| r.0)
+            .filter(|&(t, _)| t >= from && t < to)
+            .collect();
+        v.sort_unstable();
+        v
     }
 }
 
@@ -192,6 +209,7 @@ impl Atomic<Msg> for Kinase {
 /// Exocytosis: tracks which vesicles are docked (tethered to the active zone) from TPS's
 /// attachment and detachment outputs; at an action potential each docked vesicle fuses with
 /// the release probability after the fusion delay, and is removed from TPS.
+#[derive(Clone)]
 pub struct Fusion {
     seed: u64,
     vesicle: Vec<bool>,
@@ -316,6 +334,7 @@ impl Atomic<Msg> for Fusion {
 
 /// Vesicle recycling: a fused vesicle comes back `delay` after its fusion, at a free spot
 /// of the compartment (TPS's responder picks it).
+#[derive(Clone)]
 pub struct Recycle {
     delay: f64,
     center: glam::DVec3,

@@ -195,6 +195,8 @@ pub struct PntRunOptions {
     /// Where and how often to checkpoint; with a plan, an interrupted run also writes a
     /// final checkpoint.
     pub checkpoints: Option<PntPlan>,
+    /// Run on the sector engine with these options (`engine` is then not used).
+    pub sectors: Option<crate::tps::sector::SectorOptions>,
 }
 
 impl Default for PntRunOptions {
@@ -208,6 +210,7 @@ impl Default for PntRunOptions {
             xyz_every: None,
             stop: None,
             checkpoints: None,
+            sectors: None,
         }
     }
 }
@@ -215,7 +218,170 @@ impl Default for PntRunOptions {
 /// Runs the nerve terminal, sampling every `sample_interval`, and writes the outputs into
 /// `out` if given.
 pub fn run_pnt(pnt: &Pnt, o: &PntRunOptions) -> Result<PntResult, Box<dyn std::error::Error>> {
+    if let Some(so) = &o.sectors {
+        let run = super::parallel::PntSectorRun::new(pnt, so)?;
+        let driver = Driver::Sectors(Box::new(run));
+        return drive(pnt, driver, Observed::default(), None, o);
+    }
     run_pnt_model(pnt, pnt.build(), o)
+}
+
+/// A responder to look at: the kernel run's own, or one made from the committed state.
+enum View<'a> {
+    Borrowed(&'a Responder),
+    Owned(Box<Responder>),
+}
+
+impl std::ops::Deref for View<'_> {
+    type Target = Responder;
+    fn deref(&self) -> &Responder {
+        match self {
+            View::Borrowed(r) => r,
+            View::Owned(r) => r,
+        }
+    }
+}
+
+/// The engine a PNT run is on: the kernel's, or the sector engine (upper models on their
+/// own simulator, TPS in windows).
+enum Driver {
+    Kernel(
+        Box<TpsRun>,
+        std::sync::Arc<parking_lot::Mutex<EventCounter>>,
+    ),
+    Sectors(Box<super::parallel::PntSectorRun>),
+}
+
+impl Driver {
+    /// A kernel run that logs into a counter starting from `counter`.
+    fn kernel(mut run: TpsRun, counter: EventCounter) -> Driver {
+        let counter = std::sync::Arc::new(parking_lot::Mutex::new(EventCounter {
+            responder: run.responder as u32,
+            ..counter
+        }));
+        struct Shared(std::sync::Arc<parking_lot::Mutex<EventCounter>>);
+        impl Observer<Msg> for Shared {
+            fn on_output(&mut self, t: Time, model: u32, port: PortId, msg: &Msg) {
+                self.0.lock().on_output(t, model, port, msg);
+            }
+        }
+        run.extra = Some(Box::new(Shared(counter.clone())));
+        Driver::Kernel(Box::new(run), counter)
+    }
+
+    fn set_stop(&mut self, stop: Option<std::sync::Arc<std::sync::atomic::AtomicBool>>) {
+        match self {
+            Driver::Kernel(r, _) => r.stop = stop,
+            Driver::Sectors(r) => r.tps.stop = stop,
+        }
+    }
+
+    /// Runs every event before `c` (none at it), unless a stop is asked for.
+    fn run_to_boundary(&mut self, c: Time) -> Result<(), Box<dyn std::error::Error>> {
+        match self {
+            Driver::Kernel(r, _) => Ok(r.run_to_boundary(c, |_| {})?),
+            Driver::Sectors(r) => Ok(r.run_before(c)?),
+        }
+    }
+
+    /// Every model's state at boundary `c`, where [`Driver::run_to_boundary`] left the run.
+    fn state_at_boundary(&mut self, c: Time) -> Result<PntModelState, String> {
+        match self {
+            Driver::Kernel(r, _) => Ok(PntModelState {
+                tps: r.export_state(c),
+                upper: upper_state(r)?,
+            }),
+            Driver::Sectors(r) => r.model_state(),
+        }
+    }
+
+    /// Every model's state at the boundary after the instant an interrupted run stands in.
+    fn take_state(&mut self) -> Result<PntModelState, String> {
+        match self {
+            Driver::Kernel(r, _) => take_state(r),
+            Driver::Sectors(r) => r.model_state(),
+        }
+    }
+
+    fn trace(&self) -> &crate::tps::observe::PhysicsTrace {
+        match self {
+            Driver::Kernel(r, _) => &r.trace,
+            Driver::Sectors(r) => &r.tps.trace,
+        }
+    }
+
+    fn window_state(&self) -> crate::tps::run::WindowState {
+        match self {
+            Driver::Kernel(r, _) => r.window_state(),
+            Driver::Sectors(r) => r.tps.window_state(),
+        }
+    }
+
+    /// What the run has logged, as a checkpoint keeps it.
+    fn counter(&self) -> EventCounter {
+        match self {
+            Driver::Kernel(_, c) => c.lock().clone(),
+            Driver::Sectors(r) => EventCounter {
+                responder: 0,
+                fusions: r.log.fusions,
+                log: r.log.log.clone(),
+                action_potentials: r.log.action_potentials.clone(),
+            },
+        }
+    }
+
+    fn run_until(&mut self, t: Time) -> Result<(), Box<dyn std::error::Error>> {
+        match self {
+            Driver::Kernel(r, _) => Ok(r.run_until(t, |_| {})?),
+            Driver::Sectors(r) => Ok(r.run_until(t)?),
+        }
+    }
+    fn interrupted(&self) -> bool {
+        match self {
+            Driver::Kernel(r, _) => r.interrupted(),
+            Driver::Sectors(r) => r.interrupted(),
+        }
+    }
+    fn responder(&self) -> View<'_> {
+        match self {
+            Driver::Kernel(r, _) => View::Borrowed(r.responder()),
+            Driver::Sectors(r) => View::Owned(Box::new(r.responder())),
+        }
+    }
+    fn physics_events(&self) -> u64 {
+        match self {
+            Driver::Kernel(r, _) => r.physics_events(),
+            Driver::Sectors(r) => r.physics_events(),
+        }
+    }
+    fn fusions(&self) -> usize {
+        match self {
+            Driver::Kernel(_, c) => c.lock().fusions,
+            Driver::Sectors(r) => r.log.fusions,
+        }
+    }
+    fn stats(&mut self, p: Provenance) -> RunStats {
+        match self {
+            Driver::Kernel(r, _) => r.stats(p),
+            Driver::Sectors(r) => r.stats(p),
+        }
+    }
+    /// Action potential times, and the log of fusions and escapes.
+    fn log(&self) -> (Vec<f64>, Vec<(f64, String, String)>) {
+        match self {
+            Driver::Kernel(_, c) => {
+                let c = c.lock();
+                (
+                    c.action_potentials.iter().map(|a| a.0).collect(),
+                    c.log.clone(),
+                )
+            }
+            Driver::Sectors(r) => (
+                r.log.action_potentials.iter().map(|a| a.0).collect(),
+                r.log.log.clone(),
+            ),
+        }
+    }
 }
 
 /// The times at which a run stops to look: samples every `dt` (and at the end), trajectory
@@ -301,10 +467,16 @@ pub fn run_pnt_model(
     o: &PntRunOptions,
 ) -> Result<PntResult, Box<dyn std::error::Error>> {
     let run = TpsRun::new(model, o.engine, false)?;
-    drive(pnt, run, Observed::default(), None, o)
+    drive(
+        pnt,
+        Driver::kernel(run, EventCounter::default()),
+        Observed::default(),
+        None,
+        o,
+    )
 }
 
-/// Continues the run checkpoint `ck` holds, as `o` asks (its `until`, `out` and
+/// Continues the run checkpoint `ck` holds, as `o` asks (its `until`, `out`, engine and
 /// checkpoint plan override the checkpoint's). The trajectory, if the run writes one, is
 /// appended to the one in `trajectory_from` (the folder the run wrote into), which must
 /// start with the frames the checkpoint recorded.
@@ -314,36 +486,43 @@ pub fn resume_pnt(
     trajectory_from: Option<&Path>,
     o: &PntRunOptions,
 ) -> Result<PntResult, Box<dyn std::error::Error>> {
-    let model = pnt.build_from_state(&ck.state)?;
-    let mut run = TpsRun::new(model, o.engine, ck.trace.keeps_bytes())?;
-    let i = run.responder;
-    run.trace = ck.trace;
-    run.trace.rebind(i);
-    run.restore_window(ck.window);
-    drive(pnt, run, ck.observed, trajectory_from, o)
+    let mut observed = ck.observed;
+    let counter = std::mem::take(&mut observed.counter);
+    let run = match &o.sectors {
+        Some(so) => {
+            let log = super::parallel::UpperLog {
+                action_potentials: counter.action_potentials,
+                fusions: counter.fusions,
+                log: counter.log,
+            };
+            let r = super::parallel::PntSectorRun::resume(
+                pnt, so, &ck.state, ck.trace, ck.window, log,
+            )?;
+            Driver::Sectors(Box::new(r))
+        }
+        None => {
+            let model = pnt.build_from_state(&ck.state)?;
+            let mut run = TpsRun::new(model, o.engine, ck.trace.keeps_bytes())?;
+            let i = run.responder;
+            run.trace = ck.trace;
+            run.trace.rebind(i);
+            run.restore_window(ck.window);
+            Driver::kernel(run, counter)
+        }
+    };
+    drive(pnt, run, observed, trajectory_from, o)
 }
 
 /// Takes a PNT run from where it stands (fresh, or resumed with what it had `observed`)
 /// to its end, sampling at every stop and checkpointing as `o.checkpoints` plans.
 fn drive(
     pnt: &Pnt,
-    mut run: TpsRun,
+    mut run: Driver,
     mut observed: Observed,
     trajectory_from: Option<&Path>,
     o: &PntRunOptions,
 ) -> Result<PntResult, Box<dyn std::error::Error>> {
-    run.stop = o.stop.clone();
-    let counter = std::sync::Arc::new(parking_lot::Mutex::new(EventCounter {
-        responder: run.responder as u32,
-        ..std::mem::take(&mut observed.counter)
-    }));
-    struct Shared(std::sync::Arc<parking_lot::Mutex<EventCounter>>);
-    impl Observer<Msg> for Shared {
-        fn on_output(&mut self, t: Time, model: u32, port: PortId, msg: &Msg) {
-            self.0.lock().on_output(t, model, port, msg);
-        }
-    }
-    run.extra = Some(Box::new(Shared(counter.clone())));
+    run.set_stop(o.stop.clone());
     let until = o.until.unwrap_or(pnt.spec.until);
     if !(until.is_finite() && until >= 0.0) {
         return Err(format!("--until must be a non-negative number, got {until}").into());
@@ -367,7 +546,7 @@ fn drive(
                 .map_err(|e| format!("{}: cannot create the output folder: {e}", dir.display()))?;
             let (c, r) = (pnt.center, pnt.radius);
             let cell = XyzCell::aligned_box((c - r).to_array(), (c + r).to_array());
-            let n = run.responder().particles().len();
+            let n = pnt.scene.system.n();
             let path = dir.join(TRAJECTORY);
             Some(match &observed.xyz {
                 Some(progress) => {
@@ -406,46 +585,34 @@ fn drive(
             if c > t {
                 break;
             }
-            run.run_to_boundary(c, |_| {})?;
+            run.run_to_boundary(c)?;
             if run.interrupted() {
                 break;
             }
             p.next += 1;
-            let state = PntModelState {
-                tps: run.export_state(c),
-                upper: upper_state(&run)?,
-            };
-            written.push(checkpoint(
-                p,
-                state,
-                &mut run,
-                &counter,
-                &mut observed,
-                &mut xyz,
-            )?);
+            let state = run.state_at_boundary(c)?;
+            written.push(checkpoint(p, state, &run, &mut observed, &mut xyz)?);
         }
         if !run.interrupted() {
-            run.run_until(t, |_| {})?;
+            run.run_until(t)?;
         }
         if run.interrupted() {
             // The series ends at the last stop reached, so that it stays on its grid.
             break;
         }
         if on(&stops.samples, ts) {
-            let released = counter.lock().fusions;
-            observed
-                .samples
-                .push(sample(pnt, run.responder(), t, released));
+            let released = run.fusions();
+            let s = sample(pnt, &run.responder(), t, released);
+            observed.samples.push(s);
         }
         if on(&stops.frames, ts) {
             if let Some(w) = xyz.as_mut() {
-                write_frame(w, run.responder(), t)?;
+                write_frame(w, &run.responder(), t)?;
             }
         }
         if on(&stops.snapshots, ts) {
-            observed
-                .snapshots
-                .push((ts, snapshot(pnt, run.responder(), t)));
+            let snap = snapshot(pnt, &run.responder(), t);
+            observed.snapshots.push((ts, snap));
         }
         observed.done = Some(ts);
         if let Some(b) = &bar {
@@ -459,23 +626,15 @@ fn drive(
     }
     if run.interrupted() {
         if let Some(p) = plan.as_ref() {
-            let state = take_state(&mut run)?;
-            written.push(checkpoint(
-                p,
-                state,
-                &mut run,
-                &counter,
-                &mut observed,
-                &mut xyz,
-            )?);
+            let state = run.take_state()?;
+            written.push(checkpoint(p, state, &run, &mut observed, &mut xyz)?);
         }
     }
     let stats = run.stats(Provenance {
         scene_hash: pnt.scene.hash.clone(),
         engine: o.engine_name.clone(),
     });
-    let counter = counter.lock();
-    let action_potentials: Vec<f64> = counter.action_potentials.iter().map(|a| a.0).collect();
+    let (action_potentials, log) = run.log();
     let mut files = Vec::new();
     if let Some(dir) = &o.out {
         files = write_outputs(
@@ -483,7 +642,7 @@ fn drive(
             dir,
             &observed.samples,
             &action_potentials,
-            &counter.log,
+            &log,
             &observed.snapshots,
             &stats,
         )?;
@@ -509,8 +668,7 @@ const TRAJECTORY: &str = "trajectory.xyz";
 fn checkpoint(
     plan: &PntPlan,
     state: PntModelState,
-    run: &mut TpsRun,
-    counter: &parking_lot::Mutex<EventCounter>,
+    run: &Driver,
     observed: &mut Observed,
     xyz: &mut Option<XyzWriter>,
 ) -> Result<PathBuf, Box<dyn std::error::Error>> {
@@ -518,12 +676,12 @@ fn checkpoint(
         observed.xyz = Some(w.publish()?);
     }
     let mut observed = observed.clone();
-    observed.counter = counter.lock().clone();
+    observed.counter = run.counter();
     let t = state.tps.t;
     let ck = RunCheckpoint::Pnt(Box::new(PntCheckpoint {
         plan: plan.clone(),
         state,
-        trace: run.trace.clone(),
+        trace: run.trace().clone(),
         window: run.window_state(),
         observed,
     }));

@@ -21,8 +21,10 @@
 //!   allowances both hold stays more than `reach` apart. The first excess fails the owner's
 //!   sector at the exact time it happens.
 //!
-//! What the windows cannot split (loaded groups, dynamic binding, docking) runs in serial
-//! rounds, and the stats say so.
+//! - **Tethers.** A halo copy's tether history must equal its owner's too (`bonds`).
+//!
+//! What the windows cannot split (loaded groups) runs in serial rounds, and the stats say
+//! so. The upper hierarchy of a PNT drives a sector run through `upper`.
 
 use glam::DVec3;
 use serde::Serialize;
@@ -35,6 +37,9 @@ use super::run::{window_stats, Provenance, RunStats, Window, WindowEnd, TPS_LIVE
 use super::state::TpsState;
 use super::world::World;
 use crate::devs::{DevsError, Engine, Observer, PortId, Simulator, Time};
+
+mod bonds;
+pub mod upper;
 
 /// How the sector engine is set up. `None` fields take their defaults.
 #[derive(Clone, Debug, Default)]
@@ -193,6 +198,8 @@ struct Recorder {
     records: Vec<(Time, PhysicsRecord)>,
     /// Trajectory updates (particle, time, new trajectory, still present), in order.
     updates: Vec<Update>,
+    /// Tether changes, per particle end.
+    links: Vec<bonds::LinkUpdate>,
 }
 
 impl Observer<Msg> for Recorder {
@@ -203,6 +210,7 @@ impl Observer<Msg> for Recorder {
         match msg {
             Msg::Physics(r) => self.records.push((t, *r)),
             Msg::Response(r) => self.updates.push((r.id, t, r.traj, r.present)),
+            Msg::Tether(c) => bonds::log(&mut self.links, t, c),
             _ => {}
         }
     }
@@ -264,7 +272,16 @@ impl SectorSim {
     }
 
     /// Sets every present copy that differs from `state` to it, at boundary `state.t`.
-    fn sync_to(&mut self, state: &TpsState) -> Result<(), String> {
+    /// False (nothing done) if a copy's tethers or affinity differ: those need a rebuild.
+    fn sync_to(&mut self, state: &TpsState) -> Result<bool, String> {
+        let parts = self.responder().particles();
+        if parts
+            .iter()
+            .zip(&state.particles)
+            .any(|(mine, truth)| mine.present && !bonds::same_bonds(mine, truth))
+        {
+            return Ok(false);
+        }
         let mut msgs = Vec::new();
         for (i, (mine, truth)) in self
             .responder()
@@ -295,7 +312,7 @@ impl SectorSim {
                 .inject(state.t, super::build::tps_port::IN_SYNC_PORT, Msg::Sync(m))
                 .map_err(|e| e.to_string())?;
         }
-        Ok(())
+        Ok(true)
     }
 
     /// This window's trajectory updates, without the engine's re-synchronisations.
@@ -441,6 +458,8 @@ struct Speculation {
     /// log sorted by particle.
     by_particle: Vec<Update>,
     first: Vec<u32>,
+    /// Tether changes, by particle.
+    links: bonds::LinkIndex,
     /// Seconds spent building the models.
     built: f64,
     rebuilt: bool,
@@ -540,6 +559,10 @@ pub struct SectorRun {
     /// Set by a signal: the run stops at the next round's boundary.
     pub stop: Option<std::sync::Arc<std::sync::atomic::AtomicBool>>,
     pub interrupted: bool,
+    /// Committed records an upper hierarchy listens to (see `upper`), when one does.
+    upper_log: Option<Vec<(Time, PhysicsRecord)>>,
+    /// Inputs an upper hierarchy scheduled, by time: every set of models gets them.
+    inputs: Vec<(Time, Msg)>,
 }
 
 impl SectorRun {
@@ -626,6 +649,8 @@ impl SectorRun {
             live: None,
             stop: None,
             interrupted: false,
+            upper_log: None,
+            inputs: Vec::new(),
         };
         run.begin_window();
         Ok(run)
@@ -835,6 +860,7 @@ impl SectorRun {
                 let div = *div_cache.entry(halo).or_insert_with(|| {
                     let o = owner[halo as usize] as usize;
                     divergence(spec.history(halo), specs[o].history(halo))
+                        .min(spec.links.divergence(&specs[o].links, halo))
                 });
                 if div <= t {
                     t_star = t_star.min(t);
@@ -1032,7 +1058,7 @@ impl SectorRun {
         check: bool,
     ) -> Result<Vec<Speculation>, String> {
         use rayon::prelude::*;
-        let (system, state) = (&self.system, &self.state);
+        let (system, state, inputs) = (&self.system, &self.state, &self.inputs);
         let n = state.particles.len();
         let t_w = state.t;
         let mut live: Vec<Option<SectorSim>> = match live {
@@ -1053,6 +1079,7 @@ impl SectorRun {
                         Some(sim) if sim.holds(&plan.mask) => (sim, false),
                         _ => (SectorSim::build(system, state, Some(mask))?, true),
                     };
+                    upper::inject_inputs(&mut sim.sim, inputs, t_w, t_e)?;
                     // Who is in these models: a re-run to t* must simulate exactly these.
                     let present: Vec<bool> = sim
                         .responder()
@@ -1096,10 +1123,12 @@ impl SectorRun {
                     let t_end = stopped.unwrap_or(t_e);
                     let log = sim.take_updates();
                     let (by_particle, first) = index_updates(n, log);
+                    let links = bonds::LinkIndex::new(n, std::mem::take(&mut sim.rec.links));
                     let mut spec = Speculation {
                         sim,
                         by_particle,
                         first,
+                        links,
                         built,
                         rebuilt,
                         present,
@@ -1201,6 +1230,7 @@ impl SectorRun {
         let before = self.physics_events();
         let last = records.last().map(|r| r.0);
         for (t, r) in records {
+            self.tap(t, &r);
             self.trace.commit(t, r);
         }
         self.stats.committed_events += self.physics_events() - before;
@@ -1208,6 +1238,7 @@ impl SectorRun {
         if let Some(t) = last {
             self.horizon = self.horizon.max(t);
         }
+        self.drop_spent_inputs();
         sims
     }
 
@@ -1223,10 +1254,13 @@ impl SectorRun {
             return Ok(());
         }
         let state = &self.state;
-        let res: Result<Vec<()>, String> = self
+        let res: Result<Vec<bool>, String> = self
             .pool
             .install(|| sims.par_iter_mut().map(|s| s.sync_to(state)).collect());
-        res?;
+        if !res?.into_iter().all(|synced| synced) {
+            self.live = None;
+            return Ok(());
+        }
         self.live = Some(sims);
         Ok(())
     }
@@ -1242,6 +1276,7 @@ impl SectorRun {
     ) -> Result<bool, String> {
         self.live = None;
         let mut sim = SectorSim::build(&self.system, &self.state, None)?;
+        upper::inject_inputs(&mut sim.sim, &self.inputs, self.state.t, limit)?;
         let before = self.physics_events();
         let mut boundary = self.state.t;
         loop {
@@ -1256,6 +1291,7 @@ impl SectorRun {
             boundary = t.next_up();
             self.horizon = self.horizon.max(t);
             for (rt, r) in sim.rec.records.drain(..) {
+                self.tap(rt, &r);
                 self.trace.commit(rt, r);
             }
             let done = self.physics_events() - before;
@@ -1274,6 +1310,7 @@ impl SectorRun {
         }
         self.committed_sim_time += boundary.since(self.state.t);
         self.state = sim.export(boundary);
+        self.drop_spent_inputs();
         Ok(true)
     }
 
@@ -1585,11 +1622,9 @@ impl AnyTpsRun {
 
 /// Why a scene runs in serial rounds only on the sector engine, if it does.
 fn serial_reason(world: &World) -> Option<String> {
-    if world.loading.is_some_and(|l| l.restitution_time > 0.0) {
-        Some("loading (groups span sectors)".to_string())
-    } else if world.has_binding() {
-        Some("dynamic binding or docking".to_string())
-    } else {
-        None
-    }
+    // Tethers, dynamic binding, off-rates and docking run in windows (see `bonds`).
+    world
+        .loading
+        .is_some_and(|l| l.restitution_time > 0.0)
+        .then(|| "loading (groups span sectors)".to_string())
 }
