@@ -174,6 +174,8 @@ impl Slabs {
 /// One sector's part of a round: whom it simulates and what each own particle may move.
 struct Plan {
     own: Vec<u32>,
+    /// Whether each particle is one of `own`.
+    is_own: Vec<bool>,
     /// Own and halo particles: what the sector must simulate.
     mask: Vec<bool>,
     /// What a fresh build of the sector simulates: the halo and a margin, so that the
@@ -218,6 +220,9 @@ struct SectorSim {
     /// engine's, not physics, and stay out of the histories.
     synced: Vec<u32>,
     synced_at: Time,
+    /// Transitions and stale predictions already added to the run's totals: kept models
+    /// carry their kernel's running counts from window to window.
+    counted: (u64, u64),
 }
 
 impl SectorSim {
@@ -239,20 +244,44 @@ impl SectorSim {
             },
             synced: Vec::new(),
             synced_at: Time::INFINITY,
+            counted: (0, 0),
         })
     }
 
-    /// The own particles' states at boundary `t` (the models stand there).
-    fn snapshot(&self, t: Time, own: &[u32], records: usize) -> Snapshot {
+    /// Transitions and stale predictions since the last call.
+    fn take_counts(&mut self) -> (u64, u64) {
+        let now = (
+            self.sim.stats().transitions(),
+            self.responder().stats().stale,
+        );
+        let d = (now.0 - self.counted.0, now.1 - self.counted.1);
+        self.counted = now;
+        d
+    }
+
+    /// The states at boundary `t` (the models stand there) of the own particles that
+    /// changed since update `from` of this window's log: every change of a particle's
+    /// state (and of its RI stream) comes with a trajectory update, so this is an undo log
+    /// in reverse, O(changes) instead of O(particles) per stage.
+    fn snapshot(&self, t: Time, own: &[bool], from: usize, records: usize) -> Snapshot {
         let parts = self.responder().particles();
+        let mut ids: Vec<u32> = self.rec.updates[from..]
+            .iter()
+            .map(|u| u.0)
+            .filter(|&i| own[i as usize])
+            .collect();
+        ids.sort_unstable();
+        ids.dedup();
         let streams = super::state::ri_streams(&self.sim, self.ri);
         Snapshot {
             t,
-            particles: own
-                .iter()
-                .map(|&i| (i, parts[i as usize].clone()))
+            changed: ids
+                .into_iter()
+                .map(|i| {
+                    let st = streams.as_ref().map(|st| st[i as usize]);
+                    (i, parts[i as usize].clone(), st)
+                })
                 .collect(),
-            ri: streams.map(|st| own.iter().map(|&i| st[i as usize]).collect()),
             records,
         }
     }
@@ -458,11 +487,11 @@ struct Speculation {
 /// Stages of a window: snapshots are taken at the boundaries between them.
 const STAGES: usize = 8;
 
-/// A sector's own particles at a boundary inside a window.
+/// A sector's own particles at a boundary inside a window: those that changed since the
+/// previous snapshot (or the window's start), with their RI streams.
 struct Snapshot {
     t: Time,
-    particles: Vec<(u32, super::responder::Particle)>,
-    ri: Option<Vec<super::ri::RiStream>>,
+    changed: Vec<(u32, super::responder::Particle, Option<super::ri::RiStream>)>,
     /// How many of the sector's records came before the boundary.
     records: usize,
 }
@@ -474,10 +503,9 @@ impl Speculation {
     }
 }
 
-/// Sorts a sector's update log by particle (stably, so each particle's updates stay in
-/// order) and indexes it.
-fn index_updates(n: usize, mut log: Vec<Update>) -> (Vec<Update>, Vec<u32>) {
-    log.sort_by_key(|u| u.0);
+/// Groups a sector's update log by particle (a counting sort, so each particle's updates
+/// stay in order) and indexes it.
+fn index_updates(n: usize, log: Vec<Update>) -> (Vec<Update>, Vec<u32>) {
     let mut first = vec![0u32; n + 1];
     for u in &log {
         first[u.0 as usize + 1] += 1;
@@ -485,7 +513,17 @@ fn index_updates(n: usize, mut log: Vec<Update>) -> (Vec<Update>, Vec<u32>) {
     for i in 0..n {
         first[i + 1] += first[i];
     }
-    (log, first)
+    let Some(&fill) = log.first() else {
+        return (log, first);
+    };
+    let mut next = first.clone();
+    let mut out = vec![fill; log.len()];
+    for u in log {
+        let slot = &mut next[u.0 as usize];
+        out[*slot as usize] = u;
+        *slot += 1;
+    }
+    (out, first)
 }
 
 /// Bit-for-bit equality of two trajectories.
@@ -748,6 +786,7 @@ impl SectorRun {
             .map(|k| {
                 let mut plan = Plan {
                     own: Vec::new(),
+                    is_own: vec![false; n],
                     mask: vec![false; n],
                     build_mask: vec![false; n],
                     allowance: Vec::new(),
@@ -756,6 +795,7 @@ impl SectorRun {
                     let Some(u) = *u else { continue };
                     if s.owner(u) == k {
                         plan.own.push(i as u32);
+                        plan.is_own[i] = true;
                         plan.mask[i] = true;
                         let d = s.depth(u, k);
                         plan.allowance.push(self.delta + (d - self.halo).max(0.0));
@@ -1073,6 +1113,7 @@ impl SectorRun {
                         usize::MAX
                     };
                     let mut stopped = None;
+                    let mut logged = 0;
                     if check {
                         for k in 1..STAGES {
                             let b = t_w.plus(t_e.since(t_w) * k as f64 / STAGES as f64);
@@ -1085,7 +1126,10 @@ impl SectorRun {
                             if stopped.is_some() {
                                 break;
                             }
-                            snapshots.push(sim.snapshot(b, &plan.own, sim.rec.records.len()));
+                            let from = logged;
+                            logged = sim.rec.updates.len();
+                            let records = sim.rec.records.len();
+                            snapshots.push(sim.snapshot(b, &plan.is_own, from, records));
                         }
                     }
                     if stopped.is_none() {
@@ -1163,36 +1207,39 @@ impl SectorRun {
                     self.halo_events += 1;
                 }
             }
+            // The validity token belongs to these models, not to the state.
+            let state = &mut self.state;
+            let mut set = |i: usize, p: &super::responder::Particle, st: Option<_>| {
+                let tick = state.particles[i].tick;
+                state.particles[i] = p.clone();
+                state.particles[i].tick = tick;
+                if let Some(st) = st {
+                    state.ri[i] = st;
+                }
+            };
             if let Some(j) = snapshot {
-                let sn = &spec.snapshots[j];
-                for (idx, (i, p)) in sn.particles.iter().enumerate() {
-                    let i = *i as usize;
-                    let mut p = p.clone();
-                    p.tick = self.state.particles[i].tick;
-                    self.state.particles[i] = p;
-                    if let Some(st) = &sn.ri {
-                        self.state.ri[i] = st[idx];
+                // Undo logs in order: each particle ends at its latest change before b_j;
+                // one that did not change keeps its state from the window's start.
+                for sn in &spec.snapshots[..=j] {
+                    for (i, p, st) in &sn.changed {
+                        set(*i as usize, p, *st);
                     }
                 }
-                self.transitions += sim.sim.stats().transitions();
-                self.stale += sim.responder().stats().stale;
-                sims.push(sim);
-                continue;
-            }
-            let parts = sim.responder().particles();
-            let streams = super::state::ri_streams(&sim.sim, sim.ri);
-            for &i in &plans[k].own {
-                let i = i as usize;
-                let mut p = parts[i].clone();
-                // The validity token belongs to these models, not to the state.
-                p.tick = self.state.particles[i].tick;
-                self.state.particles[i] = p;
-                if let Some(st) = &streams {
-                    self.state.ri[i] = st[i];
+            } else {
+                let parts = sim.responder().particles();
+                let streams = super::state::ri_streams(&sim.sim, sim.ri);
+                for &i in &plans[k].own {
+                    let i = i as usize;
+                    // No trajectory update in the window: no change at all.
+                    if spec.first[i] == spec.first[i + 1] {
+                        continue;
+                    }
+                    set(i, &parts[i], streams.as_ref().map(|st| st[i]));
                 }
             }
-            self.transitions += sim.sim.stats().transitions();
-            self.stale += sim.responder().stats().stale;
+            let (tr, stale) = sim.take_counts();
+            self.transitions += tr;
+            self.stale += stale;
             sims.push(sim);
         }
         // Canonical order; a stable sort keeps the causal order of records with equal keys,
@@ -1267,8 +1314,9 @@ impl SectorRun {
             self.stats.serial_rounds += 1;
         }
         self.serial_events += self.physics_events() - before;
-        self.transitions += sim.sim.stats().transitions();
-        self.stale += sim.responder().stats().stale;
+        let (tr, stale) = sim.take_counts();
+        self.transitions += tr;
+        self.stale += stale;
         if boundary <= self.state.t {
             return Ok(false);
         }
