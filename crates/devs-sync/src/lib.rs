@@ -10,6 +10,9 @@
 //! - [`Job`]: a unit of work split into `parts` parts, run once per part.
 //! - [`Pool`]: a persistent fork–join pool of `threads - 1` workers plus the calling thread;
 //!   [`Pool::run`] runs every part of its job exactly once and returns when all have finished.
+//! - [`Board`]: per-slot inputs and results of a round, stamped with the round's number:
+//!   how the sector engine hands each sector its window (carrying the last commit) and takes
+//!   back what the sector found, after the pool's join.
 //! - [`default_threads`]: the machine's available parallelism.
 //!
 //! # The protocol of [`Pool::run`]
@@ -108,7 +111,9 @@
 #![forbid(unsafe_code)]
 #![warn(missing_docs)]
 
+mod board;
 mod pool;
 mod sync;
 
+pub use board::Board;
 pub use pool::{default_threads, Job, Pool};
