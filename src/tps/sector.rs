@@ -24,6 +24,8 @@
 //! What the windows cannot split (loaded groups, dynamic binding, docking) runs in serial
 //! rounds, and the stats say so.
 
+use std::sync::Arc;
+
 use glam::DVec3;
 use serde::Serialize;
 
@@ -68,6 +70,8 @@ pub struct SectorStats {
     pub rebuilds: u64,
     /// Rounds that ran one instant on the whole system, because a window failed at once.
     pub serial_rounds: u64,
+    /// Halo copies re-synchronised to their owners' states between windows.
+    pub synced_copies: u64,
     /// failed windows / windows.
     pub validation_failure_rate: Option<f64>,
     /// Physics events simulated on halo copies (redundantly) / committed events.
@@ -87,8 +91,14 @@ pub struct SectorStats {
     pub seconds_rerun: f64,
     pub seconds_commit: f64,
     pub seconds_serial: f64,
-    /// Of the speculation, the time spent building sector models (summed over sectors).
+    /// Of the speculation, the time spent building sector models and running them
+    /// (summed over sectors), and how much longer the slowest sector took than the mean
+    /// (summed over windows: the time the other threads wait at the join).
     pub seconds_build: f64,
+    pub seconds_run: f64,
+    pub seconds_imbalance: f64,
+    /// Physics events simulated by all sectors (halo copies and discarded work included).
+    pub simulated_events: u64,
 }
 
 /// Slabs along one axis: sector k holds `[lo + k w, lo + (k + 1) w)`.
@@ -470,8 +480,11 @@ struct Speculation {
     /// log sorted by particle.
     by_particle: Vec<Update>,
     first: Vec<u32>,
-    /// Seconds spent building the models.
+    /// Halo copies re-synchronised at the window's start.
+    synced: usize,
+    /// Seconds spent building the models, and then running them (snapshots included).
     built: f64,
+    ran: f64,
     rebuilt: bool,
     /// The particles the models held at the window's start.
     present: Vec<bool>,
@@ -482,6 +495,19 @@ struct Speculation {
     disp: Vec<(u32, f64)>,
     /// Own particles that went beyond their allowance, and when.
     violators: Vec<(u32, Time)>,
+}
+
+/// How a successful window grows the next one, and what fraction of the running mean
+/// failure horizon a window aims at after a failure.
+fn window_tuning() -> (f64, f64) {
+    if let Some(v) = std::env::var_os("TPS_SECTOR_TUNE") {
+        let v = v.to_string_lossy().to_string();
+        let mut it = v.split(',').map(|x| x.parse::<f64>().ok());
+        if let (Some(Some(g)), Some(Some(a))) = (it.next(), it.next()) {
+            return (g, a);
+        }
+    }
+    (1.05, 0.5)
 }
 
 /// Stages of a window: snapshots are taken at the boundaries between them.
@@ -547,10 +573,157 @@ fn divergence(a: &[Update], b: &[Update]) -> Time {
     Time::INFINITY
 }
 
+/// What every sector of a window shares: the committed state at the window's start (the
+/// last commit), the plans, and what to run.
+struct RoundInput {
+    system: Arc<System>,
+    state: Arc<TpsState>,
+    plans: Arc<Vec<Plan>>,
+    /// A re-run to t*: the particle sets each sector's models held when it was validated.
+    replay: Option<Vec<Vec<bool>>>,
+    t_e: Time,
+    check: bool,
+}
+
+/// One sector's work in a window, as a worker takes it from the board.
+struct SectorTask {
+    round: Arc<RoundInput>,
+    k: usize,
+    live: Option<SectorSim>,
+}
+
+/// The pool's job: part p works the sectors p, p + threads, ... of the open window.
+struct SectorJob {
+    board: devs_sync::Board<SectorTask, Result<Speculation, String>>,
+}
+
+impl devs_sync::Job for SectorJob {
+    fn run(&self, part: usize, parts: usize) {
+        for k in (part..self.board.slots()).step_by(parts) {
+            if let Some((number, task)) = self.board.take(k) {
+                // The task (and its hold on the shared state) ends before the post.
+                let result = task.run();
+                self.board.post(k, number, result);
+            }
+        }
+    }
+}
+
+impl SectorTask {
+    fn run(mut self) -> Result<Speculation, String> {
+        let round = &*self.round;
+        let (system, state) = (&*round.system, &*round.state);
+        let (t_e, check) = (round.t_e, round.check);
+        let plan = &round.plans[self.k];
+        let mask: &[bool] = match &round.replay {
+            Some(m) => &m[self.k],
+            None => &plan.build_mask,
+        };
+        let n = state.particles.len();
+        let t_w = state.t;
+        let clock = std::time::Instant::now();
+        let (mut sim, rebuilt) = match self.live.take() {
+            Some(sim) if sim.holds(&plan.mask) => (sim, false),
+            _ => (SectorSim::build(system, state, Some(mask))?, true),
+        };
+        // Kept models: every halo copy that differs from its owner's committed state is set
+        // to it at the boundary (the commit of the last window, published in `round`).
+        let synced = if rebuilt {
+            0
+        } else {
+            sim.sync_to(state)?;
+            sim.synced.len()
+        };
+        // Who is in these models: a re-run to t* must simulate exactly these.
+        let present: Vec<bool> = sim
+            .responder()
+            .particles()
+            .iter()
+            .map(|p| p.present)
+            .collect();
+        let built = clock.elapsed().as_secs_f64();
+        // Snapshots of the own particles at stage boundaries inside the window:
+        // a window that fails later commits up to the last one before its t*
+        // without running anything again.
+        let mut snapshots = Vec::new();
+        // A window whose log outgrows a few events per particle stops early (a
+        // first window far too long for a stiff scene, say).
+        let budget = if check {
+            8 * present.iter().filter(|&&p| p).count() + 1024
+        } else {
+            usize::MAX
+        };
+        let mut stopped = None;
+        let mut logged = 0;
+        if check {
+            for k in 1..STAGES {
+                let b = t_w.plus(t_e.since(t_w) * k as f64 / STAGES as f64);
+                if b <= t_w || b >= t_e {
+                    continue;
+                }
+                stopped = sim
+                    .run_before_within(b, budget)
+                    .map_err(|e| e.to_string())?;
+                if stopped.is_some() {
+                    break;
+                }
+                let from = logged;
+                logged = sim.rec.updates.len();
+                let records = sim.rec.records.len();
+                snapshots.push(sim.snapshot(b, &plan.is_own, from, records));
+            }
+        }
+        if stopped.is_none() {
+            stopped = sim
+                .run_before_within(t_e, budget)
+                .map_err(|e| e.to_string())?;
+        }
+        let t_end = stopped.unwrap_or(t_e);
+        let ran = clock.elapsed().as_secs_f64() - built;
+        let log = sim.take_updates();
+        let (by_particle, first) = index_updates(n, log);
+        let mut spec = Speculation {
+            sim,
+            by_particle,
+            first,
+            built,
+            ran,
+            rebuilt,
+            synced,
+            present,
+            snapshots,
+            stopped,
+            disp: Vec::new(),
+            violators: Vec::new(),
+        };
+        if !check {
+            return Ok(spec);
+        }
+        let world = &system.world;
+        let mut segs = Vec::new();
+        for (&i, &allow) in plan.own.iter().zip(&plan.allowance) {
+            let p = &state.particles[i as usize];
+            segs.clear();
+            segs.push((p.traj.t0, p.traj));
+            segs.extend(spec.history(i).iter().filter(|u| u.3).map(|u| (u.1, u.2)));
+            let start = p.traj.at(t_w);
+            let d = max_displacement(world, start, t_end, &segs);
+            spec.disp.push((i, d));
+            if d > allow {
+                if let Some(f) = displacement_failure(world, start, t_w, t_end, &segs, allow) {
+                    spec.violators.push((i, f));
+                }
+            }
+        }
+        Ok(spec)
+    }
+}
+
 /// A TPS run on the sector engine.
 pub struct SectorRun {
-    system: System,
-    state: TpsState,
+    system: Arc<System>,
+    /// The committed state; shared with the sectors' tasks during a window.
+    state: Arc<TpsState>,
     pub trace: PhysicsTrace,
     slabs: Slabs,
     delta: f64,
@@ -559,7 +732,7 @@ pub struct SectorRun {
     /// Running mean of how far into a window failures came (infinite before the first).
     horizon_mean: f64,
     adaptive: bool,
-    pool: rayon::ThreadPool,
+    pool: devs_sync::Pool<SectorJob>,
     threads: usize,
     /// Why the scene runs in serial rounds only, if it does.
     serial_reason: Option<String>,
@@ -614,11 +787,12 @@ impl SectorRun {
                 .has_shared_schedule()
                 .then(|| "scheduled restitutions or tether breaks".to_string())
         });
-        let pool = rayon::ThreadPoolBuilder::new()
-            .num_threads(threads)
-            .thread_name(|k| format!("tps-sector-{k}"))
-            .build()
-            .map_err(|e| format!("sector engine: cannot start {threads} threads: {e}"))?;
+        let pool = devs_sync::Pool::new(
+            threads,
+            Arc::new(SectorJob {
+                board: devs_sync::Board::new(sectors),
+            }),
+        );
         let v_rms = {
             let (mut s, mut n) = (0.0, 0usize);
             for p in &state.particles {
@@ -629,13 +803,18 @@ impl SectorRun {
             }
             (s / n.max(1) as f64).sqrt()
         };
-        let window_len = opts
-            .window
-            .unwrap_or(if v_rms > 0.0 { delta / v_rms } else { 1.0 });
+        // Adaptive windows start short (a sixteenth of the time to cross the allowance at
+        // the rms speed) and double until the first failure shows where the horizon is:
+        // a first window far too long costs its whole length after an early failure.
+        let window_len = opts.window.unwrap_or(if v_rms > 0.0 {
+            delta / v_rms / 16.0
+        } else {
+            1.0
+        });
         let mut run = SectorRun {
-            system: system.clone(),
+            system: Arc::new(system.clone()),
             horizon: state.t,
-            state,
+            state: Arc::new(state),
             trace: PhysicsTrace::new(0, keep_trace),
             slabs,
             delta,
@@ -832,7 +1011,7 @@ impl SectorRun {
             return Ok(false);
         }
         let clock = std::time::Instant::now();
-        let plans = self.plans();
+        let plans = Arc::new(self.plans());
         let live = self.live.take();
         let specs = self.speculate(&plans, live, None, t_e, true)?;
         self.stats.seconds_speculate += clock.elapsed().as_secs_f64();
@@ -950,7 +1129,7 @@ impl SectorRun {
             // commit the same events before t*.
             let present: Vec<Vec<bool>> = specs.into_iter().map(|s| s.present).collect();
             let clock = std::time::Instant::now();
-            let specs = self.speculate(&plans, None, Some(&present), t_star, false)?;
+            let specs = self.speculate(&plans, None, Some(present), t_star, false)?;
             self.stats.seconds_rerun += clock.elapsed().as_secs_f64();
             specs
         } else {
@@ -1037,12 +1216,19 @@ impl SectorRun {
         if !self.adaptive {
             return;
         }
-        // A failed window costs a rebuild and the work after its last snapshot, a
-        // successful one only its halo. Failure horizons scatter, so aim at half their
-        // running mean, and creep up while windows succeed (the horizon can grow).
+        // A failed window costs a rebuild of every sector (more than a window's work at
+        // 10^5 particles) and the work after its last snapshot, a successful one only its
+        // halo and the re-synchronisation of its wrong halo copies. Failure horizons
+        // scatter, so aim at a fraction of their running mean, and creep up slowly while
+        // windows succeed (the horizon can grow).
+        let (growth, aim) = window_tuning();
         if t_star >= t_e {
-            self.window_len *= 1.05;
-            self.horizon_mean = self.horizon_mean.max(self.window_len);
+            if self.horizon_mean.is_finite() {
+                self.window_len *= growth;
+                self.horizon_mean = self.horizon_mean.max(self.window_len);
+            } else {
+                self.window_len *= 2.0;
+            }
         } else {
             let h = t_star.since(t_w);
             self.horizon_mean = if self.horizon_mean.is_finite() {
@@ -1050,7 +1236,7 @@ impl SectorRun {
             } else {
                 h
             };
-            self.window_len = (0.5 * self.horizon_mean).max(self.window_len * 0.25);
+            self.window_len = (aim * self.horizon_mean).max(self.window_len * 0.25);
         }
         // Keep a window's logs bounded: about 4 events per particle at this window's rate.
         let n = self.state.particles.len().max(1) as f64;
@@ -1060,125 +1246,66 @@ impl SectorRun {
         }
     }
 
-    /// Every sector simulates `[t_w, t_e)` on its thread, in the models kept from the last
-    /// window where they hold what the plan needs (else built afresh from the committed
-    /// state), and checks its own particles' displacements when `check`.
+    /// Every sector simulates `[t_w, t_e)` on its own thread of the pool (sector k always
+    /// on thread k mod threads, so its models stay in that thread's caches and allocator
+    /// arena), in the models kept from the last window where they hold what the plan needs
+    /// (else built afresh from the committed state), and checks its own particles'
+    /// displacements when `check`. The window's inputs and the sectors' results pass
+    /// through the [`devs_sync::Board`] the loom models check.
     fn speculate(
         &mut self,
-        plans: &[Plan],
+        plans: &Arc<Vec<Plan>>,
         live: Option<Vec<SectorSim>>,
-        replay: Option<&[Vec<bool>]>,
+        replay: Option<Vec<Vec<bool>>>,
         t_e: Time,
         check: bool,
     ) -> Result<Vec<Speculation>, String> {
-        use rayon::prelude::*;
-        let (system, state) = (&self.system, &self.state);
-        let n = state.particles.len();
-        let t_w = state.t;
+        let round = Arc::new(RoundInput {
+            system: Arc::clone(&self.system),
+            state: Arc::clone(&self.state),
+            plans: Arc::clone(plans),
+            replay,
+            t_e,
+            check,
+        });
         let mut live: Vec<Option<SectorSim>> = match live {
             Some(v) => v.into_iter().map(Some).collect(),
             None => plans.iter().map(|_| None).collect(),
         };
-        let masks: Vec<&[bool]> = match replay {
-            Some(m) => m.iter().map(|v| v.as_slice()).collect(),
-            None => plans.iter().map(|p| p.build_mask.as_slice()).collect(),
-        };
-        let results: Vec<Result<Speculation, String>> = self.pool.install(|| {
-            live.par_iter_mut()
-                .zip(plans.par_iter())
-                .zip(masks.par_iter())
-                .map(|((slot, plan), mask)| {
-                    let clock = std::time::Instant::now();
-                    let (mut sim, rebuilt) = match slot.take() {
-                        Some(sim) if sim.holds(&plan.mask) => (sim, false),
-                        _ => (SectorSim::build(system, state, Some(mask))?, true),
-                    };
-                    // Who is in these models: a re-run to t* must simulate exactly these.
-                    let present: Vec<bool> = sim
-                        .responder()
-                        .particles()
-                        .iter()
-                        .map(|p| p.present)
-                        .collect();
-                    let built = clock.elapsed().as_secs_f64();
-                    // Snapshots of the own particles at stage boundaries inside the window:
-                    // a window that fails later commits up to the last one before its t*
-                    // without running anything again.
-                    let mut snapshots = Vec::new();
-                    // A window whose log outgrows a few events per particle stops early (a
-                    // first window far too long for a stiff scene, say).
-                    let budget = if check {
-                        8 * present.iter().filter(|&&p| p).count() + 1024
-                    } else {
-                        usize::MAX
-                    };
-                    let mut stopped = None;
-                    let mut logged = 0;
-                    if check {
-                        for k in 1..STAGES {
-                            let b = t_w.plus(t_e.since(t_w) * k as f64 / STAGES as f64);
-                            if b <= t_w || b >= t_e {
-                                continue;
-                            }
-                            stopped = sim
-                                .run_before_within(b, budget)
-                                .map_err(|e| e.to_string())?;
-                            if stopped.is_some() {
-                                break;
-                            }
-                            let from = logged;
-                            logged = sim.rec.updates.len();
-                            let records = sim.rec.records.len();
-                            snapshots.push(sim.snapshot(b, &plan.is_own, from, records));
-                        }
-                    }
-                    if stopped.is_none() {
-                        stopped = sim
-                            .run_before_within(t_e, budget)
-                            .map_err(|e| e.to_string())?;
-                    }
-                    let t_end = stopped.unwrap_or(t_e);
-                    let log = sim.take_updates();
-                    let (by_particle, first) = index_updates(n, log);
-                    let mut spec = Speculation {
-                        sim,
-                        by_particle,
-                        first,
-                        built,
-                        rebuilt,
-                        present,
-                        snapshots,
-                        stopped,
-                        disp: Vec::new(),
-                        violators: Vec::new(),
-                    };
-                    if !check {
-                        return Ok(spec);
-                    }
-                    let world = &system.world;
-                    let mut segs = Vec::new();
-                    for (&i, &allow) in plan.own.iter().zip(&plan.allowance) {
-                        let p = &state.particles[i as usize];
-                        segs.clear();
-                        segs.push((p.traj.t0, p.traj));
-                        segs.extend(spec.history(i).iter().filter(|u| u.3).map(|u| (u.1, u.2)));
-                        let start = p.traj.at(t_w);
-                        let d = max_displacement(world, start, t_end, &segs);
-                        spec.disp.push((i, d));
-                        if d > allow {
-                            if let Some(f) =
-                                displacement_failure(world, start, t_w, t_end, &segs, allow)
-                            {
-                                spec.violators.push((i, f));
-                            }
-                        }
-                    }
-                    Ok(spec)
-                })
-                .collect()
-        });
+        let tasks = (0..plans.len())
+            .map(|k| SectorTask {
+                round: Arc::clone(&round),
+                k,
+                live: live[k].take(),
+            })
+            .collect();
+        drop(round);
+        let number = self.pool.job().board.open(tasks);
+        self.pool.run();
+        let results = self
+            .pool
+            .job()
+            .board
+            .collect(number)
+            .map_err(|k| format!("sector engine: sector {k} returned no result"))?;
         let specs: Vec<Speculation> = results.into_iter().collect::<Result<_, _>>()?;
+        self.stats.synced_copies += specs.iter().map(|s| s.synced as u64).sum::<u64>();
         self.stats.seconds_build += specs.iter().map(|s| s.built).sum::<f64>();
+        self.stats.seconds_run += specs.iter().map(|s| s.ran).sum::<f64>();
+        let longest = specs.iter().map(|s| s.built + s.ran).fold(0.0, f64::max);
+        let mean = specs.iter().map(|s| s.built + s.ran).sum::<f64>() / specs.len() as f64;
+        self.stats.seconds_imbalance += longest - mean;
+        self.stats.simulated_events += specs
+            .iter()
+            .map(|s| {
+                s.sim
+                    .rec
+                    .records
+                    .iter()
+                    .filter(|r| r.1.kind.is_physics())
+                    .count() as u64
+            })
+            .sum::<u64>();
         self.stats.rebuilds += specs.iter().any(|s| s.rebuilt) as u64;
         Ok(specs)
     }
@@ -1195,7 +1322,9 @@ impl SectorRun {
         let mut records: Vec<(Time, PhysicsRecord)> = Vec::new();
         let mut sims = Vec::with_capacity(specs.len());
         let t_w = self.state.t;
-        self.state.t = t_star;
+        // The sectors' tasks have ended, so this is the only hold: no copy.
+        debug_assert_eq!(Arc::strong_count(&self.state), 1);
+        Arc::make_mut(&mut self.state).t = t_star;
         for (k, spec) in specs.into_iter().enumerate() {
             let mut sim = spec.sim;
             let upto = snapshot.map_or(sim.rec.records.len(), |j| spec.snapshots[j].records);
@@ -1208,7 +1337,7 @@ impl SectorRun {
                 }
             }
             // The validity token belongs to these models, not to the state.
-            let state = &mut self.state;
+            let state = Arc::make_mut(&mut self.state);
             let mut set = |i: usize, p: &super::responder::Particle, st: Option<_>| {
                 let tick = state.particles[i].tick;
                 state.particles[i] = p.clone();
@@ -1262,18 +1391,14 @@ impl SectorRun {
     /// committed state, unless an event is due exactly at the boundary (its order against
     /// the re-synchronisation would differ from the sequential run's): then the next window
     /// builds afresh.
-    fn keep(&mut self, mut sims: Vec<SectorSim>) -> Result<(), String> {
-        use rayon::prelude::*;
+    /// (The re-synchronisation itself runs on each sector's thread, first thing in the
+    /// next window.)
+    fn keep(&mut self, sims: Vec<SectorSim>) -> Result<(), String> {
         let b = self.state.t;
         if sims.iter().any(|s| s.sim.next_time() <= b) {
             self.live = None;
             return Ok(());
         }
-        let state = &self.state;
-        let res: Result<Vec<()>, String> = self
-            .pool
-            .install(|| sims.par_iter_mut().map(|s| s.sync_to(state)).collect());
-        res?;
         self.live = Some(sims);
         Ok(())
     }
@@ -1321,7 +1446,7 @@ impl SectorRun {
             return Ok(false);
         }
         self.committed_sim_time += boundary.since(self.state.t);
-        self.state = sim.export(boundary);
+        self.state = Arc::new(sim.export(boundary));
         Ok(true)
     }
 

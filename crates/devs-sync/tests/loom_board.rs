@@ -79,7 +79,11 @@ fn windows(threads: usize, slots: usize, rounds: usize) {
         assert_eq!(results.len(), slots);
         for (k, &(r, v)) in results.iter().enumerate() {
             assert_eq!(r, round, "slot {k}: a result of another round");
-            assert_eq!(v, commit + k + 1, "slot {k}: a result read before it was whole");
+            assert_eq!(
+                v,
+                commit + k + 1,
+                "slot {k}: a result read before it was whole"
+            );
         }
         // The commit of this round: what the next round's windows must start from.
         commit += results.iter().map(|r| r.1).sum::<usize>();
