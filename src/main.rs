@@ -268,7 +268,7 @@ struct SectorCli {
     /// Sectors (slabs) [default: one per thread].
     #[arg(long)]
     sectors: Option<usize>,
-    /// Displacement allowance near sector boundaries, in units of the reach [default: 0.5].
+    /// Displacement allowance near sector boundaries, in units of the reach [default: 0.35].
     #[arg(long)]
     sector_delta: Option<f64>,
     /// A fixed window length in simulated time [default: adaptive].

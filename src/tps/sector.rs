@@ -45,7 +45,8 @@ pub struct SectorOptions {
     pub threads: Option<usize>,
     /// Sectors (default: one per thread).
     pub sectors: Option<usize>,
-    /// Displacement allowance δ near sector boundaries, in units of the reach (default 0.5).
+    /// Displacement allowance δ near sector boundaries, in units of the reach (default
+    /// [`DEFAULT_DELTA`]).
     pub delta: Option<f64>,
     /// A fixed window length in simulated time; adaptive when `None`.
     pub window: Option<f64>,
@@ -97,6 +98,9 @@ pub struct SectorStats {
     pub seconds_build: f64,
     pub seconds_run: f64,
     pub seconds_imbalance: f64,
+    /// CPU time the sectors' threads spent on windows (Linux; 0 elsewhere): on a shared
+    /// machine the work the windows cost, apart from what other processes took.
+    pub cpu_seconds_sectors: f64,
     /// Physics events simulated by all sectors (halo copies and discarded work included).
     pub simulated_events: u64,
 }
@@ -482,6 +486,8 @@ struct Speculation {
     first: Vec<u32>,
     /// Halo copies re-synchronised at the window's start.
     synced: usize,
+    /// CPU seconds the sector's thread spent on the window.
+    cpu: f64,
     /// Seconds spent building the models, and then running them (snapshots included).
     built: f64,
     ran: f64,
@@ -497,18 +503,20 @@ struct Speculation {
     violators: Vec<(u32, Time)>,
 }
 
-/// How a successful window grows the next one, and what fraction of the running mean
-/// failure horizon a window aims at after a failure.
-fn window_tuning() -> (f64, f64) {
-    if let Some(v) = std::env::var_os("TPS_SECTOR_TUNE") {
-        let v = v.to_string_lossy().to_string();
-        let mut it = v.split(',').map(|x| x.parse::<f64>().ok());
-        if let (Some(Some(g)), Some(Some(a))) = (it.next(), it.next()) {
-            return (g, a);
-        }
-    }
-    (1.05, 0.5)
-}
+/// How a successful window grows the next one. At N = 97 556, η = 0.4 (1e6 events),
+/// growing by 2% and aiming at 0.4 of the mean horizon failed 0.095 of the windows against
+/// 0.155 with 5% and 0.5, and built sector models 10.3 s against 13.5 s.
+const WINDOW_GROWTH: f64 = 1.02;
+/// What fraction of the running mean failure horizon a window aims at after a failure.
+const WINDOW_AIM: f64 = 0.4;
+
+/// The displacement allowance δ in units of the reach. A thinner halo (`reach + 2δ`) costs
+/// less redundant work but shortens the failure horizon, so windows are shorter and fail
+/// more often per unit time, each failure costing a rebuild. At N = 97 556, η = 0.4, 1e6
+/// events: δ = 0.25, 0.35, 0.5, 0.75 simulated 1.15, 1.17, 1.37, 1.37 M events (halo
+/// fractions 0.12, 0.15, 0.18, 0.23) with 17, 12, 10, 9 model builds per sector, and the
+/// sectors' threads used 18.9, 17.2, 19.6, 19.3 CPU seconds.
+pub const DEFAULT_DELTA: f64 = 0.35;
 
 /// Stages of a window: snapshots are taken at the boundaries between them.
 const STAGES: usize = 8;
@@ -609,8 +617,24 @@ impl devs_sync::Job for SectorJob {
     }
 }
 
+/// The calling thread's time on a CPU so far (Linux's schedstat; 0 where there is none):
+/// on a shared machine, what a sector's work cost whatever the other processes took.
+fn thread_cpu_seconds() -> f64 {
+    std::fs::read_to_string("/proc/thread-self/schedstat")
+        .ok()
+        .and_then(|s| s.split_whitespace().next()?.parse::<u64>().ok())
+        .map_or(0.0, |ns| ns as f64 * 1e-9)
+}
+
 impl SectorTask {
-    fn run(mut self) -> Result<Speculation, String> {
+    fn run(self) -> Result<Speculation, String> {
+        let cpu = thread_cpu_seconds();
+        let mut spec = self.work()?;
+        spec.cpu = thread_cpu_seconds() - cpu;
+        Ok(spec)
+    }
+
+    fn work(mut self) -> Result<Speculation, String> {
         let round = &*self.round;
         let (system, state) = (&*round.system, &*round.state);
         let (t_e, check) = (round.t_e, round.check);
@@ -690,6 +714,7 @@ impl SectorTask {
             ran,
             rebuilt,
             synced,
+            cpu: 0.0,
             present,
             snapshots,
             stopped,
@@ -771,7 +796,7 @@ impl SectorRun {
             .max(1);
         let sectors = opts.sectors.unwrap_or(threads).max(1);
         let world = &system.world;
-        let delta = opts.delta.unwrap_or(0.5) * world.reach;
+        let delta = opts.delta.unwrap_or(DEFAULT_DELTA) * world.reach;
         if !(delta > 0.0 && delta.is_finite()) {
             return Err(format!(
                 "sector engine: the displacement allowance must be positive (reach {}, delta {:?})",
@@ -1221,10 +1246,9 @@ impl SectorRun {
         // halo and the re-synchronisation of its wrong halo copies. Failure horizons
         // scatter, so aim at a fraction of their running mean, and creep up slowly while
         // windows succeed (the horizon can grow).
-        let (growth, aim) = window_tuning();
         if t_star >= t_e {
             if self.horizon_mean.is_finite() {
-                self.window_len *= growth;
+                self.window_len *= WINDOW_GROWTH;
                 self.horizon_mean = self.horizon_mean.max(self.window_len);
             } else {
                 self.window_len *= 2.0;
@@ -1236,7 +1260,7 @@ impl SectorRun {
             } else {
                 h
             };
-            self.window_len = (aim * self.horizon_mean).max(self.window_len * 0.25);
+            self.window_len = (WINDOW_AIM * self.horizon_mean).max(self.window_len * 0.25);
         }
         // Keep a window's logs bounded: about 4 events per particle at this window's rate.
         let n = self.state.particles.len().max(1) as f64;
@@ -1292,6 +1316,7 @@ impl SectorRun {
         self.stats.synced_copies += specs.iter().map(|s| s.synced as u64).sum::<u64>();
         self.stats.seconds_build += specs.iter().map(|s| s.built).sum::<f64>();
         self.stats.seconds_run += specs.iter().map(|s| s.ran).sum::<f64>();
+        self.stats.cpu_seconds_sectors += specs.iter().map(|s| s.cpu).sum::<f64>();
         let longest = specs.iter().map(|s| s.built + s.ran).fold(0.0, f64::max);
         let mean = specs.iter().map(|s| s.built + s.ran).sum::<f64>() / specs.len() as f64;
         self.stats.seconds_imbalance += longest - mean;
