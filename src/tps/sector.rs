@@ -274,15 +274,18 @@ impl SectorSim {
     }
 
     /// The states at boundary `t` (the models stand there) of the own particles that
-    /// changed since update `from` of this window's log: every change of a particle's
-    /// state (and of its RI stream) comes with a trajectory update, so this is an undo log
-    /// in reverse, O(changes) instead of O(particles) per stage.
-    fn snapshot(&self, t: Time, own: &[bool], from: usize, records: usize) -> Snapshot {
+    /// changed since update `from` and record `from_record` of this window's logs: a
+    /// particle's trajectory, counter, image and RI stream change only with a trajectory
+    /// update, its tethers only with an attachment or detachment record, so this is an undo
+    /// log in reverse, O(changes) instead of O(particles) per stage.
+    fn snapshot(&self, t: Time, own: &[bool], from: (usize, usize)) -> Snapshot {
         let parts = self.responder().particles();
-        let mut ids: Vec<u32> = self.rec.updates[from..]
+        let records = self.rec.records.len();
+        let mut ids: Vec<u32> = self.rec.updates[from.0..]
             .iter()
             .map(|u| u.0)
-            .filter(|&i| own[i as usize])
+            .chain(self.rec.records[from.1..].iter().flat_map(|r| r.1.ids))
+            .filter(|&i| i != NONE && own[i as usize])
             .collect();
         ids.sort_unstable();
         ids.dedup();
@@ -678,7 +681,7 @@ impl SectorTask {
             usize::MAX
         };
         let mut stopped = None;
-        let mut logged = 0;
+        let mut logged = (0, 0);
         if check {
             for k in 1..STAGES {
                 let b = t_w.plus(t_e.since(t_w) * k as f64 / STAGES as f64);
@@ -692,9 +695,8 @@ impl SectorTask {
                     break;
                 }
                 let from = logged;
-                logged = sim.rec.updates.len();
-                let records = sim.rec.records.len();
-                snapshots.push(sim.snapshot(b, &plan.is_own, from, records));
+                logged = (sim.rec.updates.len(), sim.rec.records.len());
+                snapshots.push(sim.snapshot(b, &plan.is_own, from));
             }
         }
         if stopped.is_none() {
@@ -1353,8 +1355,11 @@ impl SectorRun {
         for (k, spec) in specs.into_iter().enumerate() {
             let mut sim = spec.sim;
             let upto = snapshot.map_or(sim.rec.records.len(), |j| spec.snapshots[j].records);
+            // Particles a record names (a tether made or broken changes no trajectory).
+            let mut named: Vec<u32> = Vec::new();
             for (t, rec) in sim.rec.records.drain(..).take(upto) {
                 debug_assert!(t < t_star);
+                named.extend(rec.ids.iter().filter(|&&i| i != NONE));
                 if owner[rec.ids[0] as usize] == k as u32 {
                     records.push((t, rec));
                 } else if rec.kind.is_physics() {
@@ -1382,12 +1387,16 @@ impl SectorRun {
             } else {
                 let parts = sim.responder().particles();
                 let streams = super::state::ri_streams(&sim.sim, sim.ri);
-                for &i in &plans[k].own {
+                let plan = &plans[k];
+                // Changed: an own particle with a trajectory update or named by a record;
+                // the others are as the window found them.
+                let updated = plan
+                    .own
+                    .iter()
+                    .filter(|&&i| spec.first[i as usize] != spec.first[i as usize + 1]);
+                let named = named.iter().filter(|&&i| plan.is_own[i as usize]);
+                for &i in updated.chain(named) {
                     let i = i as usize;
-                    // No trajectory update in the window: no change at all.
-                    if spec.first[i] == spec.first[i + 1] {
-                        continue;
-                    }
                     set(i, &parts[i], streams.as_ref().map(|st| st[i]));
                 }
             }
