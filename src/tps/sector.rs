@@ -277,7 +277,9 @@ impl SectorSim {
     /// changed since update `from` and record `from_record` of this window's logs: a
     /// particle's trajectory, counter, image and RI stream change only with a trajectory
     /// update, its tethers only with an attachment or detachment record, so this is an undo
-    /// log in reverse, O(changes) instead of O(particles) per stage.
+    /// log in reverse, O(changes) instead of O(particles) per stage. (An input that changes
+    /// a particle otherwise, as the PNT's affinity switch does, must name it in a record
+    /// before it may reach a window.)
     fn snapshot(&self, t: Time, own: &[bool], from: (usize, usize)) -> Snapshot {
         let parts = self.responder().particles();
         let records = self.rec.records.len();
