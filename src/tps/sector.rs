@@ -26,6 +26,8 @@
 //! What the windows cannot split (loaded groups) runs in serial rounds, and the stats say
 //! so. The upper hierarchy of a PNT drives a sector run through `upper`.
 
+use std::sync::Arc;
+
 use glam::DVec3;
 use serde::Serialize;
 
@@ -48,7 +50,8 @@ pub struct SectorOptions {
     pub threads: Option<usize>,
     /// Sectors (default: one per thread).
     pub sectors: Option<usize>,
-    /// Displacement allowance δ near sector boundaries, in units of the reach (default 0.5).
+    /// Displacement allowance δ near sector boundaries, in units of the reach (default
+    /// [`DEFAULT_DELTA`]).
     pub delta: Option<f64>,
     /// A fixed window length in simulated time; adaptive when `None`.
     pub window: Option<f64>,
@@ -73,6 +76,8 @@ pub struct SectorStats {
     pub rebuilds: u64,
     /// Rounds that ran one instant on the whole system, because a window failed at once.
     pub serial_rounds: u64,
+    /// Halo copies re-synchronised to their owners' states between windows.
+    pub synced_copies: u64,
     /// failed windows / windows.
     pub validation_failure_rate: Option<f64>,
     /// Physics events simulated on halo copies (redundantly) / committed events.
@@ -92,8 +97,17 @@ pub struct SectorStats {
     pub seconds_rerun: f64,
     pub seconds_commit: f64,
     pub seconds_serial: f64,
-    /// Of the speculation, the time spent building sector models (summed over sectors).
+    /// Of the speculation, the time spent building sector models and running them
+    /// (summed over sectors), and how much longer the slowest sector took than the mean
+    /// (summed over windows: the time the other threads wait at the join).
     pub seconds_build: f64,
+    pub seconds_run: f64,
+    pub seconds_imbalance: f64,
+    /// CPU time the sectors' threads spent on windows (Linux; 0 elsewhere): on a shared
+    /// machine the work the windows cost, apart from what other processes took.
+    pub cpu_seconds_sectors: f64,
+    /// Physics events simulated by all sectors (halo copies and discarded work included).
+    pub simulated_events: u64,
 }
 
 /// Slabs along one axis: sector k holds `[lo + k w, lo + (k + 1) w)`.
@@ -179,6 +193,8 @@ impl Slabs {
 /// One sector's part of a round: whom it simulates and what each own particle may move.
 struct Plan {
     own: Vec<u32>,
+    /// Whether each particle is one of `own`.
+    is_own: Vec<bool>,
     /// Own and halo particles: what the sector must simulate.
     mask: Vec<bool>,
     /// What a fresh build of the sector simulates: the halo and a margin, so that the
@@ -226,6 +242,12 @@ struct SectorSim {
     /// engine's, not physics, and stay out of the histories.
     synced: Vec<u32>,
     synced_at: Time,
+    /// Transitions and stale predictions already added to the run's totals: kept models
+    /// carry their kernel's running counts from window to window.
+    counted: (u64, u64),
+    /// Particles the window's scheduled inputs change (an affinity regained changes no
+    /// trajectory and makes no record, so snapshots and commits must be told).
+    touched: Vec<u32>,
 }
 
 impl SectorSim {
@@ -247,20 +269,51 @@ impl SectorSim {
             },
             synced: Vec::new(),
             synced_at: Time::INFINITY,
+            counted: (0, 0),
+            touched: Vec::new(),
         })
     }
 
-    /// The own particles' states at boundary `t` (the models stand there).
-    fn snapshot(&self, t: Time, own: &[u32], records: usize) -> Snapshot {
+    /// Transitions and stale predictions since the last call.
+    fn take_counts(&mut self) -> (u64, u64) {
+        let now = (
+            self.sim.stats().transitions(),
+            self.responder().stats().stale,
+        );
+        let d = (now.0 - self.counted.0, now.1 - self.counted.1);
+        self.counted = now;
+        d
+    }
+
+    /// The states at boundary `t` (the models stand there) of the own particles that
+    /// changed since update `from` and record `from_record` of this window's logs: a
+    /// particle's trajectory, counter, image and RI stream change only with a trajectory
+    /// update, its tethers only with an attachment or detachment record, so this is an undo
+    /// log in reverse, O(changes) instead of O(particles) per stage. (An input that changes
+    /// a particle otherwise, as the PNT's affinity switch does, must name it in a record
+    /// before it may reach a window.)
+    fn snapshot(&self, t: Time, own: &[bool], from: (usize, usize)) -> Snapshot {
         let parts = self.responder().particles();
+        let records = self.rec.records.len();
+        let mut ids: Vec<u32> = self.rec.updates[from.0..]
+            .iter()
+            .map(|u| u.0)
+            .chain(self.rec.records[from.1..].iter().flat_map(|r| r.1.ids))
+            .chain(self.touched.iter().copied())
+            .filter(|&i| i != NONE && own[i as usize])
+            .collect();
+        ids.sort_unstable();
+        ids.dedup();
         let streams = super::state::ri_streams(&self.sim, self.ri);
         Snapshot {
             t,
-            particles: own
-                .iter()
-                .map(|&i| (i, parts[i as usize].clone()))
+            changed: ids
+                .into_iter()
+                .map(|i| {
+                    let st = streams.as_ref().map(|st| st[i as usize]);
+                    (i, parts[i as usize].clone(), st)
+                })
                 .collect(),
-            ri: streams.map(|st| own.iter().map(|&i| st[i as usize]).collect()),
             records,
         }
     }
@@ -460,8 +513,13 @@ struct Speculation {
     first: Vec<u32>,
     /// Tether changes, by particle.
     links: bonds::LinkIndex,
-    /// Seconds spent building the models.
+    /// Halo copies re-synchronised at the window's start.
+    synced: usize,
+    /// CPU seconds the sector's thread spent on the window.
+    cpu: f64,
+    /// Seconds spent building the models, and then running them (snapshots included).
     built: f64,
+    ran: f64,
     rebuilt: bool,
     /// The particles the models held at the window's start.
     present: Vec<bool>,
@@ -474,14 +532,29 @@ struct Speculation {
     violators: Vec<(u32, Time)>,
 }
 
+/// How a successful window grows the next one. At N = 97 556, η = 0.4 (1e6 events),
+/// growing by 2% and aiming at 0.4 of the mean horizon failed 0.095 of the windows against
+/// 0.155 with 5% and 0.5, and built sector models 10.3 s against 13.5 s.
+const WINDOW_GROWTH: f64 = 1.02;
+/// What fraction of the running mean failure horizon a window aims at after a failure.
+const WINDOW_AIM: f64 = 0.4;
+
+/// The displacement allowance δ in units of the reach. A thinner halo (`reach + 2δ`) costs
+/// less redundant work but shortens the failure horizon, so windows are shorter and fail
+/// more often per unit time, each failure costing a rebuild. At N = 97 556, η = 0.4, 1e6
+/// events: δ = 0.25, 0.35, 0.5, 0.75 simulated 1.15, 1.17, 1.37, 1.37 M events (halo
+/// fractions 0.12, 0.15, 0.18, 0.23) with 17, 12, 10, 9 model builds per sector, and the
+/// sectors' threads used 18.9, 17.2, 19.6, 19.3 CPU seconds.
+pub const DEFAULT_DELTA: f64 = 0.35;
+
 /// Stages of a window: snapshots are taken at the boundaries between them.
 const STAGES: usize = 8;
 
-/// A sector's own particles at a boundary inside a window.
+/// A sector's own particles at a boundary inside a window: those that changed since the
+/// previous snapshot (or the window's start), with their RI streams.
 struct Snapshot {
     t: Time,
-    particles: Vec<(u32, super::responder::Particle)>,
-    ri: Option<Vec<super::ri::RiStream>>,
+    changed: Vec<(u32, super::responder::Particle, Option<super::ri::RiStream>)>,
     /// How many of the sector's records came before the boundary.
     records: usize,
 }
@@ -493,10 +566,9 @@ impl Speculation {
     }
 }
 
-/// Sorts a sector's update log by particle (stably, so each particle's updates stay in
-/// order) and indexes it.
-fn index_updates(n: usize, mut log: Vec<Update>) -> (Vec<Update>, Vec<u32>) {
-    log.sort_by_key(|u| u.0);
+/// Groups a sector's update log by particle (a counting sort, so each particle's updates
+/// stay in order) and indexes it.
+fn index_updates(n: usize, log: Vec<Update>) -> (Vec<Update>, Vec<u32>) {
     let mut first = vec![0u32; n + 1];
     for u in &log {
         first[u.0 as usize + 1] += 1;
@@ -504,7 +576,17 @@ fn index_updates(n: usize, mut log: Vec<Update>) -> (Vec<Update>, Vec<u32>) {
     for i in 0..n {
         first[i + 1] += first[i];
     }
-    (log, first)
+    let Some(&fill) = log.first() else {
+        return (log, first);
+    };
+    let mut next = first.clone();
+    let mut out = vec![fill; log.len()];
+    for u in log {
+        let slot = &mut next[u.0 as usize];
+        out[*slot as usize] = u;
+        *slot += 1;
+    }
+    (out, first)
 }
 
 /// Bit-for-bit equality of two trajectories.
@@ -528,10 +610,180 @@ fn divergence(a: &[Update], b: &[Update]) -> Time {
     Time::INFINITY
 }
 
+/// What every sector of a window shares: the committed state at the window's start (the
+/// last commit), the plans, and what to run.
+struct RoundInput {
+    system: Arc<System>,
+    state: Arc<TpsState>,
+    plans: Arc<Vec<Plan>>,
+    /// Inputs an upper hierarchy scheduled (kinase recoveries), by time.
+    inputs: Arc<Vec<(Time, Msg)>>,
+    /// A re-run to t*: the particle sets each sector's models held when it was validated.
+    replay: Option<Vec<Vec<bool>>>,
+    t_e: Time,
+    check: bool,
+}
+
+/// One sector's work in a window, as a worker takes it from the board.
+struct SectorTask {
+    round: Arc<RoundInput>,
+    k: usize,
+    live: Option<SectorSim>,
+}
+
+/// The pool's job: part p works the sectors p, p + threads, ... of the open window.
+struct SectorJob {
+    board: devs_sync::Board<SectorTask, Result<Speculation, String>>,
+}
+
+impl devs_sync::Job for SectorJob {
+    fn run(&self, part: usize, parts: usize) {
+        for k in (part..self.board.slots()).step_by(parts) {
+            if let Some((number, task)) = self.board.take(k) {
+                // The task (and its hold on the shared state) ends before the post.
+                let result = task.run();
+                self.board.post(k, number, result);
+            }
+        }
+    }
+}
+
+/// The calling thread's time on a CPU so far (Linux's schedstat; 0 where there is none):
+/// on a shared machine, what a sector's work cost whatever the other processes took.
+fn thread_cpu_seconds() -> f64 {
+    std::fs::read_to_string("/proc/thread-self/schedstat")
+        .ok()
+        .and_then(|s| s.split_whitespace().next()?.parse::<u64>().ok())
+        .map_or(0.0, |ns| ns as f64 * 1e-9)
+}
+
+impl SectorTask {
+    fn run(self) -> Result<Speculation, String> {
+        let cpu = thread_cpu_seconds();
+        let mut spec = self.work()?;
+        spec.cpu = thread_cpu_seconds() - cpu;
+        Ok(spec)
+    }
+
+    fn work(mut self) -> Result<Speculation, String> {
+        let round = &*self.round;
+        let (system, state) = (&*round.system, &*round.state);
+        let (t_e, check) = (round.t_e, round.check);
+        let plan = &round.plans[self.k];
+        let mask: &[bool] = match &round.replay {
+            Some(m) => &m[self.k],
+            None => &plan.build_mask,
+        };
+        let n = state.particles.len();
+        let t_w = state.t;
+        let clock = std::time::Instant::now();
+        // Kept models: every halo copy that differs from its owner's committed state is set
+        // to it at the boundary (the commit of the last window, published in `round`); a
+        // copy whose tethers or affinity differ needs new models.
+        let kept = match self.live.take() {
+            Some(mut sim) if sim.holds(&plan.mask) => sim.sync_to(state)?.then_some(sim),
+            _ => None,
+        };
+        let (mut sim, rebuilt, synced) = match kept {
+            Some(sim) => {
+                let synced = sim.synced.len();
+                (sim, false, synced)
+            }
+            None => (SectorSim::build(system, state, Some(mask))?, true, 0),
+        };
+        sim.touched = upper::inject_inputs(&mut sim.sim, &round.inputs, t_w, t_e)?;
+        // Who is in these models: a re-run to t* must simulate exactly these.
+        let present: Vec<bool> = sim
+            .responder()
+            .particles()
+            .iter()
+            .map(|p| p.present)
+            .collect();
+        let built = clock.elapsed().as_secs_f64();
+        // Snapshots of the own particles at stage boundaries inside the window:
+        // a window that fails later commits up to the last one before its t*
+        // without running anything again.
+        let mut snapshots = Vec::new();
+        // A window whose log outgrows a few events per particle stops early (a
+        // first window far too long for a stiff scene, say).
+        let budget = if check {
+            8 * present.iter().filter(|&&p| p).count() + 1024
+        } else {
+            usize::MAX
+        };
+        let mut stopped = None;
+        let mut logged = (0, 0);
+        if check {
+            for k in 1..STAGES {
+                let b = t_w.plus(t_e.since(t_w) * k as f64 / STAGES as f64);
+                if b <= t_w || b >= t_e {
+                    continue;
+                }
+                stopped = sim
+                    .run_before_within(b, budget)
+                    .map_err(|e| e.to_string())?;
+                if stopped.is_some() {
+                    break;
+                }
+                let from = logged;
+                logged = (sim.rec.updates.len(), sim.rec.records.len());
+                snapshots.push(sim.snapshot(b, &plan.is_own, from));
+            }
+        }
+        if stopped.is_none() {
+            stopped = sim
+                .run_before_within(t_e, budget)
+                .map_err(|e| e.to_string())?;
+        }
+        let t_end = stopped.unwrap_or(t_e);
+        let ran = clock.elapsed().as_secs_f64() - built;
+        let log = sim.take_updates();
+        let (by_particle, first) = index_updates(n, log);
+        let links = bonds::LinkIndex::new(n, std::mem::take(&mut sim.rec.links));
+        let mut spec = Speculation {
+            sim,
+            by_particle,
+            first,
+            links,
+            built,
+            ran,
+            rebuilt,
+            synced,
+            cpu: 0.0,
+            present,
+            snapshots,
+            stopped,
+            disp: Vec::new(),
+            violators: Vec::new(),
+        };
+        if !check {
+            return Ok(spec);
+        }
+        let world = &system.world;
+        let mut segs = Vec::new();
+        for (&i, &allow) in plan.own.iter().zip(&plan.allowance) {
+            let p = &state.particles[i as usize];
+            segs.clear();
+            segs.push((p.traj.t0, p.traj));
+            segs.extend(spec.history(i).iter().filter(|u| u.3).map(|u| (u.1, u.2)));
+            let start = p.traj.at(t_w);
+            let d = max_displacement(world, start, t_end, &segs);
+            spec.disp.push((i, d));
+            if d > allow {
+                if let Some(f) = displacement_failure(world, start, t_w, t_end, &segs, allow) {
+                    spec.violators.push((i, f));
+                }
+            }
+        }
+        Ok(spec)
+    }
+}
+
 /// A TPS run on the sector engine.
 pub struct SectorRun {
-    system: System,
-    state: TpsState,
+    system: Arc<System>,
+    /// The committed state; shared with the sectors' tasks during a window.
+    state: Arc<TpsState>,
     pub trace: PhysicsTrace,
     slabs: Slabs,
     delta: f64,
@@ -540,7 +792,7 @@ pub struct SectorRun {
     /// Running mean of how far into a window failures came (infinite before the first).
     horizon_mean: f64,
     adaptive: bool,
-    pool: rayon::ThreadPool,
+    pool: devs_sync::Pool<SectorJob>,
     threads: usize,
     /// Why the scene runs in serial rounds only, if it does.
     serial_reason: Option<String>,
@@ -562,7 +814,7 @@ pub struct SectorRun {
     /// Committed records an upper hierarchy listens to (see `upper`), when one does.
     upper_log: Option<Vec<(Time, PhysicsRecord)>>,
     /// Inputs an upper hierarchy scheduled, by time: every set of models gets them.
-    inputs: Vec<(Time, Msg)>,
+    inputs: Arc<Vec<(Time, Msg)>>,
 }
 
 impl SectorRun {
@@ -583,7 +835,7 @@ impl SectorRun {
             .max(1);
         let sectors = opts.sectors.unwrap_or(threads).max(1);
         let world = &system.world;
-        let delta = opts.delta.unwrap_or(0.5) * world.reach;
+        let delta = opts.delta.unwrap_or(DEFAULT_DELTA) * world.reach;
         if !(delta > 0.0 && delta.is_finite()) {
             return Err(format!(
                 "sector engine: the displacement allowance must be positive (reach {}, delta {:?})",
@@ -599,11 +851,12 @@ impl SectorRun {
                 .has_shared_schedule()
                 .then(|| "scheduled restitutions or tether breaks".to_string())
         });
-        let pool = rayon::ThreadPoolBuilder::new()
-            .num_threads(threads)
-            .thread_name(|k| format!("tps-sector-{k}"))
-            .build()
-            .map_err(|e| format!("sector engine: cannot start {threads} threads: {e}"))?;
+        let pool = devs_sync::Pool::new(
+            threads,
+            Arc::new(SectorJob {
+                board: devs_sync::Board::new(sectors),
+            }),
+        );
         let v_rms = {
             let (mut s, mut n) = (0.0, 0usize);
             for p in &state.particles {
@@ -614,13 +867,18 @@ impl SectorRun {
             }
             (s / n.max(1) as f64).sqrt()
         };
-        let window_len = opts
-            .window
-            .unwrap_or(if v_rms > 0.0 { delta / v_rms } else { 1.0 });
+        // Adaptive windows start short (a sixteenth of the time to cross the allowance at
+        // the rms speed) and double until the first failure shows where the horizon is:
+        // a first window far too long costs its whole length after an early failure.
+        let window_len = opts.window.unwrap_or(if v_rms > 0.0 {
+            delta / v_rms / 16.0
+        } else {
+            1.0
+        });
         let mut run = SectorRun {
-            system: system.clone(),
+            system: Arc::new(system.clone()),
             horizon: state.t,
-            state,
+            state: Arc::new(state),
             trace: PhysicsTrace::new(0, keep_trace),
             slabs,
             delta,
@@ -650,7 +908,7 @@ impl SectorRun {
             stop: None,
             interrupted: false,
             upper_log: None,
-            inputs: Vec::new(),
+            inputs: Arc::new(Vec::new()),
         };
         run.begin_window();
         Ok(run)
@@ -773,6 +1031,7 @@ impl SectorRun {
             .map(|k| {
                 let mut plan = Plan {
                     own: Vec::new(),
+                    is_own: vec![false; n],
                     mask: vec![false; n],
                     build_mask: vec![false; n],
                     allowance: Vec::new(),
@@ -781,6 +1040,7 @@ impl SectorRun {
                     let Some(u) = *u else { continue };
                     if s.owner(u) == k {
                         plan.own.push(i as u32);
+                        plan.is_own[i] = true;
                         plan.mask[i] = true;
                         let d = s.depth(u, k);
                         plan.allowance.push(self.delta + (d - self.halo).max(0.0));
@@ -817,7 +1077,7 @@ impl SectorRun {
             return Ok(false);
         }
         let clock = std::time::Instant::now();
-        let plans = self.plans();
+        let plans = Arc::new(self.plans());
         let live = self.live.take();
         let specs = self.speculate(&plans, live, None, t_e, true)?;
         self.stats.seconds_speculate += clock.elapsed().as_secs_f64();
@@ -936,7 +1196,7 @@ impl SectorRun {
             // commit the same events before t*.
             let present: Vec<Vec<bool>> = specs.into_iter().map(|s| s.present).collect();
             let clock = std::time::Instant::now();
-            let specs = self.speculate(&plans, None, Some(&present), t_star, false)?;
+            let specs = self.speculate(&plans, None, Some(present), t_star, false)?;
             self.stats.seconds_rerun += clock.elapsed().as_secs_f64();
             specs
         } else {
@@ -1023,12 +1283,18 @@ impl SectorRun {
         if !self.adaptive {
             return;
         }
-        // A failed window costs a rebuild and the work after its last snapshot, a
-        // successful one only its halo. Failure horizons scatter, so aim at half their
-        // running mean, and creep up while windows succeed (the horizon can grow).
+        // A failed window costs a rebuild of every sector (more than a window's work at
+        // 10^5 particles) and the work after its last snapshot, a successful one only its
+        // halo and the re-synchronisation of its wrong halo copies. Failure horizons
+        // scatter, so aim at a fraction of their running mean, and creep up slowly while
+        // windows succeed (the horizon can grow).
         if t_star >= t_e {
-            self.window_len *= 1.05;
-            self.horizon_mean = self.horizon_mean.max(self.window_len);
+            if self.horizon_mean.is_finite() {
+                self.window_len *= WINDOW_GROWTH;
+                self.horizon_mean = self.horizon_mean.max(self.window_len);
+            } else {
+                self.window_len *= 2.0;
+            }
         } else {
             let h = t_star.since(t_w);
             self.horizon_mean = if self.horizon_mean.is_finite() {
@@ -1036,7 +1302,7 @@ impl SectorRun {
             } else {
                 h
             };
-            self.window_len = (0.5 * self.horizon_mean).max(self.window_len * 0.25);
+            self.window_len = (WINDOW_AIM * self.horizon_mean).max(self.window_len * 0.25);
         }
         // Keep a window's logs bounded: about 4 events per particle at this window's rate.
         let n = self.state.particles.len().max(1) as f64;
@@ -1046,124 +1312,68 @@ impl SectorRun {
         }
     }
 
-    /// Every sector simulates `[t_w, t_e)` on its thread, in the models kept from the last
-    /// window where they hold what the plan needs (else built afresh from the committed
-    /// state), and checks its own particles' displacements when `check`.
+    /// Every sector simulates `[t_w, t_e)` on its own thread of the pool (sector k always
+    /// on thread k mod threads, so its models stay in that thread's caches and allocator
+    /// arena), in the models kept from the last window where they hold what the plan needs
+    /// (else built afresh from the committed state), and checks its own particles'
+    /// displacements when `check`. The window's inputs and the sectors' results pass
+    /// through the [`devs_sync::Board`] the loom models check.
     fn speculate(
         &mut self,
-        plans: &[Plan],
+        plans: &Arc<Vec<Plan>>,
         live: Option<Vec<SectorSim>>,
-        replay: Option<&[Vec<bool>]>,
+        replay: Option<Vec<Vec<bool>>>,
         t_e: Time,
         check: bool,
     ) -> Result<Vec<Speculation>, String> {
-        use rayon::prelude::*;
-        let (system, state, inputs) = (&self.system, &self.state, &self.inputs);
-        let n = state.particles.len();
-        let t_w = state.t;
+        let round = Arc::new(RoundInput {
+            system: Arc::clone(&self.system),
+            state: Arc::clone(&self.state),
+            plans: Arc::clone(plans),
+            inputs: Arc::clone(&self.inputs),
+            replay,
+            t_e,
+            check,
+        });
         let mut live: Vec<Option<SectorSim>> = match live {
             Some(v) => v.into_iter().map(Some).collect(),
             None => plans.iter().map(|_| None).collect(),
         };
-        let masks: Vec<&[bool]> = match replay {
-            Some(m) => m.iter().map(|v| v.as_slice()).collect(),
-            None => plans.iter().map(|p| p.build_mask.as_slice()).collect(),
-        };
-        let results: Vec<Result<Speculation, String>> = self.pool.install(|| {
-            live.par_iter_mut()
-                .zip(plans.par_iter())
-                .zip(masks.par_iter())
-                .map(|((slot, plan), mask)| {
-                    let clock = std::time::Instant::now();
-                    let (mut sim, rebuilt) = match slot.take() {
-                        Some(sim) if sim.holds(&plan.mask) => (sim, false),
-                        _ => (SectorSim::build(system, state, Some(mask))?, true),
-                    };
-                    upper::inject_inputs(&mut sim.sim, inputs, t_w, t_e)?;
-                    // Who is in these models: a re-run to t* must simulate exactly these.
-                    let present: Vec<bool> = sim
-                        .responder()
-                        .particles()
-                        .iter()
-                        .map(|p| p.present)
-                        .collect();
-                    let built = clock.elapsed().as_secs_f64();
-                    // Snapshots of the own particles at stage boundaries inside the window:
-                    // a window that fails later commits up to the last one before its t*
-                    // without running anything again.
-                    let mut snapshots = Vec::new();
-                    // A window whose log outgrows a few events per particle stops early (a
-                    // first window far too long for a stiff scene, say).
-                    let budget = if check {
-                        8 * present.iter().filter(|&&p| p).count() + 1024
-                    } else {
-                        usize::MAX
-                    };
-                    let mut stopped = None;
-                    if check {
-                        for k in 1..STAGES {
-                            let b = t_w.plus(t_e.since(t_w) * k as f64 / STAGES as f64);
-                            if b <= t_w || b >= t_e {
-                                continue;
-                            }
-                            stopped = sim
-                                .run_before_within(b, budget)
-                                .map_err(|e| e.to_string())?;
-                            if stopped.is_some() {
-                                break;
-                            }
-                            snapshots.push(sim.snapshot(b, &plan.own, sim.rec.records.len()));
-                        }
-                    }
-                    if stopped.is_none() {
-                        stopped = sim
-                            .run_before_within(t_e, budget)
-                            .map_err(|e| e.to_string())?;
-                    }
-                    let t_end = stopped.unwrap_or(t_e);
-                    let log = sim.take_updates();
-                    let (by_particle, first) = index_updates(n, log);
-                    let links = bonds::LinkIndex::new(n, std::mem::take(&mut sim.rec.links));
-                    let mut spec = Speculation {
-                        sim,
-                        by_particle,
-                        first,
-                        links,
-                        built,
-                        rebuilt,
-                        present,
-                        snapshots,
-                        stopped,
-                        disp: Vec::new(),
-                        violators: Vec::new(),
-                    };
-                    if !check {
-                        return Ok(spec);
-                    }
-                    let world = &system.world;
-                    let mut segs = Vec::new();
-                    for (&i, &allow) in plan.own.iter().zip(&plan.allowance) {
-                        let p = &state.particles[i as usize];
-                        segs.clear();
-                        segs.push((p.traj.t0, p.traj));
-                        segs.extend(spec.history(i).iter().filter(|u| u.3).map(|u| (u.1, u.2)));
-                        let start = p.traj.at(t_w);
-                        let d = max_displacement(world, start, t_end, &segs);
-                        spec.disp.push((i, d));
-                        if d > allow {
-                            if let Some(f) =
-                                displacement_failure(world, start, t_w, t_end, &segs, allow)
-                            {
-                                spec.violators.push((i, f));
-                            }
-                        }
-                    }
-                    Ok(spec)
-                })
-                .collect()
-        });
+        let tasks = (0..plans.len())
+            .map(|k| SectorTask {
+                round: Arc::clone(&round),
+                k,
+                live: live[k].take(),
+            })
+            .collect();
+        drop(round);
+        let number = self.pool.job().board.open(tasks);
+        self.pool.run();
+        let results = self
+            .pool
+            .job()
+            .board
+            .collect(number)
+            .map_err(|k| format!("sector engine: sector {k} returned no result"))?;
         let specs: Vec<Speculation> = results.into_iter().collect::<Result<_, _>>()?;
+        self.stats.synced_copies += specs.iter().map(|s| s.synced as u64).sum::<u64>();
         self.stats.seconds_build += specs.iter().map(|s| s.built).sum::<f64>();
+        self.stats.seconds_run += specs.iter().map(|s| s.ran).sum::<f64>();
+        self.stats.cpu_seconds_sectors += specs.iter().map(|s| s.cpu).sum::<f64>();
+        let longest = specs.iter().map(|s| s.built + s.ran).fold(0.0, f64::max);
+        let mean = specs.iter().map(|s| s.built + s.ran).sum::<f64>() / specs.len() as f64;
+        self.stats.seconds_imbalance += longest - mean;
+        self.stats.simulated_events += specs
+            .iter()
+            .map(|s| {
+                s.sim
+                    .rec
+                    .records
+                    .iter()
+                    .filter(|r| r.1.kind.is_physics())
+                    .count() as u64
+            })
+            .sum::<u64>();
         self.stats.rebuilds += specs.iter().any(|s| s.rebuilt) as u64;
         Ok(specs)
     }
@@ -1180,48 +1390,61 @@ impl SectorRun {
         let mut records: Vec<(Time, PhysicsRecord)> = Vec::new();
         let mut sims = Vec::with_capacity(specs.len());
         let t_w = self.state.t;
-        self.state.t = t_star;
+        // The sectors' tasks have ended, so this is the only hold: no copy.
+        debug_assert_eq!(Arc::strong_count(&self.state), 1);
+        Arc::make_mut(&mut self.state).t = t_star;
         for (k, spec) in specs.into_iter().enumerate() {
             let mut sim = spec.sim;
             let upto = snapshot.map_or(sim.rec.records.len(), |j| spec.snapshots[j].records);
+            // Particles a record names (a tether made or broken changes no trajectory), and
+            // those the window's inputs changed.
+            let mut named: Vec<u32> = std::mem::take(&mut sim.touched);
             for (t, rec) in sim.rec.records.drain(..).take(upto) {
                 debug_assert!(t < t_star);
+                named.extend(rec.ids.iter().filter(|&&i| i != NONE));
                 if owner[rec.ids[0] as usize] == k as u32 {
                     records.push((t, rec));
                 } else if rec.kind.is_physics() {
                     self.halo_events += 1;
                 }
             }
+            // The validity token belongs to these models, not to the state.
+            let state = Arc::make_mut(&mut self.state);
+            let mut set = |i: usize, p: &super::responder::Particle, st: Option<_>| {
+                let tick = state.particles[i].tick;
+                state.particles[i] = p.clone();
+                state.particles[i].tick = tick;
+                if let Some(st) = st {
+                    state.ri[i] = st;
+                }
+            };
             if let Some(j) = snapshot {
-                let sn = &spec.snapshots[j];
-                for (idx, (i, p)) in sn.particles.iter().enumerate() {
-                    let i = *i as usize;
-                    let mut p = p.clone();
-                    p.tick = self.state.particles[i].tick;
-                    self.state.particles[i] = p;
-                    if let Some(st) = &sn.ri {
-                        self.state.ri[i] = st[idx];
+                // Undo logs in order: each particle ends at its latest change before b_j;
+                // one that did not change keeps its state from the window's start.
+                for sn in &spec.snapshots[..=j] {
+                    for (i, p, st) in &sn.changed {
+                        set(*i as usize, p, *st);
                     }
                 }
-                self.transitions += sim.sim.stats().transitions();
-                self.stale += sim.responder().stats().stale;
-                sims.push(sim);
-                continue;
-            }
-            let parts = sim.responder().particles();
-            let streams = super::state::ri_streams(&sim.sim, sim.ri);
-            for &i in &plans[k].own {
-                let i = i as usize;
-                let mut p = parts[i].clone();
-                // The validity token belongs to these models, not to the state.
-                p.tick = self.state.particles[i].tick;
-                self.state.particles[i] = p;
-                if let Some(st) = &streams {
-                    self.state.ri[i] = st[i];
+            } else {
+                let parts = sim.responder().particles();
+                let streams = super::state::ri_streams(&sim.sim, sim.ri);
+                let plan = &plans[k];
+                // Changed: an own particle with a trajectory update or named by a record;
+                // the others are as the window found them.
+                let updated = plan
+                    .own
+                    .iter()
+                    .filter(|&&i| spec.first[i as usize] != spec.first[i as usize + 1]);
+                let named = named.iter().filter(|&&i| plan.is_own[i as usize]);
+                for &i in updated.chain(named) {
+                    let i = i as usize;
+                    set(i, &parts[i], streams.as_ref().map(|st| st[i]));
                 }
             }
-            self.transitions += sim.sim.stats().transitions();
-            self.stale += sim.responder().stats().stale;
+            let (tr, stale) = sim.take_counts();
+            self.transitions += tr;
+            self.stale += stale;
             sims.push(sim);
         }
         // Canonical order; a stable sort keeps the causal order of records with equal keys,
@@ -1246,18 +1469,11 @@ impl SectorRun {
     /// committed state, unless an event is due exactly at the boundary (its order against
     /// the re-synchronisation would differ from the sequential run's): then the next window
     /// builds afresh.
-    fn keep(&mut self, mut sims: Vec<SectorSim>) -> Result<(), String> {
-        use rayon::prelude::*;
+    /// (The re-synchronisation itself runs on each sector's thread, first thing in the
+    /// next window.)
+    fn keep(&mut self, sims: Vec<SectorSim>) -> Result<(), String> {
         let b = self.state.t;
         if sims.iter().any(|s| s.sim.next_time() <= b) {
-            self.live = None;
-            return Ok(());
-        }
-        let state = &self.state;
-        let res: Result<Vec<bool>, String> = self
-            .pool
-            .install(|| sims.par_iter_mut().map(|s| s.sync_to(state)).collect());
-        if !res?.into_iter().all(|synced| synced) {
             self.live = None;
             return Ok(());
         }
@@ -1303,13 +1519,14 @@ impl SectorRun {
             self.stats.serial_rounds += 1;
         }
         self.serial_events += self.physics_events() - before;
-        self.transitions += sim.sim.stats().transitions();
-        self.stale += sim.responder().stats().stale;
+        let (tr, stale) = sim.take_counts();
+        self.transitions += tr;
+        self.stale += stale;
         if boundary <= self.state.t {
             return Ok(false);
         }
         self.committed_sim_time += boundary.since(self.state.t);
-        self.state = sim.export(boundary);
+        self.state = Arc::new(sim.export(boundary));
         self.drop_spent_inputs();
         Ok(true)
     }

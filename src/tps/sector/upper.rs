@@ -4,7 +4,7 @@
 //! instants run on the whole system inside a model the caller builds around it (action
 //! potentials, fusions, insertions), committed like a serial round.
 
-use super::super::msg::{EventKind, Msg, PhysicsRecord};
+use super::super::msg::{EventKind, Msg, PhysicsRecord, Signal};
 use super::SectorRun;
 use crate::devs::{Coupled, Engine, Observer, PortId, Simulator, Time};
 
@@ -35,26 +35,39 @@ impl Observer<Msg> for Tee<'_> {
     }
 }
 
-/// Injects the scheduled `inputs` in `[from, to)` into `sim` (a TPS model).
+/// Injects the scheduled `inputs` in `[from, to)` into `sim` (a TPS model); returns the
+/// particles they concern.
 pub(super) fn inject_inputs(
     sim: &mut Simulator<Msg>,
     inputs: &[(Time, Msg)],
     from: Time,
     to: Time,
-) -> Result<(), String> {
+) -> Result<Vec<u32>, String> {
     let a = inputs.partition_point(|x| x.0 < from);
     let b = inputs.partition_point(|x| x.0 < to);
     if a >= b {
-        return Ok(());
+        return Ok(Vec::new());
     }
     let port = sim
         .flat()
         .root_input_port(super::super::build::tps_port::IN_TRANSITION)
         .ok_or("the TPS model has no transition port")?;
+    let mut touched = Vec::with_capacity(b - a);
     for (t, m) in &inputs[a..b] {
+        touched.push(input_particle(m)?);
         sim.inject(*t, port, m.clone()).map_err(|e| e.to_string())?;
     }
-    Ok(())
+    Ok(touched)
+}
+
+/// The one particle a scheduled input concerns.
+fn input_particle(m: &Msg) -> Result<u32, String> {
+    match m {
+        Msg::Signal(Signal::ParticleAffinity { id, .. }) => Ok(*id),
+        other => Err(format!(
+            "sector engine: a scheduled input must concern one particle, not {other:?}"
+        )),
+    }
 }
 
 impl SectorRun {
@@ -88,14 +101,17 @@ impl SectorRun {
         if inputs.iter().any(|x| x.0 < self.state.t) {
             return Err("sector engine: an input scheduled in the committed past".into());
         }
-        self.inputs.append(&mut inputs);
-        self.inputs.sort_by_key(|x| x.0);
+        let all = std::sync::Arc::make_mut(&mut self.inputs);
+        all.append(&mut inputs);
+        all.sort_by_key(|x| x.0);
         Ok(())
     }
 
     pub(super) fn drop_spent_inputs(&mut self) {
         let t = self.state.t;
-        self.inputs.retain(|x| x.0 >= t);
+        if self.inputs.first().is_some_and(|x| x.0 < t) {
+            std::sync::Arc::make_mut(&mut self.inputs).retain(|x| x.0 >= t);
+        }
     }
 
     /// Runs the instant the run stands at on the whole system, inside the model `wrap`
@@ -138,7 +154,7 @@ impl SectorRun {
         self.transitions += sim.stats().transitions();
         let end = at.next_up();
         self.committed_sim_time += end.since(at);
-        self.state = super::super::state::export(&sim, responder, ri, end);
+        self.state = std::sync::Arc::new(super::super::state::export(&sim, responder, ri, end));
         self.drop_spent_inputs();
         self.stats.seconds_serial += clock.elapsed().as_secs_f64();
         Ok(sim)
