@@ -65,8 +65,6 @@ struct Hot {
     t0: Time,
     id: u32,
     counter: u32,
-    /// Next slot in the same cell.
-    next: u32,
     species: u16,
     immovable: bool,
 }
@@ -84,7 +82,6 @@ const FREE: Hot = Hot {
     t0: Time::ZERO,
     id: NONE,
     counter: 0,
-    next: NONE,
     species: 0,
     immovable: false,
 };
@@ -96,10 +93,24 @@ struct Cold {
     local0: DVec3,
     /// Unwrapped cell coordinates; the trajectory's local start point lies in this cell.
     cell: [i32; 3],
-    prev: u32,
     /// The filed cell crossing: axis * 2 + (direction > 0).
     crossing: u8,
 }
+
+/// A slot's place in its cell's list: the next and previous slots of the same cell. Kept
+/// apart from the particle records so that a neighbour scan can walk every candidate
+/// list first (a small array that stays in cache) and then read the candidates'
+/// records with independent loads, instead of one dependent cache miss after another.
+#[derive(Clone, Copy, Debug)]
+struct CellLink {
+    next: u32,
+    prev: u32,
+}
+
+const UNLINKED: CellLink = CellLink {
+    next: NONE,
+    prev: NONE,
+};
 
 /// How this subvolume maps world positions into its grid, and what it owns.
 #[derive(Clone, Copy, Debug)]
@@ -131,6 +142,7 @@ pub struct Subvolume {
     grid: CellGrid,
     hot: Vec<Hot>,
     cold: Vec<Cold>,
+    links: Vec<CellLink>,
     /// Each slot's earliest predicted event; further events at the same time in `ties`.
     first: Vec<Entry>,
     ties: HashMap<u32, Vec<Entry>>,
@@ -148,6 +160,8 @@ pub struct Subvolume {
     /// Events handed out and not yet answered, with the particle whose entry each was.
     handed: Vec<(Entry, u32)>,
     scratch: Vec<Entry>,
+    /// The slots a neighbour scan reads, gathered before any is read.
+    candidates: Vec<u32>,
     touched: Vec<u32>,
     species_of: Arc<Vec<u16>>,
     /// Events processed since the slots were last put in cell order.
@@ -184,6 +198,7 @@ impl Subvolume {
             grid,
             hot: Vec::with_capacity(n),
             cold: Vec::with_capacity(n),
+            links: Vec::with_capacity(n),
             first: Vec::with_capacity(n),
             ties: HashMap::new(),
             physics: SlotQueue::with_capacity(n),
@@ -195,6 +210,7 @@ impl Subvolume {
             tn: Time::INFINITY,
             handed: Vec::new(),
             scratch: Vec::new(),
+            candidates: Vec::new(),
             touched: Vec::new(),
             species_of,
             since_sort: 0,
@@ -271,25 +287,25 @@ impl Subvolume {
             t0: r.traj.t0,
             id: r.id,
             counter: r.counter,
-            next: NONE,
             species,
             immovable: sp.mass.is_infinite(),
         };
         let cold = Cold {
             local0: DVec3::ZERO,
             cell: [0; 3],
-            prev: NONE,
             crossing: 0,
         };
         let k = match self.free.pop() {
             Some(k) => {
                 self.hot[k as usize] = hot;
                 self.cold[k as usize] = cold;
+                self.links[k as usize] = UNLINKED;
                 k
             }
             None => {
                 self.hot.push(hot);
                 self.cold.push(cold);
+                self.links.push(UNLINKED);
                 self.first.push(NO_ENTRY);
                 if !self.tethers.is_empty() {
                     self.tethers.push(Vec::new());
@@ -319,25 +335,26 @@ impl Subvolume {
     fn link(&mut self, k: u32) {
         let cell = self.grid.index(self.cold[k as usize].cell);
         let head = self.grid.head(cell);
-        self.cold[k as usize].prev = NONE;
-        self.hot[k as usize].next = head;
+        self.links[k as usize] = CellLink {
+            next: head,
+            prev: NONE,
+        };
         if head != NONE {
-            self.cold[head as usize].prev = k;
+            self.links[head as usize].prev = k;
         }
         self.grid.set_head(cell, k);
     }
 
     fn unfile(&mut self, k: u32) {
-        let prev = self.cold[k as usize].prev;
-        let next = self.hot[k as usize].next;
+        let CellLink { next, prev } = self.links[k as usize];
         if prev != NONE {
-            self.hot[prev as usize].next = next;
+            self.links[prev as usize].next = next;
         } else {
             let cell = self.grid.index(self.cold[k as usize].cell);
             self.grid.set_head(cell, next);
         }
         if next != NONE {
-            self.cold[next as usize].prev = prev;
+            self.links[next as usize].prev = prev;
         }
     }
 
@@ -445,16 +462,25 @@ impl Subvolume {
     fn predict_over(&mut self, k: u32, now: Time, cells: &[usize]) {
         self.stats.predictions += 1;
         let mut found = std::mem::take(&mut self.scratch);
+        let mut candidates = std::mem::take(&mut self.candidates);
         found.clear();
-        self.scan(k, now, cells, &mut found);
+        self.scan(k, now, cells, &mut found, &mut candidates);
         self.file_events(k, &found);
         self.scratch = found;
+        self.candidates = candidates;
     }
 
     /// Every event of slot `k` at its earliest time, not only the least: which of a
     /// particle's simultaneous events are filed must not depend on how space is cut, or
     /// neither would the set the responder sees at that instant.
-    fn scan(&self, k: u32, now: Time, cells: &[usize], ties: &mut Vec<Entry>) {
+    fn scan(
+        &self,
+        k: u32,
+        now: Time,
+        cells: &[usize],
+        ties: &mut Vec<Entry>,
+        candidates: &mut Vec<u32>,
+    ) {
         let w = &*self.world;
         let me = &self.hot[k as usize];
         let mut consider = |e: Entry| match ties.first() {
@@ -471,33 +497,37 @@ impl Subvolume {
         // start is then the one the pair law reads.
         let me_x0 = me.at(me.t0);
         let me_lag = now.since(me.t0);
+        candidates.clear();
         for &cell in cells {
             let mut q = self.grid.head(cell);
             while q != NONE {
-                let other = &self.hot[q as usize];
-                q = other.next;
-                if other.id == me.id || (me.immovable && other.immovable) {
-                    continue;
-                }
-                // The later start (either if equal: equal times are equal bits).
-                let (tr, x_me, lag) = if other.t0 <= me.t0 {
-                    (me.t0, me_x0, me_lag)
-                } else {
-                    (other.t0, me.at(other.t0), now.since(other.t0))
-                };
-                let x_other = other.at(tr);
-                let e = if me.id < other.id {
-                    let d = w.pair(me.species, other.species).blocking;
-                    let x = (x_me, x_other);
-                    self.pair_event_at(me, other, x, tr, lag, d, EventKind::Collision, now)
-                } else {
-                    let d = w.pair(other.species, me.species).blocking;
-                    let x = (x_other, x_me);
-                    self.pair_event_at(other, me, x, tr, lag, d, EventKind::Collision, now)
-                };
-                if let Some(e) = e {
-                    consider(e);
-                }
+                candidates.push(q);
+                q = self.links[q as usize].next;
+            }
+        }
+        for &q in candidates.iter() {
+            let other = &self.hot[q as usize];
+            if other.id == me.id || (me.immovable && other.immovable) {
+                continue;
+            }
+            // The later start (either if equal: equal times are equal bits).
+            let (tr, x_me, lag) = if other.t0 <= me.t0 {
+                (me.t0, me_x0, me_lag)
+            } else {
+                (other.t0, me.at(other.t0), now.since(other.t0))
+            };
+            let x_other = other.at(tr);
+            let e = if me.id < other.id {
+                let d = w.pair(me.species, other.species).blocking;
+                let x = (x_me, x_other);
+                self.pair_event_at(me, other, x, tr, lag, d, EventKind::Collision, now)
+            } else {
+                let d = w.pair(other.species, me.species).blocking;
+                let x = (x_other, x_me);
+                self.pair_event_at(other, me, x, tr, lag, d, EventKind::Collision, now)
+            };
+            if let Some(e) = e {
+                consider(e);
             }
         }
         // Tethers.
@@ -867,20 +897,16 @@ impl Subvolume {
             map[old as usize] = new as u32;
         }
         let relink = |x: u32| if x == NONE { NONE } else { map[x as usize] };
-        let hot: Vec<Hot> = order
+        let hot: Vec<Hot> = order.iter().map(|&o| self.hot[o as usize]).collect();
+        let cold: Vec<Cold> = order.iter().map(|&o| self.cold[o as usize]).collect();
+        let links: Vec<CellLink> = order
             .iter()
             .map(|&o| {
-                let mut h = self.hot[o as usize];
-                h.next = relink(h.next);
-                h
-            })
-            .collect();
-        let cold: Vec<Cold> = order
-            .iter()
-            .map(|&o| {
-                let mut c = self.cold[o as usize];
-                c.prev = relink(c.prev);
-                c
+                let l = self.links[o as usize];
+                CellLink {
+                    next: relink(l.next),
+                    prev: relink(l.prev),
+                }
             })
             .collect();
         let first: Vec<Entry> = order.iter().map(|&o| self.first[o as usize]).collect();
@@ -897,8 +923,8 @@ impl Subvolume {
             .collect();
         // Cell heads from the slots themselves (a list's head has no predecessor): the cost
         // follows the particles, not the grid, which can hold far more cells than slots.
-        for (k, (h, c)) in hot.iter().zip(&cold).enumerate() {
-            if h.id != NONE && c.prev == NONE {
+        for (k, ((h, c), l)) in hot.iter().zip(&cold).zip(&links).enumerate() {
+            if h.id != NONE && l.prev == NONE {
                 self.grid.set_head(self.grid.index(c.cell), k as u32);
             }
         }
@@ -912,6 +938,7 @@ impl Subvolume {
         self.free = (n - self.free.len()..n).map(|k| k as u32).rev().collect();
         self.hot = hot;
         self.cold = cold;
+        self.links = links;
         self.first = first;
     }
 }
