@@ -57,12 +57,19 @@ const NO_ENTRY: Entry = Entry {
     cj: 0,
 };
 
-/// What the neighbour scan reads of a slot.
+/// A slot's trajectory: what the neighbour scan reads of every candidate, one cache line
+/// each.
 #[derive(Clone, Copy, Debug)]
+#[repr(align(64))]
 struct Hot {
     x0: DVec3,
     v: DVec3,
     t0: Time,
+}
+
+/// Who a slot is: small, and read beside its trajectory.
+#[derive(Clone, Copy, Debug)]
+struct Meta {
     id: u32,
     counter: u32,
     species: u16,
@@ -76,10 +83,7 @@ impl Hot {
     }
 }
 
-const FREE: Hot = Hot {
-    x0: DVec3::ZERO,
-    v: DVec3::ZERO,
-    t0: Time::ZERO,
+const FREE: Meta = Meta {
     id: NONE,
     counter: 0,
     species: 0,
@@ -141,6 +145,7 @@ pub struct Subvolume {
     images: Images,
     grid: CellGrid,
     hot: Vec<Hot>,
+    meta: Vec<Meta>,
     cold: Vec<Cold>,
     links: Vec<CellLink>,
     /// Each slot's earliest predicted event; further events at the same time in `ties`.
@@ -197,6 +202,7 @@ impl Subvolume {
             region,
             grid,
             hot: Vec::with_capacity(n),
+            meta: Vec::with_capacity(n),
             cold: Vec::with_capacity(n),
             links: Vec::with_capacity(n),
             first: Vec::with_capacity(n),
@@ -224,7 +230,7 @@ impl Subvolume {
         }
         s.sort_slots();
         for k in 0..s.hot.len() as u32 {
-            if s.hot[k as usize].id != NONE {
+            if s.meta[k as usize].id != NONE {
                 s.predict(k, now);
                 s.predict_crossing(k, now);
             }
@@ -253,8 +259,8 @@ impl Subvolume {
     }
 
     #[inline]
-    fn radius(&self, h: &Hot) -> f64 {
-        self.world.species[h.species as usize].radius
+    fn radius(&self, m: &Meta) -> f64 {
+        self.world.species[m.species as usize].radius
     }
 
     #[inline]
@@ -285,6 +291,8 @@ impl Subvolume {
             x0: r.traj.x0,
             v: r.traj.v,
             t0: r.traj.t0,
+        };
+        let meta = Meta {
             id: r.id,
             counter: r.counter,
             species,
@@ -298,12 +306,14 @@ impl Subvolume {
         let k = match self.free.pop() {
             Some(k) => {
                 self.hot[k as usize] = hot;
+                self.meta[k as usize] = meta;
                 self.cold[k as usize] = cold;
                 self.links[k as usize] = UNLINKED;
                 k
             }
             None => {
                 self.hot.push(hot);
+                self.meta.push(meta);
                 self.cold.push(cold);
                 self.links.push(UNLINKED);
                 self.first.push(NO_ENTRY);
@@ -368,12 +378,13 @@ impl Subvolume {
             return;
         }
         self.unfile(k);
+        let m = &mut self.meta[k as usize];
+        let moved_on = m.counter != r.counter;
+        m.counter = r.counter;
         let h = &mut self.hot[k as usize];
-        let moved_on = h.counter != r.counter;
         h.x0 = r.traj.x0;
         h.v = r.traj.v;
         h.t0 = r.traj.t0;
-        h.counter = r.counter;
         if moved_on {
             // Every entry of this slot was stamped with its old counter.
             self.clear_events(k);
@@ -389,7 +400,7 @@ impl Subvolume {
         self.unfile(k);
         self.clear_events(k);
         self.crossings.set(k, Time::INFINITY);
-        self.hot[k as usize] = FREE;
+        self.meta[k as usize] = FREE;
         if let Some(t) = self.tethers.get_mut(k as usize) {
             t.clear();
         }
@@ -483,6 +494,7 @@ impl Subvolume {
     ) {
         let w = &*self.world;
         let me = &self.hot[k as usize];
+        let mm = self.meta[k as usize];
         let mut consider = |e: Entry| match ties.first() {
             Some(b) if e.time > b.time => {}
             Some(b) if e.time == b.time => ties.push(e),
@@ -506,10 +518,11 @@ impl Subvolume {
             }
         }
         for &q in candidates.iter() {
-            let other = &self.hot[q as usize];
-            if other.id == me.id || (me.immovable && other.immovable) {
+            let om = self.meta[q as usize];
+            if om.id == mm.id || (mm.immovable && om.immovable) {
                 continue;
             }
+            let other = &self.hot[q as usize];
             // The later start (either if equal: equal times are equal bits).
             let (tr, x_me, lag) = if other.t0 <= me.t0 {
                 (me.t0, me_x0, me_lag)
@@ -517,14 +530,32 @@ impl Subvolume {
                 (other.t0, me.at(other.t0), now.since(other.t0))
             };
             let x_other = other.at(tr);
-            let e = if me.id < other.id {
-                let d = w.pair(me.species, other.species).blocking;
+            let e = if mm.id < om.id {
+                let d = w.pair(mm.species, om.species).blocking;
                 let x = (x_me, x_other);
-                self.pair_event_at(me, other, x, tr, lag, d, EventKind::Collision, now)
+                self.pair_event_at(
+                    (me, mm),
+                    (other, om),
+                    x,
+                    tr,
+                    lag,
+                    d,
+                    EventKind::Collision,
+                    now,
+                )
             } else {
-                let d = w.pair(other.species, me.species).blocking;
+                let d = w.pair(om.species, mm.species).blocking;
                 let x = (x_other, x_me);
-                self.pair_event_at(other, me, x, tr, lag, d, EventKind::Collision, now)
+                self.pair_event_at(
+                    (other, om),
+                    (me, mm),
+                    x,
+                    tr,
+                    lag,
+                    d,
+                    EventKind::Collision,
+                    now,
+                )
             };
             if let Some(e) = e {
                 consider(e);
@@ -538,11 +569,11 @@ impl Subvolume {
                     if q == NONE {
                         continue;
                     }
-                    let other = &self.hot[q as usize];
-                    let (a, b) = if me.id < other.id {
-                        (me, other)
+                    let other = (&self.hot[q as usize], self.meta[q as usize]);
+                    let (a, b) = if mm.id < other.1.id {
+                        ((me, mm), other)
                     } else {
-                        (other, me)
+                        (other, (me, mm))
                     };
                     if let Some(e) =
                         self.pair_event(a, b, t.length, EventKind::TetherCollision, now)
@@ -559,10 +590,10 @@ impl Subvolume {
                             consider(Entry {
                                 time,
                                 kind: EventKind::TetherCollision as u8,
-                                i: me.id,
+                                i: mm.id,
                                 j: NONE,
                                 aux: slot as u32,
-                                ci: me.counter,
+                                ci: mm.counter,
                                 cj: 0,
                             });
                         }
@@ -572,17 +603,17 @@ impl Subvolume {
         }
         // Walls.
         if !w.walls.is_empty() {
-            let radius = self.radius(me);
+            let radius = self.radius(&mm);
             for (wi, wall) in w.walls.iter().enumerate() {
                 if let Some(dt) = wall.predict(me.x0, me.v, radius) {
                     if self.owns(me.x0 + me.v * dt) {
                         consider(Entry {
                             time: me.t0.plus(dt).max(now),
                             kind: EventKind::WallCollision as u8,
-                            i: me.id,
+                            i: mm.id,
                             j: NONE,
                             aux: wi as u32,
-                            ci: me.counter,
+                            ci: mm.counter,
                             cj: 0,
                         });
                     }
@@ -609,9 +640,16 @@ impl Subvolume {
     /// Computed from the pair in id order at the later of their start times, so that every
     /// subvolume that predicts it gets the same bits.
     #[inline]
-    fn pair_event(&self, a: &Hot, b: &Hot, d: f64, kind: EventKind, now: Time) -> Option<Entry> {
-        let tr = a.t0.max(b.t0);
-        let x = (a.at(tr), b.at(tr));
+    fn pair_event(
+        &self,
+        a: (&Hot, Meta),
+        b: (&Hot, Meta),
+        d: f64,
+        kind: EventKind,
+        now: Time,
+    ) -> Option<Entry> {
+        let tr = a.0.t0.max(b.0.t0);
+        let x = (a.0.at(tr), b.0.at(tr));
         self.pair_event_at(a, b, x, tr, now.since(tr), d, kind, now)
     }
 
@@ -621,8 +659,8 @@ impl Subvolume {
     #[inline(always)]
     fn pair_event_at(
         &self,
-        a: &Hot,
-        b: &Hot,
+        (a, am): (&Hot, Meta),
+        (b, bm): (&Hot, Meta),
         (xa, xb): (DVec3, DVec3),
         tr: Time,
         lag: f64,
@@ -674,7 +712,7 @@ impl Subvolume {
         if let Region::Cube { .. } = self.region {
             let xa_t = xa + a.v * dt;
             let rel = dx + dv * dt;
-            let (ra, rb) = (self.radius(a), self.radius(b));
+            let (ra, rb) = (self.radius(&am), self.radius(&bm));
             let p = if ra + rb > 0.0 {
                 physics::contact_point(xa_t, rel, ra, rb)
             } else {
@@ -687,11 +725,11 @@ impl Subvolume {
         Some(Entry {
             time: tr.plus(dt).max(now),
             kind: kind as u8,
-            i: a.id,
-            j: b.id,
+            i: am.id,
+            j: bm.id,
             aux: 0,
-            ci: a.counter,
-            cj: b.counter,
+            ci: am.counter,
+            cj: bm.counter,
         })
     }
 
@@ -709,12 +747,12 @@ impl Subvolume {
             return true;
         }
         let q = self.local[other as usize];
-        q != NONE && self.hot[q as usize].counter == other_c
+        q != NONE && self.meta[q as usize].counter == other_c
     }
 
     /// Drops slot `k`'s entries whose partner has moved on; true if any remain.
     fn prune(&mut self, k: u32) -> bool {
-        let id = self.hot[k as usize].id;
+        let id = self.meta[k as usize].id;
         let mut rest: Vec<Entry> = Vec::new();
         if !self.ties.is_empty() {
             if let Some(list) = self.ties.remove(&k) {
@@ -748,7 +786,7 @@ impl Subvolume {
 
     /// Moves slot `k`'s entries (all current, after `prune`) into `emit`.
     fn hand_out(&mut self, k: u32) {
-        let id = self.hot[k as usize].id;
+        let id = self.meta[k as usize].id;
         self.emit.push((self.first[k as usize], id));
         if !self.ties.is_empty() {
             if let Some(list) = self.ties.remove(&k) {
@@ -853,7 +891,7 @@ impl Subvolume {
             let other = if e.i == owner { e.j } else { e.i };
             let c = |id: u32| {
                 let k = self.local[id as usize];
-                (k != NONE).then(|| self.hot[k as usize].counter)
+                (k != NONE).then(|| self.meta[k as usize].counter)
             };
             let own_c = if e.i == owner { e.ci } else { e.cj };
             let other_c = if e.i == owner { e.cj } else { e.ci };
@@ -884,7 +922,7 @@ impl Subvolume {
         let n = self.hot.len();
         let mut order: Vec<u32> = (0..n as u32).collect();
         let key = |k: u32| -> usize {
-            if self.hot[k as usize].id == NONE {
+            if self.meta[k as usize].id == NONE {
                 usize::MAX
             } else {
                 self.grid.index(self.cold[k as usize].cell)
@@ -898,6 +936,7 @@ impl Subvolume {
         }
         let relink = |x: u32| if x == NONE { NONE } else { map[x as usize] };
         let hot: Vec<Hot> = order.iter().map(|&o| self.hot[o as usize]).collect();
+        let meta: Vec<Meta> = order.iter().map(|&o| self.meta[o as usize]).collect();
         let cold: Vec<Cold> = order.iter().map(|&o| self.cold[o as usize]).collect();
         let links: Vec<CellLink> = order
             .iter()
@@ -923,8 +962,8 @@ impl Subvolume {
             .collect();
         // Cell heads from the slots themselves (a list's head has no predecessor): the cost
         // follows the particles, not the grid, which can hold far more cells than slots.
-        for (k, ((h, c), l)) in hot.iter().zip(&cold).zip(&links).enumerate() {
-            if h.id != NONE && l.prev == NONE {
+        for (k, ((m, c), l)) in meta.iter().zip(&cold).zip(&links).enumerate() {
+            if m.id != NONE && l.prev == NONE {
                 self.grid.set_head(self.grid.index(c.cell), k as u32);
             }
         }
@@ -937,6 +976,7 @@ impl Subvolume {
         }
         self.free = (n - self.free.len()..n).map(|k| k as u32).rev().collect();
         self.hot = hot;
+        self.meta = meta;
         self.cold = cold;
         self.links = links;
         self.first = first;
