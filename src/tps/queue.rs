@@ -9,8 +9,12 @@ use crate::devs::Time;
 /// "Not in the heap".
 const ABSENT: u32 = u32::MAX;
 
+/// Children per node: a 4-ary heap is half as deep as a binary one, and a node's children
+/// sit side by side in memory, so a sift down touches half the cache lines.
+const ARITY: usize = 4;
+
 /// Min-heap of `(time, slot)` with a position index per slot. Ties in time are ordered by
-/// slot, so the order is a function of the keys alone.
+/// slot, so the order is a function of the keys alone (and not of the heap's shape).
 #[derive(Clone, Debug, Default)]
 pub struct SlotQueue {
     heap: Vec<(Time, u32)>,
@@ -89,7 +93,7 @@ impl SlotQueue {
         if i < self.heap.len() {
             self.heap[i] = last;
             self.pos[last.1 as usize] = i as u32;
-            if i > 0 && last < self.heap[(i - 1) / 2] {
+            if i > 0 && last < self.heap[(i - 1) / ARITY] {
                 self.sift_up(i);
             } else {
                 self.sift_down(i);
@@ -101,7 +105,7 @@ impl SlotQueue {
     fn sift_up(&mut self, mut i: usize) {
         let e = self.heap[i];
         while i > 0 {
-            let parent = (i - 1) / 2;
+            let parent = (i - 1) / ARITY;
             let p = self.heap[parent];
             if e >= p {
                 break;
@@ -119,17 +123,19 @@ impl SlotQueue {
         let n = self.heap.len();
         let e = self.heap[i];
         loop {
-            let l = 2 * i + 1;
-            if l >= n {
+            let first = ARITY * i + 1;
+            if first >= n {
                 break;
             }
-            let r = l + 1;
-            let c = if r < n && self.heap[r] < self.heap[l] {
-                r
-            } else {
-                l
-            };
-            let ch = self.heap[c];
+            let mut c = first;
+            let mut ch = self.heap[first];
+            for j in first + 1..(first + ARITY).min(n) {
+                let x = self.heap[j];
+                if x < ch {
+                    c = j;
+                    ch = x;
+                }
+            }
             if ch >= e {
                 break;
             }
