@@ -934,27 +934,22 @@ impl Subvolume {
         for (new, &old) in order.iter().enumerate() {
             map[old as usize] = new as u32;
         }
-        let relink = |x: u32| if x == NONE { NONE } else { map[x as usize] };
-        let hot: Vec<Hot> = order.iter().map(|&o| self.hot[o as usize]).collect();
-        let meta: Vec<Meta> = order.iter().map(|&o| self.meta[o as usize]).collect();
-        let cold: Vec<Cold> = order.iter().map(|&o| self.cold[o as usize]).collect();
-        let links: Vec<CellLink> = order
-            .iter()
-            .map(|&o| {
-                let l = self.links[o as usize];
-                CellLink {
-                    next: relink(l.next),
-                    prev: relink(l.prev),
-                }
-            })
-            .collect();
-        let first: Vec<Entry> = order.iter().map(|&o| self.first[o as usize]).collect();
+        // In place, one array at a time: renumbering needs no second copy of the slots,
+        // which would otherwise set the run's peak memory.
+        let mut done = Vec::new();
+        permute(&mut self.hot, &order, &mut done);
+        permute(&mut self.meta, &order, &mut done);
+        permute(&mut self.cold, &order, &mut done);
+        permute(&mut self.links, &order, &mut done);
+        permute(&mut self.first, &order, &mut done);
         if !self.tethers.is_empty() {
-            let mut old = std::mem::take(&mut self.tethers);
-            self.tethers = order
-                .iter()
-                .map(|&o| std::mem::take(&mut old[o as usize]))
-                .collect();
+            permute(&mut self.tethers, &order, &mut done);
+        }
+        drop(done);
+        let relink = |x: u32| if x == NONE { NONE } else { map[x as usize] };
+        for l in &mut self.links {
+            l.next = relink(l.next);
+            l.prev = relink(l.prev);
         }
         self.ties = std::mem::take(&mut self.ties)
             .into_iter()
@@ -962,7 +957,13 @@ impl Subvolume {
             .collect();
         // Cell heads from the slots themselves (a list's head has no predecessor): the cost
         // follows the particles, not the grid, which can hold far more cells than slots.
-        for (k, ((m, c), l)) in meta.iter().zip(&cold).zip(&links).enumerate() {
+        for (k, ((m, c), l)) in self
+            .meta
+            .iter()
+            .zip(&self.cold)
+            .zip(&self.links)
+            .enumerate()
+        {
             if m.id != NONE && l.prev == NONE {
                 self.grid.set_head(self.grid.index(c.cell), k as u32);
             }
@@ -975,11 +976,27 @@ impl Subvolume {
             }
         }
         self.free = (n - self.free.len()..n).map(|k| k as u32).rev().collect();
-        self.hot = hot;
-        self.meta = meta;
-        self.cold = cold;
-        self.links = links;
-        self.first = first;
+    }
+}
+
+/// Reorders `v` in place so that `v[new]` is what `v[order[new]]` was, cycle by cycle.
+fn permute<T>(v: &mut [T], order: &[u32], done: &mut Vec<bool>) {
+    done.clear();
+    done.resize(v.len(), false);
+    for start in 0..v.len() {
+        if done[start] {
+            continue;
+        }
+        let mut i = start;
+        loop {
+            done[i] = true;
+            let j = order[i] as usize;
+            if j == start {
+                break;
+            }
+            v.swap(i, j);
+            i = j;
+        }
     }
 }
 
@@ -1117,5 +1134,28 @@ fn kind_of(k: u8) -> EventKind {
         0 => EventKind::Collision,
         1 => EventKind::TetherCollision,
         _ => EventKind::WallCollision,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::permute;
+
+    #[test]
+    fn permute_in_place_matches_a_copy() {
+        let mut done = Vec::new();
+        for order in [
+            vec![0u32, 1, 2, 3, 4, 5],
+            vec![5, 4, 3, 2, 1, 0],
+            vec![1, 2, 3, 4, 5, 0],
+            vec![3, 0, 4, 1, 5, 2],
+            vec![2, 0, 1, 5, 3, 4],
+        ] {
+            let old: Vec<u32> = (0..6).map(|k| 10 * k).collect();
+            let want: Vec<u32> = order.iter().map(|&o| old[o as usize]).collect();
+            let mut v = old.clone();
+            permute(&mut v, &order, &mut done);
+            assert_eq!(v, want, "order {order:?}");
+        }
     }
 }
