@@ -1,164 +1,296 @@
-//! The detector's future-event queue: an indexed min-heap with one key per particle slot
-//! (the earliest time filed for that slot). A slot's key is changed in place, so the
-//! queue never holds superseded entries: its size is the number of slots with a finite
-//! key, and a pop never meets garbage (the lazy-deletion heap it replaces held several
-//! stale entries per particle and spent a quarter of the run popping them).
+//! The detector's future-event queues: one key per particle slot (the earliest time filed
+//! for that slot). A slot's key is changed in place, so the queue never holds superseded
+//! entries: its size is the number of slots with a finite key.
+//!
+//! It is a calendar queue (Brown, 1988): time is cut into buckets of one width, each bucket
+//! a list of the slots whose key falls in it, and the earliest key is found by walking the
+//! buckets from the last minimum on. Setting a key and finding the next minimum touch a
+//! few slots whatever the size, where a heap walks its depth with a cache miss per level:
+//! that walk was a fifth of a run of 10^5 particles. The bucket width follows the keys
+//! (rebuilt when buckets get crowded or runs of them empty).
 
 use crate::devs::Time;
 
-/// "Not in the heap".
+/// "No slot".
 const ABSENT: u32 = u32::MAX;
 
-/// Children per node: a 4-ary heap is half as deep as a binary one, and a node's children
-/// sit side by side in memory, so a sift down touches half the cache lines.
-const ARITY: usize = 4;
+/// Fewest buckets.
+const MIN_BUCKETS: usize = 16;
 
-/// Min-heap of `(time, slot)` with a position index per slot. Ties in time are ordered by
-/// slot, so the order is a function of the keys alone (and not of the heap's shape).
-#[derive(Clone, Debug, Default)]
+/// A slot's key and its neighbours in its bucket's list.
+#[derive(Clone, Copy, Debug)]
+struct Node {
+    key: Time,
+    next: u32,
+    prev: u32,
+}
+
+const EMPTY: Node = Node {
+    key: Time::INFINITY,
+    next: ABSENT,
+    prev: ABSENT,
+};
+
+/// Keys `(time, slot)` per slot with the least at hand. Ties in time are ordered by slot,
+/// so the order is a function of the keys alone (not of the buckets).
+#[derive(Clone, Debug)]
 pub struct SlotQueue {
-    heap: Vec<(Time, u32)>,
-    pos: Vec<u32>,
+    nodes: Vec<Node>,
+    heads: Vec<u32>,
+    /// Buckets per unit time (the inverse width).
+    rate: f64,
+    len: usize,
+    /// No key lies in a bucket before this one (bucket numbers are not wrapped).
+    cur: i64,
+    /// The least key and its slot.
+    min: Option<(Time, u32)>,
+    /// Work of the minimum searches since the last rebuild: slots looked at, empty buckets
+    /// passed, searches.
+    looked: u64,
+    passed: u64,
+    searches: u64,
+}
+
+impl Default for SlotQueue {
+    fn default() -> SlotQueue {
+        SlotQueue::with_capacity(0)
+    }
 }
 
 impl SlotQueue {
     pub fn with_capacity(n: usize) -> SlotQueue {
         SlotQueue {
-            heap: Vec::with_capacity(n),
-            pos: Vec::with_capacity(n),
+            nodes: Vec::with_capacity(n),
+            heads: vec![ABSENT; MIN_BUCKETS],
+            rate: 1.0,
+            len: 0,
+            cur: i64::MAX,
+            min: None,
+            looked: 0,
+            passed: 0,
+            searches: 0,
         }
     }
 
     /// The earliest key and its slot.
     #[inline]
     pub fn peek(&self) -> Option<(Time, u32)> {
-        self.heap.first().copied()
+        self.min
     }
 
     /// Slot `k`'s key (`INFINITY` if it has none).
     #[inline]
     pub fn key(&self, k: u32) -> Time {
-        match self.pos.get(k as usize) {
-            Some(&p) if p != ABSENT => self.heap[p as usize].0,
-            _ => Time::INFINITY,
-        }
+        self.nodes.get(k as usize).map_or(Time::INFINITY, |n| n.key)
+    }
+
+    /// The bucket number of a time: monotone in the time (an f64 sum rounds monotonically).
+    #[inline]
+    fn number(&self, t: Time) -> i64 {
+        (t.as_f64() * self.rate).floor() as i64
+    }
+
+    #[inline]
+    fn bucket(&self, number: i64) -> usize {
+        (number as u64 & (self.heads.len() as u64 - 1)) as usize
     }
 
     /// Sets slot `k`'s key; `INFINITY` takes the slot out.
     pub fn set(&mut self, k: u32, t: Time) {
-        if self.pos.len() <= k as usize {
-            self.pos.resize(k as usize + 1, ABSENT);
+        if self.nodes.len() <= k as usize {
+            self.nodes.resize(k as usize + 1, EMPTY);
         }
-        let p = self.pos[k as usize];
-        if t.is_infinite() {
-            if p != ABSENT {
-                self.remove_at(p as usize);
-            }
-            return;
+        if !self.nodes[k as usize].key.is_infinite() {
+            self.unlink(k);
         }
-        if p == ABSENT {
-            self.heap.push((t, k));
-            let i = self.heap.len() - 1;
-            self.pos[k as usize] = i as u32;
-            self.sift_up(i);
-            return;
+        if !t.is_infinite() {
+            self.nodes[k as usize].key = t;
+            self.link(k);
         }
-        let old = self.heap[p as usize].0;
-        self.heap[p as usize].0 = t;
-        if t < old {
-            self.sift_up(p as usize);
-        } else if t > old {
-            self.sift_down(p as usize);
+        match self.min {
+            Some((_, m)) if m == k => self.search(),
+            Some(m) if !t.is_infinite() && (t, k) < m => self.min = Some((t, k)),
+            None if !t.is_infinite() => self.min = Some((t, k)),
+            _ => {}
         }
-    }
-
-    /// Renames every slot through `map` (old slot -> new slot), keeping the keys.
-    pub fn relabel(&mut self, map: &[u32]) {
-        for e in &mut self.heap {
-            e.1 = map[e.1 as usize];
-        }
-        // Tie order is by slot, so the heap order may have changed: rebuild it.
-        self.heap.sort_unstable();
-        self.pos.clear();
-        self.pos.resize(map.len(), ABSENT);
-        for (i, e) in self.heap.iter().enumerate() {
-            self.pos[e.1 as usize] = i as u32;
-        }
-    }
-
-    fn remove_at(&mut self, i: usize) {
-        let k = self.heap[i].1;
-        self.pos[k as usize] = ABSENT;
-        let last = self.heap.pop().expect("non-empty");
-        if i < self.heap.len() {
-            self.heap[i] = last;
-            self.pos[last.1 as usize] = i as u32;
-            if i > 0 && last < self.heap[(i - 1) / ARITY] {
-                self.sift_up(i);
+        if self.len > 2 * self.heads.len()
+            || (self.heads.len() > MIN_BUCKETS && 4 * self.len < self.heads.len())
+        {
+            self.rebuild(None);
+        } else if self.searches >= 1024 && self.searches as usize >= self.len {
+            // Crowded buckets: narrower ones; long runs of empty ones: wider ones.
+            let looked = self.looked as f64 / self.searches as f64;
+            let passed = self.passed as f64 / self.searches as f64;
+            // Narrower only while bucket numbers stay exact integers in an f64 (keys all at
+            // one instant crowd a bucket at any width).
+            let scale = self.min.map_or(1.0, |m| m.0.as_f64().abs() + 1.0);
+            if looked > 6.0 && passed < 2.0 && self.rate * 2.0 * scale < 1e15 {
+                self.rebuild(Some(self.rate * 2.0));
+            } else if passed > 6.0 && looked < 3.0 {
+                self.rebuild(Some(self.rate * 0.5));
             } else {
-                self.sift_down(i);
+                (self.looked, self.passed, self.searches) = (0, 0, 0);
             }
         }
     }
 
-    #[inline]
-    fn sift_up(&mut self, mut i: usize) {
-        let e = self.heap[i];
-        while i > 0 {
-            let parent = (i - 1) / ARITY;
-            let p = self.heap[parent];
-            if e >= p {
-                break;
-            }
-            self.heap[i] = p;
-            self.pos[p.1 as usize] = i as u32;
-            i = parent;
+    fn link(&mut self, k: u32) {
+        let number = self.number(self.nodes[k as usize].key);
+        let b = self.bucket(number);
+        let head = self.heads[b];
+        self.nodes[k as usize].next = head;
+        self.nodes[k as usize].prev = ABSENT;
+        if head != ABSENT {
+            self.nodes[head as usize].prev = k;
         }
-        self.heap[i] = e;
-        self.pos[e.1 as usize] = i as u32;
+        self.heads[b] = k;
+        self.len += 1;
+        if number < self.cur {
+            self.cur = number;
+        }
     }
 
-    #[inline]
-    fn sift_down(&mut self, mut i: usize) {
-        let n = self.heap.len();
-        let e = self.heap[i];
-        loop {
-            let first = ARITY * i + 1;
-            if first >= n {
-                break;
+    fn unlink(&mut self, k: u32) {
+        let Node { key, next, prev } = self.nodes[k as usize];
+        if prev != ABSENT {
+            self.nodes[prev as usize].next = next;
+        } else {
+            let b = self.bucket(self.number(key));
+            self.heads[b] = next;
+        }
+        if next != ABSENT {
+            self.nodes[next as usize].prev = prev;
+        }
+        self.nodes[k as usize] = EMPTY;
+        self.len -= 1;
+    }
+
+    /// Finds the least key from bucket `cur` on.
+    fn search(&mut self) {
+        self.min = None;
+        if self.len == 0 {
+            self.cur = i64::MAX;
+            return;
+        }
+        self.searches += 1;
+        for _ in 0..self.heads.len() {
+            let mut best: Option<(Time, u32)> = None;
+            let mut s = self.heads[self.bucket(self.cur)];
+            while s != ABSENT {
+                let n = self.nodes[s as usize];
+                self.looked += 1;
+                if self.number(n.key) == self.cur && best.map_or(true, |b| (n.key, s) < b) {
+                    best = Some((n.key, s));
+                }
+                s = n.next;
             }
-            let mut c = first;
-            let mut ch = self.heap[first];
-            for j in first + 1..(first + ARITY).min(n) {
-                let x = self.heap[j];
-                if x < ch {
-                    c = j;
-                    ch = x;
+            if best.is_some() {
+                self.min = best;
+                return;
+            }
+            self.passed += 1;
+            self.cur = self.cur.saturating_add(1);
+        }
+        // A whole round of buckets without the least key: it lies further on; find it
+        // directly.
+        let mut best: Option<(Time, u32)> = None;
+        for &head in &self.heads {
+            let mut s = head;
+            while s != ABSENT {
+                let n = self.nodes[s as usize];
+                if best.map_or(true, |b| (n.key, s) < b) {
+                    best = Some((n.key, s));
+                }
+                s = n.next;
+            }
+        }
+        self.min = best;
+        self.cur = best.map_or(i64::MAX, |(t, _)| self.number(t));
+    }
+
+    /// Puts every key into a fresh set of buckets, of width `1 / rate` if given, else of a
+    /// width estimated from the keys (about two keys a bucket near the front).
+    fn rebuild(&mut self, rate: Option<f64>) {
+        // In place (no list of the keys beside the nodes: a copy would set the run's peak
+        // memory).
+        let finite = || self.nodes.iter().filter(|n| !n.key.is_infinite());
+        let count = finite().count();
+        self.rate = match rate {
+            Some(r) => r,
+            None => {
+                let least = finite()
+                    .map(|n| n.key.as_f64())
+                    .fold(f64::INFINITY, f64::min);
+                let mean =
+                    finite().map(|n| n.key.as_f64() - least).sum::<f64>() / count.max(1) as f64;
+                // Keys spread over about twice their mean distance from the least.
+                let width = 4.0 * mean / count.max(1) as f64;
+                if width > 0.0 && width.is_finite() {
+                    1.0 / width
+                } else {
+                    self.rate
                 }
             }
-            if ch >= e {
-                break;
-            }
-            self.heap[i] = ch;
-            self.pos[ch.1 as usize] = i as u32;
-            i = c;
+        };
+        if !(self.rate.is_finite() && self.rate > 0.0) {
+            self.rate = 1.0;
         }
-        self.heap[i] = e;
-        self.pos[e.1 as usize] = i as u32;
+        let buckets = count.next_power_of_two().max(MIN_BUCKETS);
+        self.heads.clear();
+        self.heads.resize(buckets, ABSENT);
+        self.len = 0;
+        self.cur = i64::MAX;
+        for k in 0..self.nodes.len() {
+            if !self.nodes[k].key.is_infinite() {
+                self.link(k as u32);
+            }
+        }
+        (self.looked, self.passed, self.searches) = (0, 0, 0);
+        self.search();
+    }
+
+    /// Renames every slot through `map` (old slot -> new slot, a permutation of the
+    /// slots), keeping the keys.
+    pub fn relabel(&mut self, map: &[u32]) {
+        debug_assert!(self.nodes[map.len().min(self.nodes.len())..]
+            .iter()
+            .all(|n| n.key.is_infinite()));
+        self.nodes.resize(map.len(), EMPTY);
+        // Keys follow the map cycle by cycle; links are rebuilt.
+        let mut done = vec![false; map.len()];
+        for start in 0..map.len() {
+            if done[start] {
+                continue;
+            }
+            let mut carry = self.nodes[start].key;
+            let mut i = start;
+            loop {
+                done[i] = true;
+                let j = map[i] as usize;
+                std::mem::swap(&mut carry, &mut self.nodes[j].key);
+                i = j;
+                if i == start {
+                    break;
+                }
+            }
+        }
+        let rate = self.rate;
+        self.rebuild(Some(rate));
     }
 
     pub fn len(&self) -> usize {
-        self.heap.len()
+        self.len
     }
 
     pub fn is_empty(&self) -> bool {
-        self.heap.is_empty()
+        self.len == 0
     }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use std::collections::BTreeSet;
 
     fn t(x: f64) -> Time {
         Time::new(x).unwrap()
@@ -198,5 +330,74 @@ mod tests {
         assert_eq!(q.key(0), t(1.0));
         assert_eq!(q.key(1), t(2.0));
         assert_eq!(q.peek(), Some((t(1.0), 0)));
+    }
+
+    /// Against an ordered set, through growth, shrinking, ties, clustered and far keys,
+    /// large times and relabelling: the least key is always the set's first.
+    #[test]
+    fn agrees_with_an_ordered_set() {
+        let mut q = SlotQueue::default();
+        let mut keys: Vec<Time> = Vec::new();
+        let mut set: BTreeSet<(Time, u32)> = BTreeSet::new();
+        let mut state = 0x9e37_79b9_7f4a_7c15u64;
+        let mut rnd = move || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            (state >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let mut now = 0.0;
+        for step in 0..200_000u32 {
+            let phase = (step / 20_000) % 5;
+            let slots = if phase == 2 { 50 } else { 3000 };
+            let k = (rnd() * slots as f64) as u32;
+            if keys.len() <= k as usize {
+                keys.resize(k as usize + 1, Time::INFINITY);
+            }
+            let r = rnd();
+            let time = match phase {
+                _ if r < 0.2 => Time::INFINITY,
+                3 => t(1e9 + now + (r * 4.0).floor() * 1e-3),
+                4 if r > 0.9 => t(now + 1e6 * r),
+                _ => t(now + rnd() * 3.0),
+            };
+            set.remove(&(keys[k as usize], k));
+            keys[k as usize] = time;
+            if !time.is_infinite() {
+                set.insert((time, k));
+            }
+            q.set(k, time);
+            assert_eq!(q.peek(), set.first().copied(), "step {step}");
+            assert_eq!(q.len(), set.len());
+            // Pop the least now and then, as the detector does.
+            if r < 0.5 {
+                if let Some((tm, k)) = q.peek() {
+                    now = tm.as_f64().max(now);
+                    set.remove(&(tm, k));
+                    keys[k as usize] = Time::INFINITY;
+                    q.set(k, Time::INFINITY);
+                    assert_eq!(q.peek(), set.first().copied(), "pop at {step}");
+                }
+            }
+            if step % 50_000 == 49_999 {
+                let n = keys.len() as u32;
+                let map: Vec<u32> = (0..n).map(|k| (k * 7 + 3) % n).collect();
+                let mut moved = vec![Time::INFINITY; n as usize];
+                for (old, &tm) in keys.iter().enumerate() {
+                    moved[map[old] as usize] = tm;
+                }
+                if n % 7 != 0 {
+                    keys = moved;
+                    set = keys
+                        .iter()
+                        .enumerate()
+                        .filter(|(_, tm)| !tm.is_infinite())
+                        .map(|(k, &tm)| (tm, k as u32))
+                        .collect();
+                    q.relabel(&map);
+                    assert_eq!(q.peek(), set.first().copied(), "relabel at {step}");
+                }
+            }
+        }
     }
 }
