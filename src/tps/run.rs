@@ -26,7 +26,9 @@ pub(crate) struct Window {
     pub energy: f64,
     pub momentum: DVec3,
     pub momentum_scale: f64,
-    pub positions: Vec<Option<DVec3>>,
+    /// Unwrapped start positions of the mobile particles present; NaN for the others (a
+    /// quarter smaller than an `Option` per particle).
+    pub positions: Vec<DVec3>,
     pub transitions: u64,
     pub physics_events: u64,
     /// What the window counted before a resume, in models that no longer exist.
@@ -63,7 +65,11 @@ impl Window {
             energy: self.energy,
             momentum: self.momentum,
             momentum_scale: self.momentum_scale,
-            positions: self.positions.clone(),
+            positions: self
+                .positions
+                .iter()
+                .map(|x| (!x.is_nan()).then_some(*x))
+                .collect(),
             physics_events: self.physics_events,
             carried: Carried {
                 transitions: transitions - self.transitions + self.carried.transitions,
@@ -81,7 +87,11 @@ impl Window {
             energy: w.energy,
             momentum: w.momentum,
             momentum_scale: w.momentum_scale,
-            positions: w.positions,
+            positions: w
+                .positions
+                .into_iter()
+                .map(|x| x.unwrap_or(DVec3::NAN))
+                .collect(),
             transitions,
             physics_events: w.physics_events,
             carried: w.carried,
@@ -114,7 +124,13 @@ impl Window {
         let (energy, momentum, momentum_scale) = kinetics(parts);
         let positions = parts
             .iter()
-            .map(|p| (p.present && p.inv_mass > 0.0).then(|| unwrapped_position(world, p, t)))
+            .map(|p| {
+                if p.present && p.inv_mass > 0.0 {
+                    unwrapped_position(world, p, t)
+                } else {
+                    DVec3::NAN
+                }
+            })
             .collect();
         Window {
             t,
@@ -165,7 +181,7 @@ pub(crate) fn window_stats(w: &Window, end: WindowEnd<'_>, provenance: Provenanc
     let mut msd = 0.0;
     let mut msd_n = 0usize;
     for &i in &mobile {
-        if let Some(x0) = w.positions.get(i).copied().flatten() {
+        if let Some(&x0) = w.positions.get(i).filter(|x| !x.is_nan()) {
             msd += (unwrapped_position(end.world, &end.parts[i], t) - x0).length_squared();
             msd_n += 1;
         }
