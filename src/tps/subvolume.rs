@@ -57,16 +57,21 @@ const NO_ENTRY: Entry = Entry {
     cj: 0,
 };
 
-/// What the neighbour scan reads of a slot.
+/// A slot's trajectory: what the neighbour scan reads of every candidate, one cache line
+/// each.
 #[derive(Clone, Copy, Debug)]
+#[repr(align(64))]
 struct Hot {
     x0: DVec3,
     v: DVec3,
     t0: Time,
+}
+
+/// Who a slot is: small, and read beside its trajectory.
+#[derive(Clone, Copy, Debug)]
+struct Meta {
     id: u32,
     counter: u32,
-    /// Next slot in the same cell.
-    next: u32,
     species: u16,
     immovable: bool,
 }
@@ -78,13 +83,9 @@ impl Hot {
     }
 }
 
-const FREE: Hot = Hot {
-    x0: DVec3::ZERO,
-    v: DVec3::ZERO,
-    t0: Time::ZERO,
+const FREE: Meta = Meta {
     id: NONE,
     counter: 0,
-    next: NONE,
     species: 0,
     immovable: false,
 };
@@ -96,10 +97,24 @@ struct Cold {
     local0: DVec3,
     /// Unwrapped cell coordinates; the trajectory's local start point lies in this cell.
     cell: [i32; 3],
-    prev: u32,
     /// The filed cell crossing: axis * 2 + (direction > 0).
     crossing: u8,
 }
+
+/// A slot's place in its cell's list: the next and previous slots of the same cell. Kept
+/// apart from the particle records so that a neighbour scan can walk every candidate
+/// list first (a small array that stays in cache) and then read the candidates'
+/// records with independent loads, instead of one dependent cache miss after another.
+#[derive(Clone, Copy, Debug)]
+struct CellLink {
+    next: u32,
+    prev: u32,
+}
+
+const UNLINKED: CellLink = CellLink {
+    next: NONE,
+    prev: NONE,
+};
 
 /// How this subvolume maps world positions into its grid, and what it owns.
 #[derive(Clone, Copy, Debug)]
@@ -130,7 +145,9 @@ pub struct Subvolume {
     images: Images,
     grid: CellGrid,
     hot: Vec<Hot>,
+    meta: Vec<Meta>,
     cold: Vec<Cold>,
+    links: Vec<CellLink>,
     /// Each slot's earliest predicted event; further events at the same time in `ties`.
     first: Vec<Entry>,
     ties: HashMap<u32, Vec<Entry>>,
@@ -148,6 +165,8 @@ pub struct Subvolume {
     /// Events handed out and not yet answered, with the particle whose entry each was.
     handed: Vec<(Entry, u32)>,
     scratch: Vec<Entry>,
+    /// The slots a neighbour scan reads, gathered before any is read.
+    candidates: Vec<u32>,
     touched: Vec<u32>,
     species_of: Arc<Vec<u16>>,
     /// Events processed since the slots were last put in cell order.
@@ -183,7 +202,9 @@ impl Subvolume {
             region,
             grid,
             hot: Vec::with_capacity(n),
+            meta: Vec::with_capacity(n),
             cold: Vec::with_capacity(n),
+            links: Vec::with_capacity(n),
             first: Vec::with_capacity(n),
             ties: HashMap::new(),
             physics: SlotQueue::with_capacity(n),
@@ -195,6 +216,7 @@ impl Subvolume {
             tn: Time::INFINITY,
             handed: Vec::new(),
             scratch: Vec::new(),
+            candidates: Vec::new(),
             touched: Vec::new(),
             species_of,
             since_sort: 0,
@@ -208,7 +230,7 @@ impl Subvolume {
         }
         s.sort_slots();
         for k in 0..s.hot.len() as u32 {
-            if s.hot[k as usize].id != NONE {
+            if s.meta[k as usize].id != NONE {
                 s.predict(k, now);
                 s.predict_crossing(k, now);
             }
@@ -237,8 +259,8 @@ impl Subvolume {
     }
 
     #[inline]
-    fn radius(&self, h: &Hot) -> f64 {
-        self.world.species[h.species as usize].radius
+    fn radius(&self, m: &Meta) -> f64 {
+        self.world.species[m.species as usize].radius
     }
 
     #[inline]
@@ -269,27 +291,31 @@ impl Subvolume {
             x0: r.traj.x0,
             v: r.traj.v,
             t0: r.traj.t0,
+        };
+        let meta = Meta {
             id: r.id,
             counter: r.counter,
-            next: NONE,
             species,
             immovable: sp.mass.is_infinite(),
         };
         let cold = Cold {
             local0: DVec3::ZERO,
             cell: [0; 3],
-            prev: NONE,
             crossing: 0,
         };
         let k = match self.free.pop() {
             Some(k) => {
                 self.hot[k as usize] = hot;
+                self.meta[k as usize] = meta;
                 self.cold[k as usize] = cold;
+                self.links[k as usize] = UNLINKED;
                 k
             }
             None => {
                 self.hot.push(hot);
+                self.meta.push(meta);
                 self.cold.push(cold);
+                self.links.push(UNLINKED);
                 self.first.push(NO_ENTRY);
                 if !self.tethers.is_empty() {
                     self.tethers.push(Vec::new());
@@ -319,25 +345,26 @@ impl Subvolume {
     fn link(&mut self, k: u32) {
         let cell = self.grid.index(self.cold[k as usize].cell);
         let head = self.grid.head(cell);
-        self.cold[k as usize].prev = NONE;
-        self.hot[k as usize].next = head;
+        self.links[k as usize] = CellLink {
+            next: head,
+            prev: NONE,
+        };
         if head != NONE {
-            self.cold[head as usize].prev = k;
+            self.links[head as usize].prev = k;
         }
         self.grid.set_head(cell, k);
     }
 
     fn unfile(&mut self, k: u32) {
-        let prev = self.cold[k as usize].prev;
-        let next = self.hot[k as usize].next;
+        let CellLink { next, prev } = self.links[k as usize];
         if prev != NONE {
-            self.hot[prev as usize].next = next;
+            self.links[prev as usize].next = next;
         } else {
             let cell = self.grid.index(self.cold[k as usize].cell);
             self.grid.set_head(cell, next);
         }
         if next != NONE {
-            self.cold[next as usize].prev = prev;
+            self.links[next as usize].prev = prev;
         }
     }
 
@@ -351,12 +378,13 @@ impl Subvolume {
             return;
         }
         self.unfile(k);
+        let m = &mut self.meta[k as usize];
+        let moved_on = m.counter != r.counter;
+        m.counter = r.counter;
         let h = &mut self.hot[k as usize];
-        let moved_on = h.counter != r.counter;
         h.x0 = r.traj.x0;
         h.v = r.traj.v;
         h.t0 = r.traj.t0;
-        h.counter = r.counter;
         if moved_on {
             // Every entry of this slot was stamped with its old counter.
             self.clear_events(k);
@@ -372,7 +400,7 @@ impl Subvolume {
         self.unfile(k);
         self.clear_events(k);
         self.crossings.set(k, Time::INFINITY);
-        self.hot[k as usize] = FREE;
+        self.meta[k as usize] = FREE;
         if let Some(t) = self.tethers.get_mut(k as usize) {
             t.clear();
         }
@@ -445,18 +473,28 @@ impl Subvolume {
     fn predict_over(&mut self, k: u32, now: Time, cells: &[usize]) {
         self.stats.predictions += 1;
         let mut found = std::mem::take(&mut self.scratch);
+        let mut candidates = std::mem::take(&mut self.candidates);
         found.clear();
-        self.scan(k, now, cells, &mut found);
+        self.scan(k, now, cells, &mut found, &mut candidates);
         self.file_events(k, &found);
         self.scratch = found;
+        self.candidates = candidates;
     }
 
     /// Every event of slot `k` at its earliest time, not only the least: which of a
     /// particle's simultaneous events are filed must not depend on how space is cut, or
     /// neither would the set the responder sees at that instant.
-    fn scan(&self, k: u32, now: Time, cells: &[usize], ties: &mut Vec<Entry>) {
+    fn scan(
+        &self,
+        k: u32,
+        now: Time,
+        cells: &[usize],
+        ties: &mut Vec<Entry>,
+        candidates: &mut Vec<u32>,
+    ) {
         let w = &*self.world;
         let me = &self.hot[k as usize];
+        let mm = self.meta[k as usize];
         let mut consider = |e: Entry| match ties.first() {
             Some(b) if e.time > b.time => {}
             Some(b) if e.time == b.time => ties.push(e),
@@ -471,33 +509,56 @@ impl Subvolume {
         // start is then the one the pair law reads.
         let me_x0 = me.at(me.t0);
         let me_lag = now.since(me.t0);
+        candidates.clear();
         for &cell in cells {
             let mut q = self.grid.head(cell);
             while q != NONE {
-                let other = &self.hot[q as usize];
-                q = other.next;
-                if other.id == me.id || (me.immovable && other.immovable) {
-                    continue;
-                }
-                // The later start (either if equal: equal times are equal bits).
-                let (tr, x_me, lag) = if other.t0 <= me.t0 {
-                    (me.t0, me_x0, me_lag)
-                } else {
-                    (other.t0, me.at(other.t0), now.since(other.t0))
-                };
-                let x_other = other.at(tr);
-                let e = if me.id < other.id {
-                    let d = w.pair(me.species, other.species).blocking;
-                    let x = (x_me, x_other);
-                    self.pair_event_at(me, other, x, tr, lag, d, EventKind::Collision, now)
-                } else {
-                    let d = w.pair(other.species, me.species).blocking;
-                    let x = (x_other, x_me);
-                    self.pair_event_at(other, me, x, tr, lag, d, EventKind::Collision, now)
-                };
-                if let Some(e) = e {
-                    consider(e);
-                }
+                candidates.push(q);
+                q = self.links[q as usize].next;
+            }
+        }
+        for &q in candidates.iter() {
+            let om = self.meta[q as usize];
+            if om.id == mm.id || (mm.immovable && om.immovable) {
+                continue;
+            }
+            let other = &self.hot[q as usize];
+            // The later start (either if equal: equal times are equal bits).
+            let (tr, x_me, lag) = if other.t0 <= me.t0 {
+                (me.t0, me_x0, me_lag)
+            } else {
+                (other.t0, me.at(other.t0), now.since(other.t0))
+            };
+            let x_other = other.at(tr);
+            let e = if mm.id < om.id {
+                let d = w.pair(mm.species, om.species).blocking;
+                let x = (x_me, x_other);
+                self.pair_event_at(
+                    (me, mm),
+                    (other, om),
+                    x,
+                    tr,
+                    lag,
+                    d,
+                    EventKind::Collision,
+                    now,
+                )
+            } else {
+                let d = w.pair(om.species, mm.species).blocking;
+                let x = (x_other, x_me);
+                self.pair_event_at(
+                    (other, om),
+                    (me, mm),
+                    x,
+                    tr,
+                    lag,
+                    d,
+                    EventKind::Collision,
+                    now,
+                )
+            };
+            if let Some(e) = e {
+                consider(e);
             }
         }
         // Tethers.
@@ -508,11 +569,11 @@ impl Subvolume {
                     if q == NONE {
                         continue;
                     }
-                    let other = &self.hot[q as usize];
-                    let (a, b) = if me.id < other.id {
-                        (me, other)
+                    let other = (&self.hot[q as usize], self.meta[q as usize]);
+                    let (a, b) = if mm.id < other.1.id {
+                        ((me, mm), other)
                     } else {
-                        (other, me)
+                        (other, (me, mm))
                     };
                     if let Some(e) =
                         self.pair_event(a, b, t.length, EventKind::TetherCollision, now)
@@ -529,10 +590,10 @@ impl Subvolume {
                             consider(Entry {
                                 time,
                                 kind: EventKind::TetherCollision as u8,
-                                i: me.id,
+                                i: mm.id,
                                 j: NONE,
                                 aux: slot as u32,
-                                ci: me.counter,
+                                ci: mm.counter,
                                 cj: 0,
                             });
                         }
@@ -542,17 +603,17 @@ impl Subvolume {
         }
         // Walls.
         if !w.walls.is_empty() {
-            let radius = self.radius(me);
+            let radius = self.radius(&mm);
             for (wi, wall) in w.walls.iter().enumerate() {
                 if let Some(dt) = wall.predict(me.x0, me.v, radius) {
                     if self.owns(me.x0 + me.v * dt) {
                         consider(Entry {
                             time: me.t0.plus(dt).max(now),
                             kind: EventKind::WallCollision as u8,
-                            i: me.id,
+                            i: mm.id,
                             j: NONE,
                             aux: wi as u32,
-                            ci: me.counter,
+                            ci: mm.counter,
                             cj: 0,
                         });
                     }
@@ -579,9 +640,16 @@ impl Subvolume {
     /// Computed from the pair in id order at the later of their start times, so that every
     /// subvolume that predicts it gets the same bits.
     #[inline]
-    fn pair_event(&self, a: &Hot, b: &Hot, d: f64, kind: EventKind, now: Time) -> Option<Entry> {
-        let tr = a.t0.max(b.t0);
-        let x = (a.at(tr), b.at(tr));
+    fn pair_event(
+        &self,
+        a: (&Hot, Meta),
+        b: (&Hot, Meta),
+        d: f64,
+        kind: EventKind,
+        now: Time,
+    ) -> Option<Entry> {
+        let tr = a.0.t0.max(b.0.t0);
+        let x = (a.0.at(tr), b.0.at(tr));
         self.pair_event_at(a, b, x, tr, now.since(tr), d, kind, now)
     }
 
@@ -591,8 +659,8 @@ impl Subvolume {
     #[inline(always)]
     fn pair_event_at(
         &self,
-        a: &Hot,
-        b: &Hot,
+        (a, am): (&Hot, Meta),
+        (b, bm): (&Hot, Meta),
         (xa, xb): (DVec3, DVec3),
         tr: Time,
         lag: f64,
@@ -644,7 +712,7 @@ impl Subvolume {
         if let Region::Cube { .. } = self.region {
             let xa_t = xa + a.v * dt;
             let rel = dx + dv * dt;
-            let (ra, rb) = (self.radius(a), self.radius(b));
+            let (ra, rb) = (self.radius(&am), self.radius(&bm));
             let p = if ra + rb > 0.0 {
                 physics::contact_point(xa_t, rel, ra, rb)
             } else {
@@ -657,11 +725,11 @@ impl Subvolume {
         Some(Entry {
             time: tr.plus(dt).max(now),
             kind: kind as u8,
-            i: a.id,
-            j: b.id,
+            i: am.id,
+            j: bm.id,
             aux: 0,
-            ci: a.counter,
-            cj: b.counter,
+            ci: am.counter,
+            cj: bm.counter,
         })
     }
 
@@ -679,12 +747,12 @@ impl Subvolume {
             return true;
         }
         let q = self.local[other as usize];
-        q != NONE && self.hot[q as usize].counter == other_c
+        q != NONE && self.meta[q as usize].counter == other_c
     }
 
     /// Drops slot `k`'s entries whose partner has moved on; true if any remain.
     fn prune(&mut self, k: u32) -> bool {
-        let id = self.hot[k as usize].id;
+        let id = self.meta[k as usize].id;
         let mut rest: Vec<Entry> = Vec::new();
         if !self.ties.is_empty() {
             if let Some(list) = self.ties.remove(&k) {
@@ -718,7 +786,7 @@ impl Subvolume {
 
     /// Moves slot `k`'s entries (all current, after `prune`) into `emit`.
     fn hand_out(&mut self, k: u32) {
-        let id = self.hot[k as usize].id;
+        let id = self.meta[k as usize].id;
         self.emit.push((self.first[k as usize], id));
         if !self.ties.is_empty() {
             if let Some(list) = self.ties.remove(&k) {
@@ -823,7 +891,7 @@ impl Subvolume {
             let other = if e.i == owner { e.j } else { e.i };
             let c = |id: u32| {
                 let k = self.local[id as usize];
-                (k != NONE).then(|| self.hot[k as usize].counter)
+                (k != NONE).then(|| self.meta[k as usize].counter)
             };
             let own_c = if e.i == owner { e.ci } else { e.cj };
             let other_c = if e.i == owner { e.cj } else { e.ci };
@@ -854,7 +922,7 @@ impl Subvolume {
         let n = self.hot.len();
         let mut order: Vec<u32> = (0..n as u32).collect();
         let key = |k: u32| -> usize {
-            if self.hot[k as usize].id == NONE {
+            if self.meta[k as usize].id == NONE {
                 usize::MAX
             } else {
                 self.grid.index(self.cold[k as usize].cell)
@@ -866,30 +934,22 @@ impl Subvolume {
         for (new, &old) in order.iter().enumerate() {
             map[old as usize] = new as u32;
         }
-        let relink = |x: u32| if x == NONE { NONE } else { map[x as usize] };
-        let hot: Vec<Hot> = order
-            .iter()
-            .map(|&o| {
-                let mut h = self.hot[o as usize];
-                h.next = relink(h.next);
-                h
-            })
-            .collect();
-        let cold: Vec<Cold> = order
-            .iter()
-            .map(|&o| {
-                let mut c = self.cold[o as usize];
-                c.prev = relink(c.prev);
-                c
-            })
-            .collect();
-        let first: Vec<Entry> = order.iter().map(|&o| self.first[o as usize]).collect();
+        // In place, one array at a time: renumbering needs no second copy of the slots,
+        // which would otherwise set the run's peak memory.
+        let mut done = Vec::new();
+        permute(&mut self.hot, &order, &mut done);
+        permute(&mut self.meta, &order, &mut done);
+        permute(&mut self.cold, &order, &mut done);
+        permute(&mut self.links, &order, &mut done);
+        permute(&mut self.first, &order, &mut done);
         if !self.tethers.is_empty() {
-            let mut old = std::mem::take(&mut self.tethers);
-            self.tethers = order
-                .iter()
-                .map(|&o| std::mem::take(&mut old[o as usize]))
-                .collect();
+            permute(&mut self.tethers, &order, &mut done);
+        }
+        drop(done);
+        let relink = |x: u32| if x == NONE { NONE } else { map[x as usize] };
+        for l in &mut self.links {
+            l.next = relink(l.next);
+            l.prev = relink(l.prev);
         }
         self.ties = std::mem::take(&mut self.ties)
             .into_iter()
@@ -897,8 +957,14 @@ impl Subvolume {
             .collect();
         // Cell heads from the slots themselves (a list's head has no predecessor): the cost
         // follows the particles, not the grid, which can hold far more cells than slots.
-        for (k, (h, c)) in hot.iter().zip(&cold).enumerate() {
-            if h.id != NONE && c.prev == NONE {
+        for (k, ((m, c), l)) in self
+            .meta
+            .iter()
+            .zip(&self.cold)
+            .zip(&self.links)
+            .enumerate()
+        {
+            if m.id != NONE && l.prev == NONE {
                 self.grid.set_head(self.grid.index(c.cell), k as u32);
             }
         }
@@ -910,9 +976,27 @@ impl Subvolume {
             }
         }
         self.free = (n - self.free.len()..n).map(|k| k as u32).rev().collect();
-        self.hot = hot;
-        self.cold = cold;
-        self.first = first;
+    }
+}
+
+/// Reorders `v` in place so that `v[new]` is what `v[order[new]]` was, cycle by cycle.
+fn permute<T>(v: &mut [T], order: &[u32], done: &mut Vec<bool>) {
+    done.clear();
+    done.resize(v.len(), false);
+    for start in 0..v.len() {
+        if done[start] {
+            continue;
+        }
+        let mut i = start;
+        loop {
+            done[i] = true;
+            let j = order[i] as usize;
+            if j == start {
+                break;
+            }
+            v.swap(i, j);
+            i = j;
+        }
     }
 }
 
@@ -1050,5 +1134,28 @@ fn kind_of(k: u8) -> EventKind {
         0 => EventKind::Collision,
         1 => EventKind::TetherCollision,
         _ => EventKind::WallCollision,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::permute;
+
+    #[test]
+    fn permute_in_place_matches_a_copy() {
+        let mut done = Vec::new();
+        for order in [
+            vec![0u32, 1, 2, 3, 4, 5],
+            vec![5, 4, 3, 2, 1, 0],
+            vec![1, 2, 3, 4, 5, 0],
+            vec![3, 0, 4, 1, 5, 2],
+            vec![2, 0, 1, 5, 3, 4],
+        ] {
+            let old: Vec<u32> = (0..6).map(|k| 10 * k).collect();
+            let want: Vec<u32> = order.iter().map(|&o| old[o as usize]).collect();
+            let mut v = old.clone();
+            permute(&mut v, &order, &mut done);
+            assert_eq!(v, want, "order {order:?}");
+        }
     }
 }
