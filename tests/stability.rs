@@ -527,14 +527,14 @@ fn inelastic_dilute_in_a_closed_box() {
 }
 
 #[test]
-#[ignore = "bug: zero-time inelastic collapse: a particle in contact with a wall and a neighbour collides with both without end at t = 37.718 (Livelock)"]
 fn inelastic_collapse_in_a_closed_box() {
-    // Packing fraction 0.21. Measured: at t = 37.718054776557636 particles 332 (in the
-    // corner x = 0.5, y = 0.501 of the low x and y walls) and 188 collide with walls and
-    // neighbours at that one instant without end; their normal velocities shrink
-    // geometrically (332: v_x 1.4e-9, 2.1e-10, 2.8e-11, ...) but never vanish. With the
-    // kernel's own bound of 10^7 transitions the run stops there as a Livelock after 1.7e6
-    // physics events at that instant.
+    // Packing fraction 0.21. At t = 37.718 particle 188 slides along the top wall over
+    // particle 332, which touches the low x wall: the three contacts collide at that one
+    // instant, each collision shrinking the normal approaches by about half. Once an
+    // approach was down to the rounding of Δx·Δv (1e-18 against |Δv| = 8e-3) its sign was
+    // noise and the collisions went on without end (a Livelock after 1.7e6 events at that
+    // instant). The blocking law now leaves a contact alone whose approach is below that
+    // resolution (physics::predict_blocking), and the run goes on.
     inelastic_case("inelastic.toml", 200.0, 400_000);
 }
 
@@ -619,9 +619,59 @@ fn simulated_time_offset_1e9() {
 }
 
 #[test]
-#[ignore = "missing feature: the TC model for inelastic collapse"]
 fn inelastic_collapse_tc_model() {
     inelastic_case("inelastic_tc.toml", 200.0, 400_000);
+    // Only a scene with `tc` keeps per-particle collision times.
+    let plain = start(&scene("inelastic.toml"), [1, 1, 1], INSTANT_BOUND);
+    assert!(plain.responder().export().1.last_collision.is_empty());
+    let tc = start(&scene("inelastic_tc.toml"), [1, 1, 1], INSTANT_BOUND);
+    assert_eq!(tc.responder().export().1.last_collision.len(), 400);
+}
+
+/// The TC model keeps more energy than plain e = 0.5 (collisions within t_c of another
+/// are elastic), and with t_c beyond any gap between collisions it is exactly elastic.
+#[test]
+fn tc_model_makes_close_collisions_elastic() {
+    let energy_after = |tc: Option<f64>, until: f64| {
+        let mut s = scene("inelastic.toml");
+        std::sync::Arc::make_mut(&mut s.system.world).tc = tc;
+        let mut r = start(&s, [1, 1, 1], INSTANT_BOUND);
+        let e0 = stats(&mut r).kinetic_energy.unwrap();
+        run_to(&mut r, until, 1_000_000).unwrap();
+        let st = stats(&mut r);
+        (st.kinetic_energy.unwrap() / e0, st.events)
+    };
+    let (plain, _) = energy_after(None, 5.0);
+    let (tc, _) = energy_after(Some(1e-2), 5.0);
+    let (all, n) = energy_after(Some(1e9), 5.0);
+    println!("kinetic energy at t = 5 of its start: e = 0.5 {plain}, t_c = 1e-2 {tc}, t_c = 1e9 {all} ({n} events)");
+    assert!(plain < tc && tc < 1.0, "plain {plain}, tc {tc}");
+    // Only each particle's first collision is inelastic with t_c = 1e9.
+    assert!(all > tc, "all {all}, tc {tc}");
+}
+
+#[test]
+fn tc_key_is_validated() {
+    let text = std::fs::read_to_string(scene_path("inelastic_tc.toml")).unwrap();
+    for bad in ["-1e-5", "nan", "inf"] {
+        let t = text.replace("tc = 1e-5", &format!("tc = {bad}"));
+        let err = tps_devs::scene::parse_scene(&t, "inelastic_tc.toml").unwrap_err();
+        assert_eq!(
+            (err.file.as_str(), err.key.as_str()),
+            ("inelastic_tc.toml", "tc"),
+            "{err}"
+        );
+        assert!(!err.reason.is_empty(), "{err}");
+    }
+    let t = text.replace("tc = 1e-5", "tc = 0.0");
+    assert_eq!(
+        tps_devs::scene::parse_scene(&t, "x.toml")
+            .unwrap()
+            .system
+            .world
+            .tc,
+        Some(0.0)
+    );
 }
 
 // Long versions, run with `cargo test --release -- --ignored`.

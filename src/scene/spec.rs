@@ -226,6 +226,9 @@ pub struct SceneSpec {
     pub start_time: f64,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub loading: Option<LoadingSpec>,
+    /// The TC model's t_c against inelastic collapse (absent: off).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub tc: Option<f64>,
     pub space: SpaceSpec,
     pub species: Vec<SpeciesSpec>,
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
@@ -499,6 +502,9 @@ fn validate(spec: &SceneSpec, file: &str) -> Result<System, SceneError> {
     world.restitution = spec.restitution;
     world.start = crate::devs::Time::new(check_nonneg(file, "start_time", spec.start_time)?)
         .map_err(|e| err("start_time".into(), e.to_string()))?;
+    if let Some(tc) = spec.tc {
+        world.tc = Some(check_nonneg(file, "tc", tc)?);
+    }
     if let Some(l) = &spec.loading {
         world.loading = Some(crate::tps::world::Loading {
             restitution_time: check_nonneg(file, "loading.restitution_time", l.restitution_time)?,

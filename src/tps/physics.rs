@@ -24,13 +24,34 @@ fn discriminant(dx: DVec3, dv: DVec3, d: f64) -> f64 {
     dv.length_squared() * (d * d) - dx.cross(dv).length_squared()
 }
 
+/// Relative approach speeds a contact cannot resolve, as a multiple of ε |Δx| |Δv|: the
+/// rounding of b = Δx·Δv (a three-term dot product) and of the impulse that set Δv is a few
+/// ε |Δx| |Δv|, so below 8 ε |Δx| |Δv| the sign of b is noise.
+const APPROACH_RESOLUTION: f64 = 8.0 * f64::EPSILON;
+
+/// Whether a pair found in contact (c ≤ 0) has an approach b < 0 that rises above its own
+/// rounding, `b_noise` being that rounding's scale (|Δx| |Δv| for plain blocking).
+///
+/// Why: an inelastic cluster in contact (a sphere between a wall and a neighbour, sliding)
+/// collides at one instant without end. Each collision shrinks the normal approach by a
+/// factor, but once it is down to the rounding of Δx·Δv the impulse law only flips its sign
+/// at random, and a zero-time collision follows forever. A contact whose approach is below
+/// that resolution is at rest along its normal as far as f64 can tell: no collision. The
+/// overlap this can leave grows at most by 8 ε of the pair's relative path.
+fn resolved_approach(b: f64, b_noise2: f64) -> bool {
+    b < 0.0 && b * b > APPROACH_RESOLUTION * APPROACH_RESOLUTION * b_noise2
+}
+
 /// The inward-crossing law shared by blocking (a ≥ 0) and blocking with growing radii
 /// (a may be negative): the earliest t ≥ 0 at which f(t) = a t² + 2 b t + c falls through
-/// zero, where f > 0 means apart and f < 0 overlapping.
+/// zero, where f > 0 means apart and f < 0 overlapping. `b_noise2` is the square of the
+/// scale of b's rounding (see [`resolved_approach`]).
 ///
 /// Cases, each chosen so that no overlap is ever skipped:
-/// - c < 0 and b < 0: already overlapping and the overlap deepens: collide now (0).
-/// - c ≥ 0 and b < 0: approaching. If b² − a c < 0 (possible only for a > 0) the pair
+/// - c ≤ 0 and b < 0: in contact or overlapping (rounding) and the overlap deepens: collide
+///   now (0), unless the approach is below b's rounding: then never (see
+///   [`resolved_approach`]).
+/// - c > 0 and b < 0: approaching. If b² − a c < 0 (possible only for a > 0) the pair
 ///   misses; otherwise the smaller root c / (−b + √(b² − a c)), which has no cancellation and
 ///   is also right for a ≤ 0 (it is then the only non-negative root) and for a = 0 (the
 ///   linear case, −c / 2b).
@@ -40,10 +61,10 @@ fn discriminant(dx: DVec3, dv: DVec3, d: f64) -> f64 {
 ///   cancellation for b ≥ 0). Here c ≥ 0: an overlapping pair with a < 0 always has b < 0
 ///   (|Δx| < d and |Δv| < g give Δx·Δv < d g) and so collides now; the discriminant is
 ///   clamped at 0 only against rounding.
-fn inward_root(a: f64, b: f64, c: f64, disc: f64) -> Option<f64> {
+fn inward_root(a: f64, b: f64, c: f64, disc: f64, b_noise2: impl FnOnce() -> f64) -> Option<f64> {
     if b < 0.0 {
         if c <= 0.0 {
-            return Some(0.0);
+            return resolved_approach(b, b_noise2()).then_some(0.0);
         }
         if disc < 0.0 {
             return None;
@@ -65,7 +86,8 @@ fn inward_root(a: f64, b: f64, c: f64, disc: f64) -> Option<f64> {
 /// This is the growth-free case of [`predict_blocking_growing`].
 pub fn predict_blocking(dx: DVec3, dv: DVec3, d: f64) -> Option<f64> {
     let (a, b, c) = separation_quadratic(dx, dv, d);
-    inward_root(a, b, c, discriminant(dx, dv, d))
+    // |Δx|² |Δv|² = (c + d²) a, without a square root (only on the contact branch).
+    inward_root(a, b, c, discriminant(dx, dv, d), || (c + d * d) * a)
 }
 
 /// Blocking when the contact distance grows (Lubachevsky–Stillinger compression): `d` is the
@@ -84,8 +106,12 @@ pub fn predict_blocking_growing(dx: DVec3, dv: DVec3, d: f64, g: f64) -> Option<
     if g == 0.0 {
         return predict_blocking(dx, dv, d);
     }
+    let noise2 = || {
+        let s = (dx.length_squared() * dv.length_squared()).sqrt() + d * g.abs();
+        s * s
+    };
     let (a, b) = (a - g * g, b - d * g);
-    inward_root(a, b, c, b * b - a * c)
+    inward_root(a, b, c, b * b - a * c, noise2)
 }
 
 /// Tethering: when a tethered pair, moving apart, reaches the outer distance `d_t` and the
@@ -238,6 +264,18 @@ pub fn collision_impulse(n: DVec3, dv: DVec3, inv_mass_i: f64, inv_mass_j: f64, 
         return DVec3::ZERO;
     }
     n * ((1.0 + e) * dv.dot(n) / inv_mu)
+}
+
+/// The TC model (Luding & McNamara, 1998) against inelastic collapse: a collision whose
+/// particles last collided `since` ago (the more recent of the two) is elastic if that is
+/// less than `tc`, else it has the scene's restitution `e`. Collapse needs ever faster
+/// collision sequences, so it cannot happen with collisions closer than t_c made elastic.
+pub fn tc_restitution(e: f64, since: f64, tc: f64) -> f64 {
+    if since < tc {
+        1.0
+    } else {
+        e
+    }
 }
 
 /// The velocity after an impulse `j` on a particle of inverse mass `inv_mass`: v + j/m.
@@ -398,6 +436,34 @@ mod tests {
         assert_eq!(
             predict_blocking(dx, DVec3::new(0.0, -1.0, 0.0), 2.0),
             Some(0.0)
+        );
+    }
+
+    #[test]
+    fn contact_with_an_approach_below_rounding_does_not_collide() {
+        // In contact, sliding at unit speed, approaching at 1e-17 (below 8 ε |Δx| |Δv| =
+        // 1.8e-15): the sign of Δx·Δv is noise there, so no collision, touching or
+        // overlapping by rounding. At 1e-13 the approach is resolved: collide now.
+        for dx in [DVec3::new(1.0, 0.0, 0.0), DVec3::new(1.0 - 1e-15, 0.0, 0.0)] {
+            assert_eq!(
+                predict_blocking(dx, DVec3::new(-1e-17, 1.0, 0.0), 1.0),
+                None
+            );
+            assert_eq!(
+                predict_blocking(dx, DVec3::new(-1e-13, 1.0, 0.0), 1.0),
+                Some(0.0)
+            );
+            assert_eq!(
+                predict_blocking_growing(dx, DVec3::new(1e-13, 1.0, 0.0), 1.0, 1e-12),
+                Some(0.0),
+                "growth makes a sliding contact approach"
+            );
+        }
+        // Apart, the unresolved approach does not matter: the pair misses (disc < 0).
+        let dx = DVec3::new(1.0 + 1e-12, 0.0, 0.0);
+        assert_eq!(
+            predict_blocking(dx, DVec3::new(-1e-17, 1.0, 0.0), 1.0),
+            None
         );
     }
 

@@ -175,6 +175,8 @@ pub struct Responder {
     actions: Vec<Action>,
     /// Collision-virial term of the load or restitution being recorded.
     pending_virial: f64,
+    /// The TC model only: each particle's last collision (empty without `tc`).
+    last_collision: Vec<Option<Time>>,
 }
 
 /// The responder's state besides its particles, at an event boundary (nothing pending to
@@ -189,6 +191,9 @@ pub struct ResponderState {
     pub free_groups: Vec<u32>,
     pub restitutions: Vec<(Time, u32, u64)>,
     pub stats: ResponderStats,
+    /// The TC model only: each particle's last collision (empty without `tc`).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub last_collision: Vec<Option<Time>>,
 }
 
 impl ResponderState {
@@ -216,6 +221,7 @@ impl Responder {
     pub fn new(world: Arc<World>, parts: Vec<Particle>) -> Responder {
         let next_serial = parts.iter().map(|p| p.links.len() as u64).sum::<u64>() + 1;
         let n = parts.len();
+        let world_tc = world.tc.is_some();
         Responder {
             groups: Vec::new(),
             group_of: vec![NONE; n],
@@ -230,6 +236,7 @@ impl Responder {
             stats: ResponderStats::default(),
             actions: Vec::new(),
             pending_virial: 0.0,
+            last_collision: if world_tc { vec![None; n] } else { Vec::new() },
         }
     }
 
@@ -259,6 +266,7 @@ impl Responder {
                 free_groups: self.free_groups.clone(),
                 restitutions: sorted(&self.restitutions),
                 stats: self.stats,
+                last_collision: self.last_collision.clone(),
             },
         )
     }
@@ -276,6 +284,9 @@ impl Responder {
         r.free_groups = s.free_groups;
         r.restitutions = s.restitutions.into_iter().map(Reverse).collect();
         r.stats = s.stats;
+        if s.last_collision.len() == r.last_collision.len() {
+            r.last_collision = s.last_collision;
+        }
         r
     }
 
@@ -386,7 +397,7 @@ impl Responder {
             self.stats.stale += 1;
             return;
         }
-        let e = self.world.restitution;
+        let e = self.restitution_at(&c, t);
         match c.kind {
             EventKind::Collision | EventKind::TetherCollision if c.j != NONE => {
                 let (i, j) = (c.i as usize, c.j as usize);
@@ -508,6 +519,26 @@ impl Responder {
             }
             _ => {}
         }
+    }
+
+    /// The restitution of collision `c` at `t`: the scene's, or with the TC model
+    /// [`physics::tc_restitution`] of the time since either particle's last collision,
+    /// which becomes `t`.
+    fn restitution_at(&mut self, c: &Collision, t: Time) -> f64 {
+        let e = self.world.restitution;
+        let Some(tc) = self.world.tc else {
+            return e;
+        };
+        let mut since = f64::INFINITY;
+        for k in [c.i, c.j] {
+            if let Some(last) = self.last_collision.get_mut(k as usize) {
+                if let Some(l) = *last {
+                    since = since.min(t.since(l));
+                }
+                *last = Some(t);
+            }
+        }
+        physics::tc_restitution(e, since, tc)
     }
 
     /// Loads the collision of pair (a, b) with normal `n`: their groups merge (or a chord

@@ -192,6 +192,9 @@ pub struct World {
     pub restitution: f64,
     /// Loading and restitution (off unless the scene asks for it).
     pub loading: Option<Loading>,
+    /// The TC model's t_c: a collision within t_c of either particle's previous one is
+    /// elastic (off unless the scene asks for it; see `physics::tc_restitution`).
+    pub tc: Option<f64>,
     /// The instant the simulation starts at (all trajectories begin there).
     pub start: crate::devs::Time,
     pub seed: u64,
@@ -242,6 +245,7 @@ impl World {
             wall_bindings: Vec::new(),
             restitution: 1.0,
             loading: None,
+            tc: None,
             start: crate::devs::Time::ZERO,
             seed,
             reach: 0.0,
