@@ -41,6 +41,7 @@ use tps_devs::devs::{DevsError, Engine, Time};
 use tps_devs::scene::{load_scene, Scene};
 use tps_devs::tps::msg::TetherEnd;
 use tps_devs::tps::run::{Provenance, RunStats, TpsRun};
+use tps_devs::tps::sector::{SectorOptions, SectorRun};
 use tps_devs::tps::world::Wall;
 
 fn scene_path(name: &str) -> PathBuf {
@@ -129,6 +130,8 @@ fn check_state(r: &TpsRun, tol: Tol, what: &str) -> Found {
     let resp = r.responder();
     let w = resp.world();
     let ps = resp.particles();
+    // Growing radii (compression): every length at its scale now.
+    let scale = w.growth(t).scale;
     let mut found = Found::default();
     let mut x = Vec::with_capacity(ps.len());
     for (i, p) in ps.iter().enumerate() {
@@ -142,7 +145,7 @@ fn check_state(r: &TpsRun, tol: Tol, what: &str) -> Found {
         if !ps[i].present {
             continue;
         }
-        let ri = w.species[ps[i].species as usize].radius;
+        let ri = w.species[ps[i].species as usize].radius * scale;
         for wall in &w.walls {
             let pen = match *wall {
                 Wall::Plane { axis, high, at } => {
@@ -165,7 +168,7 @@ fn check_state(r: &TpsRun, tol: Tol, what: &str) -> Found {
             if !ps[j].present {
                 continue;
             }
-            let d = w.pair(ps[i].species, ps[j].species).blocking;
+            let d = w.pair(ps[i].species, ps[j].species).blocking * scale;
             let dist = w.separation(x[i], x[j]).length();
             let ov = (d - dist) / d;
             found.overlap = found.overlap.max(ov);
@@ -585,24 +588,126 @@ fn very_high_random_impulse_rate() {
 // `scenes/stiff/` with a proposed key; the test loads and runs it and fails until the
 // feature exists.
 
-#[test]
-#[ignore = "missing feature: growing radii (Lubachevsky-Stillinger) are not in the scene format or the models"]
-fn compression_towards_jamming() {
-    let name = "jamming_ls.toml";
-    let s = scene(name);
-    let mut r = start(&s, [1, 1, 1], INSTANT_BOUND);
-    run_to(&mut r, 1e4, 5_000_000).unwrap_or_else(|e| panic!("{name}: {e}"));
-    let found = check_state(&r, TIGHT, name);
-    check_stats(&stats(&mut r), found, TIGHT, name);
+/// Packing fraction of the run's particles at its current time (radii at their scale).
+fn packing_fraction(r: &TpsRun) -> f64 {
     let w = r.responder().world();
+    let s = w.growth(r.now()).scale;
     let vol: f64 = r
         .responder()
         .particles()
         .iter()
-        .map(|p| 4.0 / 3.0 * std::f64::consts::PI * w.species[p.species as usize].radius.powi(3))
+        .map(|p| {
+            4.0 / 3.0 * std::f64::consts::PI * (w.species[p.species as usize].radius * s).powi(3)
+        })
         .sum();
-    let eta = vol / w.space.volume();
-    assert!(eta >= 0.60, "{name}: reached only eta = {eta}");
+    vol / w.space.volume()
+}
+
+#[test]
+fn compression_towards_jamming() {
+    let name = "jamming_ls.toml";
+    let s = scene(name);
+    let stop = s.system.world.compression.expect("a compression").stop;
+    let mut r = start(&s, [1, 1, 1], INSTANT_BOUND);
+    // Halfway, checked on the way: growing, nothing overlapping.
+    run_to(&mut r, stop.as_f64() / 2.0, 5_000_000).unwrap_or_else(|e| panic!("{name}: {e}"));
+    let half = packing_fraction(&r);
+    check_state(&r, TIGHT, name);
+    assert!(half > 0.3 && half < 0.6, "{name}: eta {half} halfway");
+    // Then past the stop, where the radii stay at η = 0.60 (a dense glassy packing).
+    run_to(&mut r, stop.as_f64() + 1.0, 5_000_000).unwrap_or_else(|e| panic!("{name}: {e}"));
+    let found = check_state(&r, TIGHT, name);
+    let st = stats(&mut r);
+    check_stats(&st, found, TIGHT, name);
+    let eta = packing_fraction(&r);
+    println!(
+        "{name}: eta {half} at t = {}, {eta} at t = {}",
+        stop.as_f64() / 2.0,
+        r.now().as_f64()
+    );
+    assert!(
+        r.sim.next_time() > stop,
+        "{name}: time stood still at {} before the stop at {}",
+        r.now().as_f64(),
+        stop.as_f64()
+    );
+    assert!(eta >= 0.60 - 1e-12, "{name}: reached only eta = {eta}");
+    // The sector engine runs it in serial rounds, says so, and commits the same trace.
+    let o = SectorOptions {
+        threads: Some(2),
+        ..Default::default()
+    };
+    let mut par = SectorRun::new(&s.system, &o, false).unwrap();
+    par.run_events(20_000, |_| {}).unwrap();
+    let ps = par.stats(Provenance::default());
+    let mode = &ps.parallel.as_ref().unwrap().mode;
+    assert!(mode.starts_with("serial: compression"), "{mode}");
+    let root = s.system.build("TPS");
+    let mut seq = TpsRun::new(root, Engine::Sequential, false).unwrap();
+    seq.run_events(20_000, |_| {}).unwrap();
+    assert_eq!(
+        stats(&mut seq).trace_hash,
+        ps.trace_hash,
+        "{name}: sector vs sequential"
+    );
+}
+
+#[test]
+fn compression_is_validated() {
+    let text = std::fs::read_to_string(scene_path("jamming_ls.toml")).unwrap();
+    let bad = |from: &str, to: &str, key: &str| {
+        let t = text.replace(from, to);
+        let err = tps_devs::scene::parse_scene(&t, "jamming_ls.toml").unwrap_err();
+        assert_eq!(err.key, key, "{err}");
+        assert_eq!(err.file, "jamming_ls.toml");
+    };
+    bad(
+        "growth_rate = 0.01",
+        "growth_rate = -0.01",
+        "compression.growth_rate",
+    );
+    bad(
+        "growth_rate = 0.01",
+        "growth_rate = nan",
+        "compression.growth_rate",
+    );
+    bad(
+        "target_eta = 0.60",
+        "target_eta = 0.2",
+        "compression.target_eta",
+    );
+    bad(
+        "target_eta = 0.60",
+        "target_eta = 0.75",
+        "compression.target_eta",
+    );
+    bad(
+        "[space]",
+        "[loading]\nrestitution_time = 0.01\n[space]",
+        "compression",
+    );
+}
+
+#[test]
+fn compression_in_a_walled_box() {
+    // The jamming gas without periodic axes, grown to η = 0.5: the walls close in on the
+    // growing spheres at v ± ṙ.
+    let name = "jamming_ls.toml (walled, to 0.5)";
+    let text = std::fs::read_to_string(scene_path("jamming_ls.toml"))
+        .unwrap()
+        .replace("periodic = [true, true, true]", "")
+        .replace("target_eta = 0.60", "target_eta = 0.50");
+    let s = tps_devs::scene::parse_scene(&text, name).unwrap();
+    let stop = s.system.world.compression.unwrap().stop;
+    let mut r = start(&s, [1, 1, 1], INSTANT_BOUND);
+    run_to(&mut r, stop.as_f64() + 1.0, 3_000_000).unwrap_or_else(|e| panic!("{name}: {e}"));
+    let found = check_state(&r, TIGHT, name);
+    let st = stats(&mut r);
+    check_stats(&st, found, TIGHT, name);
+    assert!(st.wall_collisions > 1000, "{st:?}");
+    assert!(r.sim.next_time() > stop, "{name}: time stood still");
+    let eta = packing_fraction(&r);
+    assert!(eta >= 0.50 - 1e-12, "{name}: reached only eta = {eta}");
 }
 
 #[test]

@@ -352,6 +352,24 @@ pub struct DiffusionPlan {
     pub setups: Vec<DiffusionSetup>,
     pub rates: Vec<f64>,
     pub steps: Vec<f64>,
+    /// Extra RI rates run at one volume fraction only, (φ, λ), beyond `rates`: the
+    /// converged reference where no theory holds and the ladder has not yet converged.
+    pub reference_rates: Vec<(f64, f64)>,
+}
+
+impl DiffusionPlan {
+    /// The RI rates run at φ, in rising order: the last one is the reference where no
+    /// theory holds.
+    pub fn rates_at(&self, phi: f64) -> Vec<f64> {
+        let mut r = self.rates.clone();
+        r.extend(
+            self.reference_rates
+                .iter()
+                .filter(|p| p.0 == phi)
+                .map(|p| p.1),
+        );
+        r
+    }
 }
 
 pub fn diffusion_plan(quick: bool) -> DiffusionPlan {
@@ -391,6 +409,14 @@ pub fn diffusion_plan(quick: bool) -> DiffusionPlan {
         } else {
             vec![1e-2, 5e-3, 2e-3, 1e-3, 5e-4, 2e-4]
         },
+        // At φ = 0.3, λ = 300 → 1000 still moved D_L by 4 standard errors; λ = 3000 (a
+        // velocity persistence length of 0.018σ, 3e7 events) is the reference there
+        // (docs/accuracy.md shows how the ladder converges).
+        reference_rates: if quick {
+            Vec::new()
+        } else {
+            vec![(0.3, 3000.0)]
+        },
     }
 }
 
@@ -401,7 +427,7 @@ fn diffusion_suite(o: &AccuracyOptions, with_bd: bool) -> Result<Vec<Row>, Strin
     for setup in &plan.setups {
         let phi = setup.phi;
         let mut tps: Vec<(f64, Measured)> = Vec::new();
-        for &lambda in &plan.rates {
+        for lambda in plan.rates_at(phi) {
             let m = tps_diffusion(setup, lambda)?;
             if o.progress {
                 eprintln!(

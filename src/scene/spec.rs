@@ -209,6 +209,16 @@ pub struct LoadingSpec {
     pub restitution_time: f64,
 }
 
+/// Compression by growing radii (Lubachevsky–Stillinger; off when absent).
+#[derive(Debug, Clone, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct CompressionSpec {
+    /// Growth of every radius, in units of its initial radius per unit time.
+    pub growth_rate: f64,
+    /// Packing fraction at which the radii stop growing.
+    pub target_eta: f64,
+}
+
 fn is_zero(v: &f64) -> bool {
     *v == 0.0
 }
@@ -229,6 +239,8 @@ pub struct SceneSpec {
     /// The TC model's t_c against inelastic collapse (absent: off).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub tc: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub compression: Option<CompressionSpec>,
     pub space: SpaceSpec,
     pub species: Vec<SpeciesSpec>,
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
@@ -723,6 +735,9 @@ fn validate(spec: &SceneSpec, file: &str) -> Result<System, SceneError> {
             length,
         });
     }
+    if let Some(c) = &spec.compression {
+        world.compression = Some(compression(spec, c, &world, &particles, file)?);
+    }
     world.update_reach(longest);
     for w in &world.wall_bindings {
         world.reach = world.reach.max(w.length);
@@ -742,6 +757,66 @@ fn validate(spec: &SceneSpec, file: &str) -> Result<System, SceneError> {
         world: Arc::new(world),
         particles,
         tethers,
+    })
+}
+
+/// The growth law of a `[compression]` table: radii grow from the start time until the
+/// packing fraction η = Σ (4/3) π r³ / V reaches `target_eta`, i.e. for
+/// ((η_target / η_0)^(1/3) − 1) / rate. Only free spheres in a box grow: tethers, binding,
+/// docking and loading have lengths that would not grow with them, and a spherical
+/// compartment has no growing-wall law.
+fn compression(
+    spec: &SceneSpec,
+    c: &CompressionSpec,
+    world: &World,
+    particles: &[ParticleInit],
+    file: &str,
+) -> Result<crate::tps::world::Compression, SceneError> {
+    let err = |key: &str, reason: String| SceneError {
+        file: file.to_owned(),
+        key: key.to_owned(),
+        reason,
+    };
+    let rate = check_positive(file, "compression.growth_rate", c.growth_rate)?;
+    let target = check_positive(file, "compression.target_eta", c.target_eta)?;
+    let with = [
+        (!spec.tethers.is_empty(), "tethers"),
+        (!spec.binding.is_empty(), "binding"),
+        (!spec.docking.is_empty(), "docking"),
+        (spec.loading.is_some(), "loading"),
+        (
+            matches!(world.space, Space::Sphere { .. }),
+            "a spherical compartment",
+        ),
+    ];
+    if let Some((_, what)) = with.iter().find(|w| w.0) {
+        return Err(err(
+            "compression",
+            format!("growing radii work with free spheres in a box only, not with {what}"),
+        ));
+    }
+    let volume: f64 = particles
+        .iter()
+        .map(|p| {
+            4.0 / 3.0 * std::f64::consts::PI * world.species[p.species as usize].radius.powi(3)
+        })
+        .sum();
+    let eta0 = volume / world.space.volume();
+    // The densest sphere packing, π / √18.
+    let densest = std::f64::consts::PI / 18f64.sqrt();
+    if !(target > eta0 && target < densest) {
+        return Err(err(
+            "compression.target_eta",
+            format!(
+                "must lie between the start packing fraction {eta0:.6} and the densest packing {densest:.6}, got {target}"
+            ),
+        ));
+    }
+    let duration = ((target / eta0).cbrt() - 1.0) / rate;
+    Ok(crate::tps::world::Compression {
+        rate,
+        start: world.start,
+        stop: world.start.plus(duration),
     })
 }
 

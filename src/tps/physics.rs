@@ -114,6 +114,52 @@ pub fn predict_blocking_growing(dx: DVec3, dv: DVec3, d: f64, g: f64) -> Option<
     inward_root(a, b, c, b * b - a * c, noise2)
 }
 
+/// Blocking during a compression that stops: the contact distance `d` grows at `g` for
+/// `left` more time and then stays at d + g·left. Before the stop this is
+/// [`predict_blocking_growing`]; a pair that does not meet by then is predicted from its
+/// state at the stop by [`predict_blocking`].
+pub fn predict_blocking_compressing(
+    dx: DVec3,
+    dv: DVec3,
+    d: f64,
+    g: f64,
+    left: f64,
+) -> Option<f64> {
+    match predict_blocking_growing(dx, dv, d, g) {
+        Some(t) if t <= left => Some(t),
+        _ => predict_blocking(dx + dv * left, dv, d + g * left).map(|t| t + left),
+    }
+}
+
+/// A plane wall at `at` (its high side if `high`, i.e. the particle stays below it) against
+/// a particle at `x` moving at `v` along the wall's axis, whose radius `r` grows at `rdot`
+/// for `left` more time. The surface closes on the wall at v + ṙ (high) or ṙ − v (low), so
+/// this is [`predict_plane`] at that closing velocity while the radius grows, and from the
+/// stop at the particle's own.
+pub fn predict_plane_growing(
+    x: f64,
+    v: f64,
+    at: f64,
+    high: bool,
+    r: f64,
+    rdot: f64,
+    left: f64,
+) -> Option<f64> {
+    let plane = |x: f64, v: f64, r: f64| {
+        let (lo, hi) = if high {
+            (f64::NEG_INFINITY, at - r)
+        } else {
+            (at + r, f64::INFINITY)
+        };
+        predict_plane(x, v, lo, hi).map(|(t, _)| t)
+    };
+    let closing = if high { v + rdot } else { v - rdot };
+    match plane(x, closing, r) {
+        Some(t) if t <= left => Some(t),
+        _ => plane(x + v * left, v, r + rdot * left).map(|t| t + left),
+    }
+}
+
 /// Tethering: when a tethered pair, moving apart, reaches the outer distance `d_t` and the
 /// tether retracts it.
 ///
@@ -258,12 +304,27 @@ pub fn contact_point(xi: DVec3, dx: DVec3, ri: f64, rj: f64) -> DVec3 {
 /// The same law serves a retracting tether: at d_t the normal relative velocity is outward
 /// (Δv·n > 0) and the impulse makes it −e times that, i.e. inward.
 pub fn collision_impulse(n: DVec3, dv: DVec3, inv_mass_i: f64, inv_mass_j: f64, e: f64) -> DVec3 {
+    collision_impulse_growing(n, dv, inv_mass_i, inv_mass_j, e, 0.0)
+}
+
+/// [`collision_impulse`] when the contact distance grows at `dd` (Lubachevsky–Stillinger):
+/// the surfaces close at Δv·n − ḋ, and the impulse turns that into −e times itself, so the
+/// pair leaves faster than the growth. Here `n` must point from i to j. With ḋ = 0 it is
+/// the plain law, bit for bit.
+pub fn collision_impulse_growing(
+    n: DVec3,
+    dv: DVec3,
+    inv_mass_i: f64,
+    inv_mass_j: f64,
+    e: f64,
+    dd: f64,
+) -> DVec3 {
     let inv_mu = inv_mass_i + inv_mass_j;
     debug_assert!(inv_mu > 0.0, "two immovable particles never collide");
     if inv_mu <= 0.0 {
         return DVec3::ZERO;
     }
-    n * ((1.0 + e) * dv.dot(n) / inv_mu)
+    n * ((1.0 + e) * (dv.dot(n) - dd) / inv_mu)
 }
 
 /// The TC model (Luding & McNamara, 1998) against inelastic collapse: a collision whose
@@ -304,6 +365,13 @@ pub fn apply_pair_impulse(
 /// velocity becomes −e times itself.
 pub fn wall_impulse(n: DVec3, v: DVec3, inv_mass: f64, e: f64) -> DVec3 {
     collision_impulse(n, -v, inv_mass, 0.0, e)
+}
+
+/// [`wall_impulse`] for a particle whose radius grows at `rdot`, with `n` the unit normal
+/// from the particle towards the wall: the surface closes at v·n + ṙ and leaves at −e times
+/// that.
+pub fn wall_impulse_growing(n: DVec3, v: DVec3, inv_mass: f64, e: f64, rdot: f64) -> DVec3 {
+    collision_impulse_growing(n, -v, inv_mass, 0.0, e, rdot)
 }
 
 /// Minimum image of a separation `d` in a box of edge lengths `box_len`: d − L round(d/L) on
@@ -437,6 +505,78 @@ mod tests {
             predict_blocking(dx, DVec3::new(0.0, -1.0, 0.0), 2.0),
             Some(0.0)
         );
+    }
+
+    #[test]
+    fn compression_stops_growing() {
+        // At rest 3 apart, d = 1 growing at 0.5: contact at t = 4 if the growth lasts.
+        let dx = DVec3::new(3.0, 0.0, 0.0);
+        assert_eq!(
+            predict_blocking_compressing(dx, DVec3::ZERO, 1.0, 0.5, 10.0),
+            Some(4.0)
+        );
+        // If it stops at t = 2 (d = 2), a pair at rest never meets.
+        assert_eq!(
+            predict_blocking_compressing(dx, DVec3::ZERO, 1.0, 0.5, 2.0),
+            None
+        );
+        let t = predict_blocking_compressing(dx, DVec3::new(-0.25, 0.0, 0.0), 1.0, 0.5, 2.0);
+        // Growing: 3 − 0.25 t = 1 + 0.5 t at t = 2.67 > 2; at the stop 2.5 apart, d = 2,
+        // closing at 0.25: 2 more.
+        assert_eq!(t, Some(4.0));
+        // Plane walls: radius 1 growing at 0.5, centre at rest at 5 between walls 0 and 10.
+        for high in [true, false] {
+            let at = if high { 10.0 } else { 0.0 };
+            assert_eq!(
+                predict_plane_growing(5.0, 0.0, at, high, 1.0, 0.5, 100.0),
+                Some(8.0)
+            );
+            assert_eq!(
+                predict_plane_growing(5.0, 0.0, at, high, 1.0, 0.5, 2.0),
+                None
+            );
+        }
+        // Moving to the high wall at 1: growing, 5 + 1.5 t = 9 at t = 2.67 > 2; at the
+        // stop at 7 with radius 2: 1 more.
+        assert_eq!(
+            predict_plane_growing(5.0, 1.0, 10.0, true, 1.0, 0.5, 2.0),
+            Some(3.0)
+        );
+        // Moving away from the low wall faster than it grows: never.
+        assert_eq!(
+            predict_plane_growing(5.0, 1.0, 0.0, false, 1.0, 0.5, 100.0),
+            None
+        );
+    }
+
+    #[test]
+    fn growing_impulse_reverses_the_surface_velocity() {
+        let mut rng = test_rng(12);
+        for _ in 0..1000 {
+            let n = standard_normal3(&mut rng).normalize();
+            let dv = standard_normal3(&mut rng);
+            let (ii, ij) = (
+                uniform_in(&mut rng, 0.1, 2.0),
+                uniform_in(&mut rng, 0.1, 2.0),
+            );
+            let e = uniform_in(&mut rng, 0.0, 1.0);
+            let dd = uniform_in(&mut rng, 0.0, 0.5);
+            let j = collision_impulse_growing(n, dv, ii, ij, e, dd);
+            let (vi, vj) = apply_pair_impulse(DVec3::ZERO, dv, ii, ij, j);
+            let after = (vj - vi).dot(n) - dd;
+            assert!((after + e * (dv.dot(n) - dd)).abs() < 1e-13, "{after}");
+            // Without growth, the plain law bit for bit.
+            assert_eq!(
+                collision_impulse_growing(n, dv, ii, ij, e, 0.0),
+                collision_impulse(n, dv, ii, ij, e)
+            );
+            // A wall: the surface leaves at −e times its closing speed.
+            let rdot = dd;
+            let v = standard_normal3(&mut rng);
+            let jw = wall_impulse_growing(n, v, ii, e, rdot);
+            let v2 = apply_impulse(v, ii, jw);
+            assert!((v2.dot(n) + rdot + e * (v.dot(n) + rdot)).abs() < 1e-13);
+        }
     }
 
     #[test]

@@ -422,19 +422,24 @@ impl Responder {
                 let strain;
                 let (inv_i, inv_j) = (self.parts[i].inv_mass, self.parts[j].inv_mass);
                 if c.kind == EventKind::Collision {
-                    let d = self
+                    let d0 = self
                         .world
                         .pair(self.parts[i].species, self.parts[j].species)
                         .blocking;
+                    // Growing radii: the surfaces close at Δv·n − ḋ.
+                    let g = self.world.growth(t);
+                    let (d, dd) = (d0 * g.scale, d0 * g.rate);
                     strain = (d - dist) / d;
                     let loading = self.world.loading.filter(|l| l.restitution_time > 0.0);
-                    if approaching && dist > 0.0 {
+                    let closing = dx.dot(dv) - dist * dd < 0.0;
+                    if closing && dist > 0.0 {
                         let n = dx / dist;
                         if let Some(l) = loading {
                             self.load(c.i, c.j, n, t, t.plus(l.restitution_time));
                             loaded = true;
                         } else {
-                            let jimp = physics::collision_impulse(n, dv, inv_i, inv_j, e);
+                            let jimp =
+                                physics::collision_impulse_growing(n, dv, inv_i, inv_j, e, dd);
                             (vi, vj) = physics::apply_pair_impulse(vi, vj, inv_i, inv_j, jimp);
                             virial = (-dx).dot(jimp);
                         }
@@ -498,17 +503,26 @@ impl Responder {
                 let x = self.parts[i].traj.at(t);
                 let mut v = self.parts[i].traj.v;
                 let n = wall.normal(x);
+                // Growing radii: the surface closes on the wall ṙ faster.
+                let rdot = self.world.species[self.parts[i].species as usize].radius
+                    * self.world.growth(t).rate;
                 let moving_out = match wall {
                     Wall::SphereInside { .. } => v.dot(n) > 0.0,
+                    Wall::Plane { high, .. } if rdot > 0.0 => {
+                        (if high { v.dot(n) } else { -v.dot(n) }) + rdot > 0.0
+                    }
                     Wall::Plane { axis, high, .. } => (v[axis] > 0.0) == high && v[axis] != 0.0,
                 };
                 // A loaded group meets the wall as one body: its total mass takes the
                 // impulse, so it keeps moving together instead of colliding with itself.
                 let inv = self.body_inv_mass(c.i);
-                let jw = if moving_out {
-                    physics::wall_impulse(n, v, inv, e)
-                } else {
-                    DVec3::ZERO
+                let jw = match wall {
+                    _ if !moving_out => DVec3::ZERO,
+                    Wall::Plane { high, .. } if rdot > 0.0 => {
+                        let towards = if high { n } else { -n };
+                        physics::wall_impulse_growing(towards, v, inv, e, rdot)
+                    }
+                    _ => physics::wall_impulse(n, v, inv, e),
                 };
                 if !self.kick_group(c.i, jw, t) {
                     v = physics::apply_impulse(v, self.parts[i].inv_mass, jw);

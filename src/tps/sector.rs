@@ -1588,6 +1588,8 @@ fn serial_reason(world: &World) -> Option<String> {
         Some("loading (groups span sectors)".to_string())
     } else if world.has_binding() {
         Some("dynamic binding or docking".to_string())
+    } else if world.compression.is_some() {
+        Some("compression (growing radii change every contact distance)".to_string())
     } else if world.tc.is_some() {
         Some("the TC model (per-particle collision times)".to_string())
     } else {

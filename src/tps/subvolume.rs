@@ -544,7 +544,7 @@ impl Subvolume {
         if !w.walls.is_empty() {
             let radius = self.radius(me);
             for (wi, wall) in w.walls.iter().enumerate() {
-                if let Some(dt) = wall.predict(me.x0, me.v, radius) {
+                if let Some(dt) = w.predict_wall(wall, me.x0, me.v, radius, me.t0) {
                     if self.owns(me.x0 + me.v * dt) {
                         consider(Entry {
                             time: me.t0.plus(dt).max(now),
@@ -603,11 +603,23 @@ impl Subvolume {
         let dv = b.v - a.v;
         let raw = xb - xa;
         let mut dx = self.images.separation_in_image(raw, raw + dv * lag);
+        // Growing radii (compression): the contact distance at tr and its growth.
+        let (d, grow) = match self.world.compression {
+            Some(c) if kind == EventKind::Collision => {
+                let g = c.at(tr);
+                (d * g.scale, (g.rate > 0.0).then_some((d * g.rate, g.left)))
+            }
+            _ => (d, None),
+        };
+        let block = |dx: DVec3| match grow {
+            None => physics::predict_blocking(dx, dv, d),
+            Some((dd, left)) => physics::predict_blocking_compressing(dx, dv, d, dd, left),
+        };
         let shifts = if kind == EventKind::Collision {
             let shifts = self.images.other_images(dx + dv * lag);
             // A receding pair never blocks (the law's own first test), unless through
-            // another image: most candidates stop here.
-            if shifts.is_none() && dx.dot(dv) >= 0.0 {
+            // another image or growing: most candidates stop here.
+            if shifts.is_none() && dx.dot(dv) >= 0.0 && grow.is_none() {
                 return None;
             }
             shifts
@@ -615,7 +627,7 @@ impl Subvolume {
             None
         };
         let mut dt0 = match kind {
-            EventKind::Collision => physics::predict_blocking(dx, dv, d),
+            EventKind::Collision => block(dx),
             _ => physics::predict_tethering(dx, dv, d),
         };
         {
@@ -631,7 +643,7 @@ impl Subvolume {
                             alt[a] += s;
                         }
                     }
-                    if let Some(t) = physics::predict_blocking(alt, dv, d) {
+                    if let Some(t) = block(alt) {
                         if dt0.map_or(true, |b| t < b) {
                             dt0 = Some(t);
                             dx = alt;

@@ -179,6 +179,50 @@ pub struct Loading {
     pub restitution_time: f64,
 }
 
+/// Compression by growing radii (Lubachevsky–Stillinger): from `start` every radius grows
+/// as r0 (1 + rate (t − start)) until `stop`, the instant the packing fraction reaches its
+/// target, and stays there. All radii scale alike, so a contact point keeps its ratio.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Compression {
+    /// Growth rate of every radius, in units of its initial radius per unit time.
+    pub rate: f64,
+    pub start: crate::devs::Time,
+    pub stop: crate::devs::Time,
+}
+
+/// The growth of radii at one instant: lengths now are `scale` times the initial ones and
+/// grow at `rate` times the initial ones per unit time for `left` more time (then stop).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Growth {
+    pub scale: f64,
+    pub rate: f64,
+    pub left: f64,
+}
+
+impl Compression {
+    /// The growth at `t`: rate 0 once the target is reached.
+    pub fn at(&self, t: crate::devs::Time) -> Growth {
+        if t >= self.stop {
+            Growth {
+                scale: self.final_scale(),
+                rate: 0.0,
+                left: 0.0,
+            }
+        } else {
+            Growth {
+                scale: 1.0 + self.rate * t.since(self.start).max(0.0),
+                rate: self.rate,
+                left: self.stop.since(t),
+            }
+        }
+    }
+
+    /// The scale of every length once the growth has stopped.
+    pub fn final_scale(&self) -> f64 {
+        1.0 + self.rate * self.stop.since(self.start)
+    }
+}
+
 /// Everything fixed about one TPS simulation.
 #[derive(Clone, Debug, PartialEq)]
 pub struct World {
@@ -195,6 +239,9 @@ pub struct World {
     /// The TC model's t_c: a collision within t_c of either particle's previous one is
     /// elastic (off unless the scene asks for it; see `physics::tc_restitution`).
     pub tc: Option<f64>,
+    /// Growing radii (off unless the scene asks for it): species radii and blocking
+    /// distances are the initial ones, scaled by [`World::growth`].
+    pub compression: Option<Compression>,
     /// The instant the simulation starts at (all trajectories begin there).
     pub start: crate::devs::Time,
     pub seed: u64,
@@ -246,6 +293,7 @@ impl World {
             restitution: 1.0,
             loading: None,
             tc: None,
+            compression: None,
             start: crate::devs::Time::ZERO,
             seed,
             reach: 0.0,
@@ -267,13 +315,56 @@ impl World {
     /// Recomputes `reach` from the pair rules and the longest static tether.
     pub fn update_reach(&mut self, longest_tether: f64) {
         let mut r = longest_tether;
+        let grown = self.compression.map_or(1.0, |c| c.final_scale());
         for p in &self.pairs {
-            r = r.max(p.blocking);
+            r = r.max(p.blocking * grown);
             if let Some(b) = p.binding {
                 r = r.max(b.length);
             }
         }
         self.reach = r;
+    }
+
+    /// The growth of every radius and blocking distance at `t` (none without compression).
+    #[inline]
+    pub fn growth(&self, t: crate::devs::Time) -> Growth {
+        match self.compression {
+            Some(c) => c.at(t),
+            None => Growth {
+                scale: 1.0,
+                rate: 0.0,
+                left: 0.0,
+            },
+        }
+    }
+
+    /// [`Wall::predict`] for a particle of initial radius `r0` whose state `x`, `v` is taken
+    /// at `t0`, with its radius growing (compression).
+    #[inline]
+    pub fn predict_wall(
+        &self,
+        wall: &Wall,
+        x: DVec3,
+        v: DVec3,
+        r0: f64,
+        t0: crate::devs::Time,
+    ) -> Option<f64> {
+        let g = self.growth(t0);
+        if g.rate == 0.0 {
+            return wall.predict(x, v, r0 * g.scale);
+        }
+        let Wall::Plane { axis, high, at } = *wall else {
+            unreachable!("compression is refused in a sphere");
+        };
+        physics::predict_plane_growing(
+            x[axis],
+            v[axis],
+            at,
+            high,
+            r0 * g.scale,
+            r0 * g.rate,
+            g.left,
+        )
     }
 
     /// Separation x_j − x_i with the minimum image on periodic axes: the one formula every
