@@ -863,3 +863,25 @@ fn grazing_collisions_predicted_from_far_away() {
     check_stats(&stats(&mut r), found, tol, name);
     assert!(missed.is_empty(), "{name}: grazes missed: {missed:?}");
 }
+
+#[test]
+#[ignore = "bug (also on main): loading in the default PNT scene (restitution time 0.001, seed 2) stands still at t = 170.81 (Livelock); seed 1 at t = 308.38"]
+fn loading_in_the_pnt_scene() {
+    // Vesicles (mass 1) and synapsin (0.25) in a sphere, tethered by binding and docking:
+    // loading meets tethers. The exact scene runs to t = 1500 in about 20 s.
+    let text = tps_devs::pnt::DEFAULT_SCENE
+        .replace("seed = 1", "seed = 2\n[loading]\nrestitution_time = 0.001");
+    let s = tps_devs::scene::parse_scene(&text, "pnt-default.toml + loading").unwrap();
+    let mut r = start(&s, [1, 1, 1], INSTANT_BOUND);
+    run_to(&mut r, 400.0, 10_000_000).unwrap_or_else(|e| panic!("{e}"));
+    let found = check_state(&r, TIGHT_PNT, "pnt + loading");
+    check_stats(&stats(&mut r), found, TIGHT_PNT, "pnt + loading");
+}
+
+/// Coordinates up to 500 nm: ulp(500) = 1.1e-13, so a few ulps of d = 25..40 is ~1e-14
+/// relative; 1e-11 keeps the same 1000× margin as [`TIGHT`].
+const TIGHT_PNT: Tol = Tol {
+    overlap: 1e-11,
+    tether: 1e-11,
+    wall: 1e-10,
+};
