@@ -25,11 +25,15 @@
 //! rounding of the velocity updates moves it, a few ulps of the pair's energy per event.
 //! As a random walk that is about √n × 4e-16 relative after n events (1e5 events:
 //! 1.3e-13); the bound 1e-12 is the issue's "~1e-12 relative", 8× that estimate, and grows
-//! like √n beyond 1e5 events. Measured, the drift is not a random walk: it grows linearly
-//! and upwards, by 1e-18 to 2.3e-18 of the total energy per event (mass ratio: 7.9e-14
-//! after 1e5 events, 2.3e-12 after 3e6; taut chains: 4.1e-13 after 2e5, 6.8e-12 after
-//! 3e6). The CI runs stay within the bound; the long taut-chain run exceeds it, and that is
-//! reported, not hidden by a looser bound.
+//! like √n beyond 1e5 events. Measured, the drift was not a random walk: it grew linearly
+//! and upwards (mass ratio: 7.9e-14 after 1e5 events, 2.3e-12 after 3e6; taut chains:
+//! 4.1e-13 after 2e5, 6.8e-12 after 3e6, beyond the bound). Per event, from the trace:
+//! +5.6e-18 of the energy per blocking collision and −1.6e-18 per tether collision (z = 119
+//! and −29 over 1e5 each), from the impulse taking Δx/|Δx| as exactly unit, whose |n|² − 1
+//! is biased. The impulse law now divides by |n|²: mass ratio 1.9e-14 after 1e5 and
+//! 5.7e-13 after 3e6; taut chains 1.7e-13 after 2e5 and 3.1e-12 after 3e6, within the
+//! bound. A smaller bias is left (+6e-19 and +1.1e-18 per blocking and tether collision,
+//! z = 15 and 28), from the rounding of the velocity updates.
 //!
 //! The parallel-versus-sequential part of the issue waits for the sector engine; where it
 //! is cheap, a case checks instead that 1 and 8 subvolumes commit the same physics trace.
@@ -795,7 +799,7 @@ fn long_mass_ratio_ten_thousand() {
 }
 
 #[test]
-#[ignore = "long: 3e6 events; fails: energy drift 6.8e-12 grows linearly, beyond the sqrt(n) bound 5.5e-12"]
+#[ignore = "long: 3e6 events"]
 fn long_taut_tether_chains() {
     elastic_case(
         "taut_chains.toml",

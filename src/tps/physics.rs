@@ -310,7 +310,7 @@ pub fn collision_impulse(n: DVec3, dv: DVec3, inv_mass_i: f64, inv_mass_j: f64, 
 /// [`collision_impulse`] when the contact distance grows at `dd` (Lubachevsky–Stillinger):
 /// the surfaces close at Δv·n − ḋ, and the impulse turns that into −e times itself, so the
 /// pair leaves faster than the growth. Here `n` must point from i to j. With ḋ = 0 it is
-/// the plain law, bit for bit.
+/// the plain law, bit for bit; both take `n` as a unit vector up to its rounding.
 pub fn collision_impulse_growing(
     n: DVec3,
     dv: DVec3,
@@ -324,7 +324,14 @@ pub fn collision_impulse_growing(
     if inv_mu <= 0.0 {
         return DVec3::ZERO;
     }
-    n * ((1.0 + e) * (dv.dot(n) - dd) / inv_mu)
+    // Divided by |n|², not taken as 1: a normal computed as Δx/|Δx| is a unit vector only
+    // to rounding, and its |n|² − 1 is biased (near a coordinate axis, and on either side
+    // of |Δx| = 1, a binade edge). With J ∝ n/|n|² the impulse reverses the normal
+    // velocity exactly for the n it uses, so an elastic collision changes the energy by
+    // the unbiased rounding of the velocity updates only. Measured on
+    // scenes/stiff/taut_chains.toml before: +5.6e-18 of the energy per blocking collision
+    // and −1.6e-18 per tether collision (z = 119 and −29), a drift growing linearly.
+    n * ((1.0 + e) * (dv.dot(n) - dd) / (inv_mu * n.length_squared()))
 }
 
 /// The TC model (Luding & McNamara, 1998) against inelastic collapse: a collision whose
