@@ -192,7 +192,7 @@ pub struct ResponderState {
     pub restitutions: Vec<(Time, u32, u64)>,
     pub stats: ResponderStats,
     /// The TC model only: each particle's last collision (empty without `tc`).
-    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    #[serde(default)]
     pub last_collision: Vec<Option<Time>>,
 }
 
