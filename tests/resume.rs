@@ -219,6 +219,27 @@ fn tethered_chains_in_a_walled_box_resume_to_the_same_trace() {
 }
 
 #[test]
+fn tc_model_resumes_to_the_same_trace() {
+    // The per-particle collision times ride in the checkpoint: with t_c = 0.5 most
+    // collisions after a resume fall within t_c of one before it.
+    let text = std::fs::read_to_string(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/scenes/stiff/inelastic_tc.toml"
+    ))
+    .unwrap()
+    .replace("tc = 1e-5", "tc = 0.5");
+    let r = check_all_engines(&Case {
+        tag: "tc",
+        text,
+        warmup: 0,
+        until: Some(4.0),
+        events: None,
+        every: 0.9,
+    });
+    assert!(r["collisions"].as_u64().unwrap() > 1000, "{r}");
+}
+
+#[test]
 fn taut_chains_resume_to_the_same_trace() {
     // Sequential only: the sector engine's first window on this scene speculates millions
     // of rattles before it adapts (tens of seconds).
