@@ -25,11 +25,15 @@
 //! rounding of the velocity updates moves it, a few ulps of the pair's energy per event.
 //! As a random walk that is about √n × 4e-16 relative after n events (1e5 events:
 //! 1.3e-13); the bound 1e-12 is the issue's "~1e-12 relative", 8× that estimate, and grows
-//! like √n beyond 1e5 events. Measured, the drift is not a random walk: it grows linearly
-//! and upwards, by 1e-18 to 2.3e-18 of the total energy per event (mass ratio: 7.9e-14
-//! after 1e5 events, 2.3e-12 after 3e6; taut chains: 4.1e-13 after 2e5, 6.8e-12 after
-//! 3e6). The CI runs stay within the bound; the long taut-chain run exceeds it, and that is
-//! reported, not hidden by a looser bound.
+//! like √n beyond 1e5 events. Measured, the drift was not a random walk: it grew linearly
+//! and upwards (mass ratio: 7.9e-14 after 1e5 events, 2.3e-12 after 3e6; taut chains:
+//! 4.1e-13 after 2e5, 6.8e-12 after 3e6, beyond the bound). Per event, from the trace:
+//! +5.6e-18 of the energy per blocking collision and −1.6e-18 per tether collision (z = 119
+//! and −29 over 1e5 each), from the impulse taking Δx/|Δx| as exactly unit, whose |n|² − 1
+//! is biased. The impulse law now divides by |n|²: mass ratio 1.9e-14 after 1e5 and
+//! 5.7e-13 after 3e6; taut chains 1.7e-13 after 2e5 and 3.1e-12 after 3e6, within the
+//! bound. A smaller bias is left (+6e-19 and +1.1e-18 per blocking and tether collision,
+//! z = 15 and 28), from the rounding of the velocity updates.
 //!
 //! The parallel-versus-sequential part of the issue waits for the sector engine; where it
 //! is cheap, a case checks instead that 1 and 8 subvolumes commit the same physics trace.
@@ -41,6 +45,7 @@ use tps_devs::devs::{DevsError, Engine, Time};
 use tps_devs::scene::{load_scene, Scene};
 use tps_devs::tps::msg::TetherEnd;
 use tps_devs::tps::run::{Provenance, RunStats, TpsRun};
+use tps_devs::tps::sector::{SectorOptions, SectorRun};
 use tps_devs::tps::world::Wall;
 
 fn scene_path(name: &str) -> PathBuf {
@@ -129,6 +134,8 @@ fn check_state(r: &TpsRun, tol: Tol, what: &str) -> Found {
     let resp = r.responder();
     let w = resp.world();
     let ps = resp.particles();
+    // Growing radii (compression): every length at its scale now.
+    let scale = w.growth(t).scale;
     let mut found = Found::default();
     let mut x = Vec::with_capacity(ps.len());
     for (i, p) in ps.iter().enumerate() {
@@ -142,7 +149,7 @@ fn check_state(r: &TpsRun, tol: Tol, what: &str) -> Found {
         if !ps[i].present {
             continue;
         }
-        let ri = w.species[ps[i].species as usize].radius;
+        let ri = w.species[ps[i].species as usize].radius * scale;
         for wall in &w.walls {
             let pen = match *wall {
                 Wall::Plane { axis, high, at } => {
@@ -165,7 +172,7 @@ fn check_state(r: &TpsRun, tol: Tol, what: &str) -> Found {
             if !ps[j].present {
                 continue;
             }
-            let d = w.pair(ps[i].species, ps[j].species).blocking;
+            let d = w.pair(ps[i].species, ps[j].species).blocking * scale;
             let dist = w.separation(x[i], x[j]).length();
             let ov = (d - dist) / d;
             found.overlap = found.overlap.max(ov);
@@ -527,14 +534,14 @@ fn inelastic_dilute_in_a_closed_box() {
 }
 
 #[test]
-#[ignore = "bug: zero-time inelastic collapse: a particle in contact with a wall and a neighbour collides with both without end at t = 37.718 (Livelock)"]
 fn inelastic_collapse_in_a_closed_box() {
-    // Packing fraction 0.21. Measured: at t = 37.718054776557636 particles 332 (in the
-    // corner x = 0.5, y = 0.501 of the low x and y walls) and 188 collide with walls and
-    // neighbours at that one instant without end; their normal velocities shrink
-    // geometrically (332: v_x 1.4e-9, 2.1e-10, 2.8e-11, ...) but never vanish. With the
-    // kernel's own bound of 10^7 transitions the run stops there as a Livelock after 1.7e6
-    // physics events at that instant.
+    // Packing fraction 0.21. At t = 37.718 particle 188 slides along the top wall over
+    // particle 332, which touches the low x wall: the three contacts collide at that one
+    // instant, each collision shrinking the normal approaches by about half. Once an
+    // approach was down to the rounding of Δx·Δv (1e-18 against |Δv| = 8e-3) its sign was
+    // noise and the collisions went on without end (a Livelock after 1.7e6 events at that
+    // instant). The blocking law now leaves a contact alone whose approach is below that
+    // resolution (physics::predict_blocking), and the run goes on.
     inelastic_case("inelastic.toml", 200.0, 400_000);
 }
 
@@ -585,24 +592,126 @@ fn very_high_random_impulse_rate() {
 // `scenes/stiff/` with a proposed key; the test loads and runs it and fails until the
 // feature exists.
 
-#[test]
-#[ignore = "missing feature: growing radii (Lubachevsky-Stillinger) are not in the scene format or the models"]
-fn compression_towards_jamming() {
-    let name = "jamming_ls.toml";
-    let s = scene(name);
-    let mut r = start(&s, [1, 1, 1], INSTANT_BOUND);
-    run_to(&mut r, 1e4, 5_000_000).unwrap_or_else(|e| panic!("{name}: {e}"));
-    let found = check_state(&r, TIGHT, name);
-    check_stats(&stats(&mut r), found, TIGHT, name);
+/// Packing fraction of the run's particles at its current time (radii at their scale).
+fn packing_fraction(r: &TpsRun) -> f64 {
     let w = r.responder().world();
+    let s = w.growth(r.now()).scale;
     let vol: f64 = r
         .responder()
         .particles()
         .iter()
-        .map(|p| 4.0 / 3.0 * std::f64::consts::PI * w.species[p.species as usize].radius.powi(3))
+        .map(|p| {
+            4.0 / 3.0 * std::f64::consts::PI * (w.species[p.species as usize].radius * s).powi(3)
+        })
         .sum();
-    let eta = vol / w.space.volume();
-    assert!(eta >= 0.60, "{name}: reached only eta = {eta}");
+    vol / w.space.volume()
+}
+
+#[test]
+fn compression_towards_jamming() {
+    let name = "jamming_ls.toml";
+    let s = scene(name);
+    let stop = s.system.world.compression.expect("a compression").stop;
+    let mut r = start(&s, [1, 1, 1], INSTANT_BOUND);
+    // Halfway, checked on the way: growing, nothing overlapping.
+    run_to(&mut r, stop.as_f64() / 2.0, 5_000_000).unwrap_or_else(|e| panic!("{name}: {e}"));
+    let half = packing_fraction(&r);
+    check_state(&r, TIGHT, name);
+    assert!(half > 0.3 && half < 0.6, "{name}: eta {half} halfway");
+    // Then past the stop, where the radii stay at η = 0.60 (a dense glassy packing).
+    run_to(&mut r, stop.as_f64() + 1.0, 5_000_000).unwrap_or_else(|e| panic!("{name}: {e}"));
+    let found = check_state(&r, TIGHT, name);
+    let st = stats(&mut r);
+    check_stats(&st, found, TIGHT, name);
+    let eta = packing_fraction(&r);
+    println!(
+        "{name}: eta {half} at t = {}, {eta} at t = {}",
+        stop.as_f64() / 2.0,
+        r.now().as_f64()
+    );
+    assert!(
+        r.sim.next_time() > stop,
+        "{name}: time stood still at {} before the stop at {}",
+        r.now().as_f64(),
+        stop.as_f64()
+    );
+    assert!(eta >= 0.60 - 1e-12, "{name}: reached only eta = {eta}");
+    // The sector engine runs it in serial rounds, says so, and commits the same trace.
+    let o = SectorOptions {
+        threads: Some(2),
+        ..Default::default()
+    };
+    let mut par = SectorRun::new(&s.system, &o, false).unwrap();
+    par.run_events(20_000, |_| {}).unwrap();
+    let ps = par.stats(Provenance::default());
+    let mode = &ps.parallel.as_ref().unwrap().mode;
+    assert!(mode.starts_with("serial: compression"), "{mode}");
+    let root = s.system.build("TPS");
+    let mut seq = TpsRun::new(root, Engine::Sequential, false).unwrap();
+    seq.run_events(20_000, |_| {}).unwrap();
+    assert_eq!(
+        stats(&mut seq).trace_hash,
+        ps.trace_hash,
+        "{name}: sector vs sequential"
+    );
+}
+
+#[test]
+fn compression_is_validated() {
+    let text = std::fs::read_to_string(scene_path("jamming_ls.toml")).unwrap();
+    let bad = |from: &str, to: &str, key: &str| {
+        let t = text.replace(from, to);
+        let err = tps_devs::scene::parse_scene(&t, "jamming_ls.toml").unwrap_err();
+        assert_eq!(err.key, key, "{err}");
+        assert_eq!(err.file, "jamming_ls.toml");
+    };
+    bad(
+        "growth_rate = 0.01",
+        "growth_rate = -0.01",
+        "compression.growth_rate",
+    );
+    bad(
+        "growth_rate = 0.01",
+        "growth_rate = nan",
+        "compression.growth_rate",
+    );
+    bad(
+        "target_eta = 0.60",
+        "target_eta = 0.2",
+        "compression.target_eta",
+    );
+    bad(
+        "target_eta = 0.60",
+        "target_eta = 0.75",
+        "compression.target_eta",
+    );
+    bad(
+        "[space]",
+        "[loading]\nrestitution_time = 0.01\n[space]",
+        "compression",
+    );
+}
+
+#[test]
+fn compression_in_a_walled_box() {
+    // The jamming gas without periodic axes, grown to η = 0.5: the walls close in on the
+    // growing spheres at v ± ṙ.
+    let name = "jamming_ls.toml (walled, to 0.5)";
+    let text = std::fs::read_to_string(scene_path("jamming_ls.toml"))
+        .unwrap()
+        .replace("periodic = [true, true, true]", "")
+        .replace("target_eta = 0.60", "target_eta = 0.50");
+    let s = tps_devs::scene::parse_scene(&text, name).unwrap();
+    let stop = s.system.world.compression.unwrap().stop;
+    let mut r = start(&s, [1, 1, 1], INSTANT_BOUND);
+    run_to(&mut r, stop.as_f64() + 1.0, 3_000_000).unwrap_or_else(|e| panic!("{name}: {e}"));
+    let found = check_state(&r, TIGHT, name);
+    let st = stats(&mut r);
+    check_stats(&st, found, TIGHT, name);
+    assert!(st.wall_collisions > 1000, "{st:?}");
+    assert!(r.sim.next_time() > stop, "{name}: time stood still");
+    let eta = packing_fraction(&r);
+    assert!(eta >= 0.50 - 1e-12, "{name}: reached only eta = {eta}");
 }
 
 #[test]
@@ -619,9 +728,59 @@ fn simulated_time_offset_1e9() {
 }
 
 #[test]
-#[ignore = "missing feature: the TC model for inelastic collapse"]
 fn inelastic_collapse_tc_model() {
     inelastic_case("inelastic_tc.toml", 200.0, 400_000);
+    // Only a scene with `tc` keeps per-particle collision times.
+    let plain = start(&scene("inelastic.toml"), [1, 1, 1], INSTANT_BOUND);
+    assert!(plain.responder().export().1.last_collision.is_empty());
+    let tc = start(&scene("inelastic_tc.toml"), [1, 1, 1], INSTANT_BOUND);
+    assert_eq!(tc.responder().export().1.last_collision.len(), 400);
+}
+
+/// The TC model keeps more energy than plain e = 0.5 (collisions within t_c of another
+/// are elastic), and with t_c beyond any gap between collisions it is exactly elastic.
+#[test]
+fn tc_model_makes_close_collisions_elastic() {
+    let energy_after = |tc: Option<f64>, until: f64| {
+        let mut s = scene("inelastic.toml");
+        std::sync::Arc::make_mut(&mut s.system.world).tc = tc;
+        let mut r = start(&s, [1, 1, 1], INSTANT_BOUND);
+        let e0 = stats(&mut r).kinetic_energy.unwrap();
+        run_to(&mut r, until, 1_000_000).unwrap();
+        let st = stats(&mut r);
+        (st.kinetic_energy.unwrap() / e0, st.events)
+    };
+    let (plain, _) = energy_after(None, 5.0);
+    let (tc, _) = energy_after(Some(1e-2), 5.0);
+    let (all, n) = energy_after(Some(1e9), 5.0);
+    println!("kinetic energy at t = 5 of its start: e = 0.5 {plain}, t_c = 1e-2 {tc}, t_c = 1e9 {all} ({n} events)");
+    assert!(plain < tc && tc < 1.0, "plain {plain}, tc {tc}");
+    // Only each particle's first collision is inelastic with t_c = 1e9.
+    assert!(all > tc, "all {all}, tc {tc}");
+}
+
+#[test]
+fn tc_key_is_validated() {
+    let text = std::fs::read_to_string(scene_path("inelastic_tc.toml")).unwrap();
+    for bad in ["-1e-5", "nan", "inf"] {
+        let t = text.replace("tc = 1e-5", &format!("tc = {bad}"));
+        let err = tps_devs::scene::parse_scene(&t, "inelastic_tc.toml").unwrap_err();
+        assert_eq!(
+            (err.file.as_str(), err.key.as_str()),
+            ("inelastic_tc.toml", "tc"),
+            "{err}"
+        );
+        assert!(!err.reason.is_empty(), "{err}");
+    }
+    let t = text.replace("tc = 1e-5", "tc = 0.0");
+    assert_eq!(
+        tps_devs::scene::parse_scene(&t, "x.toml")
+            .unwrap()
+            .system
+            .world
+            .tc,
+        Some(0.0)
+    );
 }
 
 // Long versions, run with `cargo test --release -- --ignored`.
@@ -640,7 +799,7 @@ fn long_mass_ratio_ten_thousand() {
 }
 
 #[test]
-#[ignore = "long: 3e6 events; fails: energy drift 6.8e-12 grows linearly, beyond the sqrt(n) bound 5.5e-12"]
+#[ignore = "long: 3e6 events"]
 fn long_taut_tether_chains() {
     elastic_case(
         "taut_chains.toml",
@@ -708,3 +867,25 @@ fn grazing_collisions_predicted_from_far_away() {
     check_stats(&stats(&mut r), found, tol, name);
     assert!(missed.is_empty(), "{name}: grazes missed: {missed:?}");
 }
+
+#[test]
+#[ignore = "bug (also on main): loading in the default PNT scene (restitution time 0.001, seed 2) stands still at t = 170.81 (Livelock); seed 1 at t = 308.38"]
+fn loading_in_the_pnt_scene() {
+    // Vesicles (mass 1) and synapsin (0.25) in a sphere, tethered by binding and docking:
+    // loading meets tethers. The exact scene runs to t = 1500 in about 20 s.
+    let text = tps_devs::pnt::DEFAULT_SCENE
+        .replace("seed = 1", "seed = 2\n[loading]\nrestitution_time = 0.001");
+    let s = tps_devs::scene::parse_scene(&text, "pnt-default.toml + loading").unwrap();
+    let mut r = start(&s, [1, 1, 1], INSTANT_BOUND);
+    run_to(&mut r, 400.0, 10_000_000).unwrap_or_else(|e| panic!("{e}"));
+    let found = check_state(&r, TIGHT_PNT, "pnt + loading");
+    check_stats(&stats(&mut r), found, TIGHT_PNT, "pnt + loading");
+}
+
+/// Coordinates up to 500 nm: ulp(500) = 1.1e-13, so a few ulps of d = 25..40 is ~1e-14
+/// relative; 1e-11 keeps the same 1000× margin as [`TIGHT`].
+const TIGHT_PNT: Tol = Tol {
+    overlap: 1e-11,
+    tether: 1e-11,
+    wall: 1e-10,
+};

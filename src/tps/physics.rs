@@ -24,13 +24,34 @@ fn discriminant(dx: DVec3, dv: DVec3, d: f64) -> f64 {
     dv.length_squared() * (d * d) - dx.cross(dv).length_squared()
 }
 
+/// Relative approach speeds a contact cannot resolve, as a multiple of ε |Δx| |Δv|: the
+/// rounding of b = Δx·Δv (a three-term dot product) and of the impulse that set Δv is a few
+/// ε |Δx| |Δv|, so below 8 ε |Δx| |Δv| the sign of b is noise.
+const APPROACH_RESOLUTION: f64 = 8.0 * f64::EPSILON;
+
+/// Whether a pair found in contact (c ≤ 0) has an approach b < 0 that rises above its own
+/// rounding, `b_noise` being that rounding's scale (|Δx| |Δv| for plain blocking).
+///
+/// Why: an inelastic cluster in contact (a sphere between a wall and a neighbour, sliding)
+/// collides at one instant without end. Each collision shrinks the normal approach by a
+/// factor, but once it is down to the rounding of Δx·Δv the impulse law only flips its sign
+/// at random, and a zero-time collision follows forever. A contact whose approach is below
+/// that resolution is at rest along its normal as far as f64 can tell: no collision. The
+/// overlap this can leave grows at most by 8 ε of the pair's relative path.
+fn resolved_approach(b: f64, b_noise2: f64) -> bool {
+    b < 0.0 && b * b > APPROACH_RESOLUTION * APPROACH_RESOLUTION * b_noise2
+}
+
 /// The inward-crossing law shared by blocking (a ≥ 0) and blocking with growing radii
 /// (a may be negative): the earliest t ≥ 0 at which f(t) = a t² + 2 b t + c falls through
-/// zero, where f > 0 means apart and f < 0 overlapping.
+/// zero, where f > 0 means apart and f < 0 overlapping. `b_noise2` is the square of the
+/// scale of b's rounding (see [`resolved_approach`]).
 ///
 /// Cases, each chosen so that no overlap is ever skipped:
-/// - c < 0 and b < 0: already overlapping and the overlap deepens: collide now (0).
-/// - c ≥ 0 and b < 0: approaching. If b² − a c < 0 (possible only for a > 0) the pair
+/// - c ≤ 0 and b < 0: in contact or overlapping (rounding) and the overlap deepens: collide
+///   now (0), unless the approach is below b's rounding: then never (see
+///   [`resolved_approach`]).
+/// - c > 0 and b < 0: approaching. If b² − a c < 0 (possible only for a > 0) the pair
 ///   misses; otherwise the smaller root c / (−b + √(b² − a c)), which has no cancellation and
 ///   is also right for a ≤ 0 (it is then the only non-negative root) and for a = 0 (the
 ///   linear case, −c / 2b).
@@ -40,10 +61,10 @@ fn discriminant(dx: DVec3, dv: DVec3, d: f64) -> f64 {
 ///   cancellation for b ≥ 0). Here c ≥ 0: an overlapping pair with a < 0 always has b < 0
 ///   (|Δx| < d and |Δv| < g give Δx·Δv < d g) and so collides now; the discriminant is
 ///   clamped at 0 only against rounding.
-fn inward_root(a: f64, b: f64, c: f64, disc: f64) -> Option<f64> {
+fn inward_root(a: f64, b: f64, c: f64, disc: f64, b_noise2: impl FnOnce() -> f64) -> Option<f64> {
     if b < 0.0 {
         if c <= 0.0 {
-            return Some(0.0);
+            return resolved_approach(b, b_noise2()).then_some(0.0);
         }
         if disc < 0.0 {
             return None;
@@ -65,7 +86,8 @@ fn inward_root(a: f64, b: f64, c: f64, disc: f64) -> Option<f64> {
 /// This is the growth-free case of [`predict_blocking_growing`].
 pub fn predict_blocking(dx: DVec3, dv: DVec3, d: f64) -> Option<f64> {
     let (a, b, c) = separation_quadratic(dx, dv, d);
-    inward_root(a, b, c, discriminant(dx, dv, d))
+    // |Δx|² |Δv|² = (c + d²) a, without a square root (only on the contact branch).
+    inward_root(a, b, c, discriminant(dx, dv, d), || (c + d * d) * a)
 }
 
 /// Blocking when the contact distance grows (Lubachevsky–Stillinger compression): `d` is the
@@ -84,8 +106,58 @@ pub fn predict_blocking_growing(dx: DVec3, dv: DVec3, d: f64, g: f64) -> Option<
     if g == 0.0 {
         return predict_blocking(dx, dv, d);
     }
+    let noise2 = || {
+        let s = (dx.length_squared() * dv.length_squared()).sqrt() + d * g.abs();
+        s * s
+    };
     let (a, b) = (a - g * g, b - d * g);
-    inward_root(a, b, c, b * b - a * c)
+    inward_root(a, b, c, b * b - a * c, noise2)
+}
+
+/// Blocking during a compression that stops: the contact distance `d` grows at `g` for
+/// `left` more time and then stays at d + g·left. Before the stop this is
+/// [`predict_blocking_growing`]; a pair that does not meet by then is predicted from its
+/// state at the stop by [`predict_blocking`].
+pub fn predict_blocking_compressing(
+    dx: DVec3,
+    dv: DVec3,
+    d: f64,
+    g: f64,
+    left: f64,
+) -> Option<f64> {
+    match predict_blocking_growing(dx, dv, d, g) {
+        Some(t) if t <= left => Some(t),
+        _ => predict_blocking(dx + dv * left, dv, d + g * left).map(|t| t + left),
+    }
+}
+
+/// A plane wall at `at` (its high side if `high`, i.e. the particle stays below it) against
+/// a particle at `x` moving at `v` along the wall's axis, whose radius `r` grows at `rdot`
+/// for `left` more time. The surface closes on the wall at v + ṙ (high) or ṙ − v (low), so
+/// this is [`predict_plane`] at that closing velocity while the radius grows, and from the
+/// stop at the particle's own.
+pub fn predict_plane_growing(
+    x: f64,
+    v: f64,
+    at: f64,
+    high: bool,
+    r: f64,
+    rdot: f64,
+    left: f64,
+) -> Option<f64> {
+    let plane = |x: f64, v: f64, r: f64| {
+        let (lo, hi) = if high {
+            (f64::NEG_INFINITY, at - r)
+        } else {
+            (at + r, f64::INFINITY)
+        };
+        predict_plane(x, v, lo, hi).map(|(t, _)| t)
+    };
+    let closing = if high { v + rdot } else { v - rdot };
+    match plane(x, closing, r) {
+        Some(t) if t <= left => Some(t),
+        _ => plane(x + v * left, v, r + rdot * left).map(|t| t + left),
+    }
 }
 
 /// Tethering: when a tethered pair, moving apart, reaches the outer distance `d_t` and the
@@ -232,12 +304,46 @@ pub fn contact_point(xi: DVec3, dx: DVec3, ri: f64, rj: f64) -> DVec3 {
 /// The same law serves a retracting tether: at d_t the normal relative velocity is outward
 /// (Δv·n > 0) and the impulse makes it −e times that, i.e. inward.
 pub fn collision_impulse(n: DVec3, dv: DVec3, inv_mass_i: f64, inv_mass_j: f64, e: f64) -> DVec3 {
+    collision_impulse_growing(n, dv, inv_mass_i, inv_mass_j, e, 0.0)
+}
+
+/// [`collision_impulse`] when the contact distance grows at `dd` (Lubachevsky–Stillinger):
+/// the surfaces close at Δv·n − ḋ, and the impulse turns that into −e times itself, so the
+/// pair leaves faster than the growth. Here `n` must point from i to j. With ḋ = 0 it is
+/// the plain law, bit for bit; both take `n` as a unit vector up to its rounding.
+pub fn collision_impulse_growing(
+    n: DVec3,
+    dv: DVec3,
+    inv_mass_i: f64,
+    inv_mass_j: f64,
+    e: f64,
+    dd: f64,
+) -> DVec3 {
     let inv_mu = inv_mass_i + inv_mass_j;
     debug_assert!(inv_mu > 0.0, "two immovable particles never collide");
     if inv_mu <= 0.0 {
         return DVec3::ZERO;
     }
-    n * ((1.0 + e) * dv.dot(n) / inv_mu)
+    // Divided by |n|², not taken as 1: a normal computed as Δx/|Δx| is a unit vector only
+    // to rounding, and its |n|² − 1 is biased (near a coordinate axis, and on either side
+    // of |Δx| = 1, a binade edge). With J ∝ n/|n|² the impulse reverses the normal
+    // velocity exactly for the n it uses, so an elastic collision changes the energy by
+    // the unbiased rounding of the velocity updates only. Measured on
+    // scenes/stiff/taut_chains.toml before: +5.6e-18 of the energy per blocking collision
+    // and −1.6e-18 per tether collision (z = 119 and −29), a drift growing linearly.
+    n * ((1.0 + e) * (dv.dot(n) - dd) / (inv_mu * n.length_squared()))
+}
+
+/// The TC model (Luding & McNamara, 1998) against inelastic collapse: a collision whose
+/// particles last collided `since` ago (the more recent of the two) is elastic if that is
+/// less than `tc`, else it has the scene's restitution `e`. Collapse needs ever faster
+/// collision sequences, so it cannot happen with collisions closer than t_c made elastic.
+pub fn tc_restitution(e: f64, since: f64, tc: f64) -> f64 {
+    if since < tc {
+        1.0
+    } else {
+        e
+    }
 }
 
 /// The velocity after an impulse `j` on a particle of inverse mass `inv_mass`: v + j/m.
@@ -266,6 +372,13 @@ pub fn apply_pair_impulse(
 /// velocity becomes −e times itself.
 pub fn wall_impulse(n: DVec3, v: DVec3, inv_mass: f64, e: f64) -> DVec3 {
     collision_impulse(n, -v, inv_mass, 0.0, e)
+}
+
+/// [`wall_impulse`] for a particle whose radius grows at `rdot`, with `n` the unit normal
+/// from the particle towards the wall: the surface closes at v·n + ṙ and leaves at −e times
+/// that.
+pub fn wall_impulse_growing(n: DVec3, v: DVec3, inv_mass: f64, e: f64, rdot: f64) -> DVec3 {
+    collision_impulse_growing(n, -v, inv_mass, 0.0, e, rdot)
 }
 
 /// Minimum image of a separation `d` in a box of edge lengths `box_len`: d − L round(d/L) on
@@ -398,6 +511,106 @@ mod tests {
         assert_eq!(
             predict_blocking(dx, DVec3::new(0.0, -1.0, 0.0), 2.0),
             Some(0.0)
+        );
+    }
+
+    #[test]
+    fn compression_stops_growing() {
+        // At rest 3 apart, d = 1 growing at 0.5: contact at t = 4 if the growth lasts.
+        let dx = DVec3::new(3.0, 0.0, 0.0);
+        assert_eq!(
+            predict_blocking_compressing(dx, DVec3::ZERO, 1.0, 0.5, 10.0),
+            Some(4.0)
+        );
+        // If it stops at t = 2 (d = 2), a pair at rest never meets.
+        assert_eq!(
+            predict_blocking_compressing(dx, DVec3::ZERO, 1.0, 0.5, 2.0),
+            None
+        );
+        let t = predict_blocking_compressing(dx, DVec3::new(-0.25, 0.0, 0.0), 1.0, 0.5, 2.0);
+        // Growing: 3 − 0.25 t = 1 + 0.5 t at t = 2.67 > 2; at the stop 2.5 apart, d = 2,
+        // closing at 0.25: 2 more.
+        assert_eq!(t, Some(4.0));
+        // Plane walls: radius 1 growing at 0.5, centre at rest at 5 between walls 0 and 10.
+        for high in [true, false] {
+            let at = if high { 10.0 } else { 0.0 };
+            assert_eq!(
+                predict_plane_growing(5.0, 0.0, at, high, 1.0, 0.5, 100.0),
+                Some(8.0)
+            );
+            assert_eq!(
+                predict_plane_growing(5.0, 0.0, at, high, 1.0, 0.5, 2.0),
+                None
+            );
+        }
+        // Moving to the high wall at 1: growing, 5 + 1.5 t = 9 at t = 2.67 > 2; at the
+        // stop at 7 with radius 2: 1 more.
+        assert_eq!(
+            predict_plane_growing(5.0, 1.0, 10.0, true, 1.0, 0.5, 2.0),
+            Some(3.0)
+        );
+        // Moving away from the low wall faster than it grows: never.
+        assert_eq!(
+            predict_plane_growing(5.0, 1.0, 0.0, false, 1.0, 0.5, 100.0),
+            None
+        );
+    }
+
+    #[test]
+    fn growing_impulse_reverses_the_surface_velocity() {
+        let mut rng = test_rng(12);
+        for _ in 0..1000 {
+            let n = standard_normal3(&mut rng).normalize();
+            let dv = standard_normal3(&mut rng);
+            let (ii, ij) = (
+                uniform_in(&mut rng, 0.1, 2.0),
+                uniform_in(&mut rng, 0.1, 2.0),
+            );
+            let e = uniform_in(&mut rng, 0.0, 1.0);
+            let dd = uniform_in(&mut rng, 0.0, 0.5);
+            let j = collision_impulse_growing(n, dv, ii, ij, e, dd);
+            let (vi, vj) = apply_pair_impulse(DVec3::ZERO, dv, ii, ij, j);
+            let after = (vj - vi).dot(n) - dd;
+            assert!((after + e * (dv.dot(n) - dd)).abs() < 1e-13, "{after}");
+            // Without growth, the plain law bit for bit.
+            assert_eq!(
+                collision_impulse_growing(n, dv, ii, ij, e, 0.0),
+                collision_impulse(n, dv, ii, ij, e)
+            );
+            // A wall: the surface leaves at −e times its closing speed.
+            let rdot = dd;
+            let v = standard_normal3(&mut rng);
+            let jw = wall_impulse_growing(n, v, ii, e, rdot);
+            let v2 = apply_impulse(v, ii, jw);
+            assert!((v2.dot(n) + rdot + e * (v.dot(n) + rdot)).abs() < 1e-13);
+        }
+    }
+
+    #[test]
+    fn contact_with_an_approach_below_rounding_does_not_collide() {
+        // In contact, sliding at unit speed, approaching at 1e-17 (below 8 ε |Δx| |Δv| =
+        // 1.8e-15): the sign of Δx·Δv is noise there, so no collision, touching or
+        // overlapping by rounding. At 1e-13 the approach is resolved: collide now.
+        for dx in [DVec3::new(1.0, 0.0, 0.0), DVec3::new(1.0 - 1e-15, 0.0, 0.0)] {
+            assert_eq!(
+                predict_blocking(dx, DVec3::new(-1e-17, 1.0, 0.0), 1.0),
+                None
+            );
+            assert_eq!(
+                predict_blocking(dx, DVec3::new(-1e-13, 1.0, 0.0), 1.0),
+                Some(0.0)
+            );
+            assert_eq!(
+                predict_blocking_growing(dx, DVec3::new(1e-13, 1.0, 0.0), 1.0, 1e-12),
+                Some(0.0),
+                "growth makes a sliding contact approach"
+            );
+        }
+        // Apart, the unresolved approach does not matter: the pair misses (disc < 0).
+        let dx = DVec3::new(1.0 + 1e-12, 0.0, 0.0);
+        assert_eq!(
+            predict_blocking(dx, DVec3::new(-1e-17, 1.0, 0.0), 1.0),
+            None
         );
     }
 

@@ -180,6 +180,8 @@ pub struct Responder {
     actions: Vec<Action>,
     /// Collision-virial term of the load or restitution being recorded.
     pending_virial: f64,
+    /// The TC model only: each particle's last collision (empty without `tc`).
+    last_collision: Vec<Option<Time>>,
 }
 
 /// The responder's state besides its particles, at an event boundary (nothing pending to
@@ -194,6 +196,9 @@ pub struct ResponderState {
     pub free_groups: Vec<u32>,
     pub restitutions: Vec<(Time, u32, u64)>,
     pub stats: ResponderStats,
+    /// The TC model only: each particle's last collision (empty without `tc`).
+    #[serde(default)]
+    pub last_collision: Vec<Option<Time>>,
 }
 
 impl ResponderState {
@@ -226,6 +231,7 @@ impl Responder {
     pub fn new(world: Arc<World>, parts: Vec<Particle>) -> Responder {
         let next_serial = parts.iter().map(|p| p.links.len() as u64).sum::<u64>() + 1;
         let n = parts.len();
+        let world_tc = world.tc.is_some();
         Responder {
             groups: Vec::new(),
             group_of: vec![NONE; n],
@@ -240,6 +246,7 @@ impl Responder {
             stats: ResponderStats::default(),
             actions: Vec::new(),
             pending_virial: 0.0,
+            last_collision: if world_tc { vec![None; n] } else { Vec::new() },
         }
     }
 
@@ -270,6 +277,7 @@ impl Responder {
                 free_groups: self.free_groups.clone(),
                 restitutions: sorted(&self.restitutions),
                 stats: self.stats,
+                last_collision: self.last_collision.clone(),
             },
         )
     }
@@ -302,6 +310,9 @@ impl Responder {
         r.free_groups = s.free_groups;
         r.restitutions = s.restitutions.into_iter().map(Reverse).collect();
         r.stats = s.stats;
+        if s.last_collision.len() == r.last_collision.len() {
+            r.last_collision = s.last_collision;
+        }
         r
     }
 
@@ -412,7 +423,7 @@ impl Responder {
             self.stats.stale += 1;
             return;
         }
-        let e = self.world.restitution;
+        let e = self.restitution_at(&c, t);
         match c.kind {
             EventKind::Collision | EventKind::TetherCollision if c.j != NONE => {
                 let (i, j) = (c.i as usize, c.j as usize);
@@ -437,19 +448,24 @@ impl Responder {
                 let strain;
                 let (inv_i, inv_j) = (self.parts[i].inv_mass, self.parts[j].inv_mass);
                 if c.kind == EventKind::Collision {
-                    let d = self
+                    let d0 = self
                         .world
                         .pair(self.parts[i].species, self.parts[j].species)
                         .blocking;
+                    // Growing radii: the surfaces close at Δv·n − ḋ.
+                    let g = self.world.growth(t);
+                    let (d, dd) = (d0 * g.scale, d0 * g.rate);
                     strain = (d - dist) / d;
                     let loading = self.world.loading.filter(|l| l.restitution_time > 0.0);
-                    if approaching && dist > 0.0 {
+                    let closing = dx.dot(dv) - dist * dd < 0.0;
+                    if closing && dist > 0.0 {
                         let n = dx / dist;
                         if let Some(l) = loading {
                             self.load(c.i, c.j, n, t, t.plus(l.restitution_time));
                             loaded = true;
                         } else {
-                            let jimp = physics::collision_impulse(n, dv, inv_i, inv_j, e);
+                            let jimp =
+                                physics::collision_impulse_growing(n, dv, inv_i, inv_j, e, dd);
                             (vi, vj) = physics::apply_pair_impulse(vi, vj, inv_i, inv_j, jimp);
                             virial = (-dx).dot(jimp);
                         }
@@ -513,17 +529,26 @@ impl Responder {
                 let x = self.parts[i].traj.at(t);
                 let mut v = self.parts[i].traj.v;
                 let n = wall.normal(x);
+                // Growing radii: the surface closes on the wall ṙ faster.
+                let rdot = self.world.species[self.parts[i].species as usize].radius
+                    * self.world.growth(t).rate;
                 let moving_out = match wall {
                     Wall::SphereInside { .. } => v.dot(n) > 0.0,
+                    Wall::Plane { high, .. } if rdot > 0.0 => {
+                        (if high { v.dot(n) } else { -v.dot(n) }) + rdot > 0.0
+                    }
                     Wall::Plane { axis, high, .. } => (v[axis] > 0.0) == high && v[axis] != 0.0,
                 };
                 // A loaded group meets the wall as one body: its total mass takes the
                 // impulse, so it keeps moving together instead of colliding with itself.
                 let inv = self.body_inv_mass(c.i);
-                let jw = if moving_out {
-                    physics::wall_impulse(n, v, inv, e)
-                } else {
-                    DVec3::ZERO
+                let jw = match wall {
+                    _ if !moving_out => DVec3::ZERO,
+                    Wall::Plane { high, .. } if rdot > 0.0 => {
+                        let towards = if high { n } else { -n };
+                        physics::wall_impulse_growing(towards, v, inv, e, rdot)
+                    }
+                    _ => physics::wall_impulse(n, v, inv, e),
                 };
                 if !self.kick_group(c.i, jw, t) {
                     v = physics::apply_impulse(v, self.parts[i].inv_mass, jw);
@@ -534,6 +559,26 @@ impl Responder {
             }
             _ => {}
         }
+    }
+
+    /// The restitution of collision `c` at `t`: the scene's, or with the TC model
+    /// [`physics::tc_restitution`] of the time since either particle's last collision,
+    /// which becomes `t`.
+    fn restitution_at(&mut self, c: &Collision, t: Time) -> f64 {
+        let e = self.world.restitution;
+        let Some(tc) = self.world.tc else {
+            return e;
+        };
+        let mut since = f64::INFINITY;
+        for k in [c.i, c.j] {
+            if let Some(last) = self.last_collision.get_mut(k as usize) {
+                if let Some(l) = *last {
+                    since = since.min(t.since(l));
+                }
+                *last = Some(t);
+            }
+        }
+        physics::tc_restitution(e, since, tc)
     }
 
     /// Loads the collision of pair (a, b) with normal `n`: their groups merge (or a chord
