@@ -417,6 +417,7 @@ pub fn resume_session(path: &Path, args: &ResumeArgs) -> AppResult<(Session, Sce
         ck.state,
         ck.trace,
         ck.window,
+        ck.sectors,
     )
     .map_err(|e| format!("{}: {e}", path.display()))?;
     let session = Session {

@@ -216,7 +216,12 @@ fn the_sector_engine_resumes_a_nerve_terminal_to_the_sequential_trace() {
     let out = dir.join("resumed");
     cli(&["resume", path(&files[0].1), "--out", path(&out), "--quiet"]);
     assert_eq!(physics(&seq), physics(&out));
-    assert_eq!(json(&out.join("stats.json"))["threads"], 3);
+    let (whole, resumed) = (json(&par.join("stats.json")), json(&out.join("stats.json")));
+    assert_eq!(resumed["threads"], 3);
+    // The sector engine's own figures cover the whole run, not only the resumed part.
+    let committed = |s: &Value| s["parallel"]["committed_events"].as_u64().unwrap();
+    assert!(committed(&whole) > 0);
+    assert_eq!(committed(&resumed), committed(&whole));
     let _ = std::fs::remove_dir_all(&dir);
 }
 

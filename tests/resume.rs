@@ -144,12 +144,20 @@ fn check_case(case: &Case, engine: &str, threads: Option<usize>) -> (usize, Valu
         .unwrap();
         assert_eq!(resumed.run.now(), *t);
         resumed.drive(|_, _| {}).unwrap();
+        let stats = stats_of(&mut resumed);
         assert_eq!(
-            physics(&stats_of(&mut resumed)),
+            physics(&stats),
             physics(&reference),
             "{what}: resumed from t = {}",
             t.as_f64()
         );
+        // The sector engine's own figures cover the whole run too: every event it
+        // committed, before the checkpoint and after.
+        let committed = |s: &Value| s["parallel"]["committed_events"].clone();
+        assert_eq!(committed(&stats), committed(&reference), "{what}");
+        if engine == "parallel" {
+            assert!(committed(&stats).as_u64().unwrap() > 0, "{what}: {stats}");
+        }
     }
     let _ = std::fs::remove_dir_all(&dir);
     (files.len(), reference)

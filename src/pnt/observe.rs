@@ -317,6 +317,14 @@ impl Driver {
         }
     }
 
+    /// The sector engine's own counters (none on the kernel's engines).
+    fn carry(&self) -> Option<crate::tps::sector::SectorCarry> {
+        match self {
+            Driver::Kernel(..) => None,
+            Driver::Sectors(r) => Some(r.tps.carry()),
+        }
+    }
+
     /// What the run has logged, as a checkpoint keeps it.
     fn counter(&self) -> EventCounter {
         match self {
@@ -495,9 +503,12 @@ pub fn resume_pnt(
                 fusions: counter.fusions,
                 log: counter.log,
             };
-            let r = super::parallel::PntSectorRun::resume(
+            let mut r = super::parallel::PntSectorRun::resume(
                 pnt, so, &ck.state, ck.trace, ck.window, log,
             )?;
+            if let Some(c) = ck.sectors {
+                r.tps.restore_carry(c);
+            }
             Driver::Sectors(Box::new(r))
         }
         None => {
@@ -684,6 +695,7 @@ fn checkpoint(
         trace: run.trace().clone(),
         window: run.window_state(),
         observed,
+        sectors: run.carry(),
     }));
     let dir = &plan.checkpoint_dir;
     std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;

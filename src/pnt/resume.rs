@@ -110,6 +110,8 @@ pub struct PntCheckpoint {
     pub trace: PhysicsTrace,
     pub window: WindowState,
     pub observed: Observed,
+    /// The sector engine's own counters, on that engine.
+    pub sectors: Option<crate::tps::sector::SectorCarry>,
 }
 
 /// The flattened index of the upper model named `name` (`PNT.<name>`), if the model has it.

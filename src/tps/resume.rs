@@ -59,6 +59,8 @@ pub struct TpsCheckpoint {
     pub trace: PhysicsTrace,
     /// The statistics window; `None` while the run is still warming up.
     pub window: Option<WindowState>,
+    /// The sector engine's own counters, on that engine.
+    pub sectors: Option<super::sector::SectorCarry>,
 }
 
 /// A run with its plan, driven to its end by [`Session::drive`].
@@ -87,6 +89,7 @@ impl Session {
             plan: self.plan.clone(),
             window: self.windowed.then(|| self.run.window_state()),
             trace: self.run.trace().clone(),
+            sectors: self.run.carry(),
             state,
         };
         std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;

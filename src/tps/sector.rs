@@ -58,7 +58,7 @@ pub struct SectorOptions {
 }
 
 /// The sector engine's own figures, reported in stats beside the physics.
-#[derive(Clone, Debug, Default, Serialize, PartialEq)]
+#[derive(Clone, Debug, Default, Serialize, serde::Deserialize, PartialEq)]
 pub struct SectorStats {
     /// `sectors`, or `serial: <why>` when the scene needs what windows cannot split.
     pub mode: String,
@@ -777,6 +777,17 @@ impl SectorTask {
         }
         Ok(spec)
     }
+}
+
+/// The sector engine's counters as a checkpoint carries them, so that the figures of a
+/// resumed run cover the whole run.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, serde::Deserialize)]
+pub struct SectorCarry {
+    stats: SectorStats,
+    committed_sim_time: f64,
+    halo_events: u64,
+    discarded_events: u64,
+    serial_events: u64,
 }
 
 /// A TPS run on the sector engine.
@@ -1544,6 +1555,37 @@ impl SectorRun {
         );
     }
 
+    /// The engine's own counters so far, as a checkpoint carries them.
+    pub fn carry(&self) -> SectorCarry {
+        SectorCarry {
+            stats: self.stats.clone(),
+            committed_sim_time: self.committed_sim_time,
+            halo_events: self.halo_events,
+            discarded_events: self.discarded_events,
+            serial_events: self.serial_events,
+        }
+    }
+
+    /// Continues the counters of the run this one resumes, so that its figures cover the
+    /// whole run. The set-up (mode, sectors, halo width) stays this run's own.
+    pub fn restore_carry(&mut self, c: SectorCarry) {
+        let (mode, sectors, halo_width) = (
+            self.stats.mode.clone(),
+            self.stats.sectors,
+            self.stats.halo_width,
+        );
+        self.stats = SectorStats {
+            mode,
+            sectors,
+            halo_width,
+            ..c.stats
+        };
+        self.committed_sim_time = c.committed_sim_time;
+        self.halo_events = c.halo_events;
+        self.discarded_events = c.discarded_events;
+        self.serial_events = c.serial_events;
+    }
+
     fn sector_stats(&self) -> SectorStats {
         let mut s = self.stats.clone();
         let committed = self.stats.committed_events + self.serial_events;
@@ -1715,6 +1757,7 @@ impl AnyTpsRun {
         state: TpsState,
         trace: PhysicsTrace,
         window: Option<super::run::WindowState>,
+        carry: Option<SectorCarry>,
     ) -> Result<AnyTpsRun, String> {
         state.check(system.world.species.len())?;
         let keep = trace.keeps_bytes();
@@ -1748,9 +1791,20 @@ impl AnyTpsRun {
                 if let Some(w) = window {
                     r.restore_window(w);
                 }
+                if let Some(c) = carry {
+                    r.restore_carry(c);
+                }
             }
         }
         Ok(run)
+    }
+
+    /// The sector engine's counters, for a checkpoint (none on the sequential engine).
+    pub fn carry(&self) -> Option<SectorCarry> {
+        match self {
+            AnyTpsRun::Sequential(_) => None,
+            AnyTpsRun::Sectors(r) => Some(r.carry()),
+        }
     }
 
     /// `sequential` or `parallel`: the engine this run is on, as [`AnyTpsRun::resume`]
