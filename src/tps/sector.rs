@@ -1633,9 +1633,11 @@ pub enum AnyTpsRun {
     Sectors(Box<SectorRun>),
 }
 
-/// Below this many particles `--engine auto` runs sequentially: the halos and rebuilds of
-/// the windows cost more than a second core gives back (see docs/parallel.md).
-pub const AUTO_MIN_PARTICLES: usize = 20_000;
+/// From how many particles `--engine auto` takes the sector engine; `None`: never yet. On
+/// 2 cores the sector engine has not beaten the sequential one on any scene measured (0.8×
+/// at 10^4 and 10^5 particles on a quiet machine: docs/parallel.md), so auto stays
+/// sequential until a measurement says otherwise.
+pub const AUTO_SECTORS_FROM: Option<usize> = None;
 
 impl AnyTpsRun {
     /// The run `engine` names: `sequential`, `parallel` (always the sector engine) or `auto`
@@ -1666,10 +1668,16 @@ impl AnyTpsRun {
                 let threads = threads.unwrap_or_else(devs_sync::default_threads);
                 let why_not = if threads < 2 {
                     Some("one thread".to_string())
-                } else if system.n() < AUTO_MIN_PARTICLES {
-                    Some(format!("{} particles < {AUTO_MIN_PARTICLES}", system.n()))
                 } else {
-                    serial_reason(&system.world)
+                    match AUTO_SECTORS_FROM {
+                        None => Some(
+                            "the sector engine does not pay on any scene measured yet".to_string(),
+                        ),
+                        Some(from) if system.n() < from => {
+                            Some(format!("{} particles < {from}", system.n()))
+                        }
+                        Some(_) => serial_reason(&system.world),
+                    }
                 };
                 match why_not {
                     Some(r) => Ok((seq()?, format!("auto: sequential ({r})"))),
