@@ -309,9 +309,10 @@ fn sigkill_mid_write_leaves_the_old_or_the_new_checkpoint() {
     write_checkpoint(&path, &generation(0)).unwrap();
     let mut last = 0;
     let mut advanced = 0;
-    // Kill moments from a fixed sequence (reproducible): even rounds at 30..300 ms after
-    // the start, odd rounds 0..4 ms after a temporary file has appeared, i.e. surely
-    // while a write is under way.
+    // Kill moments from a fixed sequence (reproducible): even rounds 0..50 ms after the
+    // writer has replaced the checkpoint at least once (so a loaded machine, which starts
+    // the child slowly, still sees writes complete), odd rounds 0..4 ms after a temporary
+    // file has appeared, i.e. surely while a write is under way.
     let mut x: u64 = 0x2545_f491_4f6c_dd1d;
     let mut strays_before = 0;
     for round in 0..10 {
@@ -320,7 +321,13 @@ fn sigkill_mid_write_leaves_the_old_or_the_new_checkpoint() {
         x ^= x >> 7;
         x ^= x << 17;
         if round % 2 == 0 {
-            std::thread::sleep(Duration::from_millis(30 + x % 270));
+            let waited = std::time::Instant::now();
+            while read_checkpoint::<Generation>(&path).map_or(true, |s| s.g <= last)
+                && waited.elapsed() < Duration::from_secs(30)
+            {
+                std::thread::sleep(Duration::from_millis(1));
+            }
+            std::thread::sleep(Duration::from_millis(x % 50));
         } else {
             let waited = std::time::Instant::now();
             while std::fs::read_dir(&dir).unwrap().count() <= 1 + strays_before
