@@ -427,6 +427,30 @@ pub struct Uppers {
 }
 
 impl Uppers {
+    /// Clones of the upper models a simulator holds (named `*.action`, `*.fusion`, ...):
+    /// a PNT model's or the sector engine's upper simulator. Fails for a stimulus other
+    /// than the scene's own `action` model (a sweep's), which could not be rebuilt.
+    pub fn take(sim: &crate::devs::Simulator<Msg>) -> Result<Uppers, String> {
+        let flat = sim.flat();
+        let find = |name: &str| (0..flat.len()).find(|&i| flat.name(i).ends_with(name));
+        let action = find(".action")
+            .and_then(|i| sim.model::<Action>(i))
+            .ok_or("the PNT model has no standard action model")?
+            .clone();
+        let fusion = find(".fusion")
+            .and_then(|i| sim.model::<Fusion>(i))
+            .ok_or("the PNT model has no fusion model")?
+            .clone();
+        let kinase = find(".kinase").and_then(|i| sim.model::<Kinase>(i).cloned());
+        let recycle = find(".recycle").and_then(|i| sim.model::<Recycle>(i).cloned());
+        Ok(Uppers {
+            action,
+            kinase,
+            fusion,
+            recycle,
+        })
+    }
+
     /// The upper models' dynamic state, at an instant boundary.
     pub fn export(&self) -> Result<resume::UpperState, String> {
         Ok(resume::UpperState {

@@ -19,7 +19,7 @@
 
 use std::sync::Arc;
 
-use super::models::{Action, Fusion, Kinase, Recycle};
+use super::models::Kinase;
 use super::resume::PntModelState;
 use super::{Pnt, Uppers};
 use crate::devs::{Engine, Observer, PortId, Simulator, Time};
@@ -95,28 +95,6 @@ pub struct PntSectorRun {
     pub kinase_instants: u64,
     /// The kinase's recoveries before this are scheduled into the TPS run already.
     scheduled_until: Time,
-}
-
-/// Clones of the upper models a simulator holds (named `*.action`, `*.fusion`, ...).
-fn take_uppers(sim: &Simulator<Msg>) -> Result<Uppers, String> {
-    let flat = sim.flat();
-    let find = |name: &str| (0..flat.len()).find(|&i| flat.name(i).ends_with(name));
-    let action = find(".action")
-        .and_then(|i| sim.model::<Action>(i))
-        .ok_or("the PNT model has no standard action model")?
-        .clone();
-    let fusion = find(".fusion")
-        .and_then(|i| sim.model::<Fusion>(i))
-        .ok_or("the PNT model has no fusion model")?
-        .clone();
-    let kinase = find(".kinase").and_then(|i| sim.model::<Kinase>(i).cloned());
-    let recycle = find(".recycle").and_then(|i| sim.model::<Recycle>(i).cloned());
-    Ok(Uppers {
-        action,
-        kinase,
-        fusion,
-        recycle,
-    })
 }
 
 impl PntSectorRun {
@@ -283,7 +261,7 @@ impl PntSectorRun {
     /// The upper event at the boundary the committed TPS state stands at, on the whole
     /// PNT model.
     fn upper_instant(&mut self) -> Result<(), String> {
-        let uppers = take_uppers(&self.upper)?;
+        let uppers = Uppers::take(&self.upper)?;
         let pnt = &self.pnt;
         let mut obs = InstantLog { log: &mut self.log };
         let sim = self
@@ -294,7 +272,7 @@ impl PntSectorRun {
         for (t, r) in self.tps.take_upward() {
             self.log.record(t, r.kind, r.ids[0]);
         }
-        let uppers = take_uppers(&sim)?;
+        let uppers = Uppers::take(&sim)?;
         self.upper = Self::upper_sim(&self.pnt, uppers, self.tps.state().t)?;
         Ok(())
     }
@@ -305,7 +283,7 @@ impl PntSectorRun {
         self.deliver()?;
         Ok(PntModelState {
             tps: self.tps.state().clone(),
-            upper: take_uppers(&self.upper)?.export()?,
+            upper: Uppers::take(&self.upper)?.export()?,
         })
     }
 

@@ -8,10 +8,9 @@ use std::path::PathBuf;
 
 use serde::{Deserialize, Serialize};
 
-use super::models::{Action, Fusion, FusionState, Kinase, Recycle};
+use super::models::FusionState;
 use super::observe::Observed;
-use crate::devs::{Simulator, Time};
-use crate::tps::msg::Msg;
+use crate::devs::Time;
 use crate::tps::observe::PhysicsTrace;
 use crate::tps::run::{TpsRun, WindowState};
 use crate::tps::state::TpsState;
@@ -114,44 +113,9 @@ pub struct PntCheckpoint {
     pub sectors: Option<crate::tps::sector::SectorCarry>,
 }
 
-/// The flattened index of the upper model named `name` (`PNT.<name>`), if the model has it.
-fn find(sim: &Simulator<Msg>, name: &str) -> Option<usize> {
-    let flat = sim.flat();
-    let suffix = format!("PNT.{name}");
-    (0..flat.len()).find(|&i| flat.name(i) == suffix)
-}
-
-/// The upper models' state of a PNT run standing at an instant boundary. Fails for a run
-/// whose stimulus is not the scene's own `action` model (a sweep's), which a resume could
-/// not rebuild.
+/// The upper models' state of a PNT run standing at an instant boundary.
 pub fn upper_state(run: &TpsRun) -> Result<UpperState, String> {
-    let sim = &run.sim;
-    let action = find(sim, "action")
-        .and_then(|i| sim.model::<Action>(i))
-        .ok_or("only a run of the scene's own action potentials can be checkpointed")?;
-    let fusion = find(sim, "fusion")
-        .and_then(|i| sim.model::<Fusion>(i))
-        .ok_or("the model has no fusion")?;
-    let kinase = match find(sim, "kinase") {
-        Some(i) => sim
-            .model::<Kinase>(i)
-            .ok_or("the kinase model is not a Kinase")?
-            .export()?,
-        None => Vec::new(),
-    };
-    let recycle = match find(sim, "recycle") {
-        Some(i) => sim
-            .model::<Recycle>(i)
-            .ok_or("the recycle model is not a Recycle")?
-            .export()?,
-        None => Vec::new(),
-    };
-    Ok(UpperState {
-        fired: action.fired(),
-        kinase,
-        fusion: fusion.export()?,
-        recycle,
-    })
+    super::Uppers::take(&run.sim)?.export()
 }
 
 /// Every model's state of a PNT run, after finishing the instant it stands in: the state at
