@@ -869,12 +869,13 @@ fn grazing_collisions_predicted_from_far_away() {
 }
 
 #[test]
-#[ignore = "bug (also on main): loading in the default PNT scene (restitution time 0.001, seed 2) stands still at t = 170.81 (Livelock); seed 1 at t = 308.38"]
+#[ignore = "bug: loading in the default PNT scene (restitution time 0.001, seed 3) stands still at t = 162.78 (Livelock): a loaded pair whose one member is docked (tethered to an anchor) re-loads after every tether collision, which halves the member's radial speed until it is rounding noise"]
 fn loading_in_the_pnt_scene() {
     // Vesicles (mass 1) and synapsin (0.25) in a sphere, tethered by binding and docking:
-    // loading meets tethers. The exact scene runs to t = 1500 in about 20 s.
+    // loading meets tethers. The exact scene runs to t = 1500 in about 20 s. (Seeds 1, 2, 4
+    // and 5 reach t = 400 since the session-3 merges; seed 3 does not.)
     let text = tps_devs::pnt::DEFAULT_SCENE
-        .replace("seed = 1", "seed = 2\n[loading]\nrestitution_time = 0.001");
+        .replace("seed = 1", "seed = 3\n[loading]\nrestitution_time = 0.001");
     let s = tps_devs::scene::parse_scene(&text, "pnt-default.toml + loading").unwrap();
     let mut r = start(&s, [1, 1, 1], INSTANT_BOUND);
     run_to(&mut r, 400.0, 10_000_000).unwrap_or_else(|e| panic!("{e}"));
