@@ -124,6 +124,14 @@ fn fuzz(tag: &str, good: &[u8], args: ResumeArgs, cases: u32) -> u32 {
             let mut a = args.clone();
             a.out = Some(dir.join(format!("out{}", k.get() % 4)));
             a.checkpoint = Some(dir.join("ck"));
+            // A damaged state may be a legal but slow one (a particle at 1e300, say): each
+            // case gets a budget, after which the run stops as Ctrl-C stops it.
+            let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+            a.stop = Some(stop.clone());
+            std::thread::spawn(move || {
+                std::thread::sleep(std::time::Duration::from_secs(2));
+                stop.store(true, std::sync::atomic::Ordering::Relaxed);
+            });
             let t0 = std::time::Instant::now();
             let r = std::panic::catch_unwind(|| resume_file(&file, &a).map_err(|e| e.to_string()));
             if std::env::var_os("TPS_DEVS_FUZZ_SHOW").is_some() {
