@@ -109,16 +109,28 @@ fn hurt(mut b: Vec<u8>, d: &Damage) -> Vec<u8> {
 /// Resumes damaged copies of the checkpoint `good` for a short while; every outcome but a
 /// panic is fine. Returns how many cases resumed without an error (a damage in a part of the
 /// state that does not matter, or one that only changes the physics).
-fn fuzz(tag: &str, good: &[u8], args: ResumeArgs, cases: u32) -> u32 {
+///
+/// The scene's text inside the payload is left whole: a damaged scene is a different scene,
+/// which `tests/fuzz_inputs.rs` fuzzes, and one asking for 10^6 particles would spend the
+/// case placing them.
+fn fuzz(tag: &str, good: &[u8], scene_text: &str, args: ResumeArgs, cases: u32) -> u32 {
     let dir = scratch(tag);
     let payload = &good[header_len()..good.len() - 8];
     assert_eq!(seal(payload), good, "the container layout changed");
+    let text = scene_text.as_bytes();
+    let start = payload
+        .windows(text.len())
+        .position(|w| w == text)
+        .expect("the payload holds the scene text");
+    let end = start + text.len();
+    let rest = [&payload[..start], &payload[end..]].concat();
     let file = dir.join("damaged.tpsck");
     let ran = std::cell::Cell::new(0u32);
     let k = std::cell::Cell::new(0u32);
     runner(cases)
         .run(&prop::collection::vec(damage(), 1..3), |ds| {
-            let p = ds.iter().fold(payload.to_vec(), hurt);
+            let r = ds.iter().fold(rest.clone(), hurt);
+            let p = [&r[..start], text, &r[start..]].concat();
             std::fs::write(&file, seal(&p)).unwrap();
             k.set(k.get() + 1);
             let mut a = args.clone();
@@ -172,7 +184,7 @@ fn damaged_tps_checkpoints_resume_or_are_refused_without_a_panic() {
         ri_alpha: 0.3,
     })
     .unwrap();
-    std::fs::write(&scene, text).unwrap();
+    std::fs::write(&scene, &text).unwrap();
     let scene = scene.to_str().unwrap();
     let good = checkpoint_of(&dir, scene, &["--until", "2", "--checkpoint-every", "1"]);
     let args = ResumeArgs {
@@ -181,7 +193,7 @@ fn damaged_tps_checkpoints_resume_or_are_refused_without_a_panic() {
         quiet: true,
         ..ResumeArgs::default()
     };
-    let ran = fuzz("tps", &good, args, 60);
+    let ran = fuzz("tps", &good, &text, args, 60);
     // Most bytes of a state are floats, so many damaged payloads still decode: the fuzz
     // reaches the models, not only the decoder.
     assert!(ran >= 4, "only {ran} damaged checkpoints got past decoding");
@@ -198,7 +210,8 @@ fn damaged_nerve_terminal_checkpoints_resume_or_are_refused_without_a_panic() {
         quiet: true,
         ..ResumeArgs::default()
     };
-    let ran = fuzz("pnt", &good, args, 40);
+    let text = std::fs::read_to_string(PNT).unwrap();
+    let ran = fuzz("pnt", &good, &text, args, 40);
     assert!(ran >= 4, "only {ran} damaged checkpoints got past decoding");
     let _ = std::fs::remove_dir_all(&dir);
 }
