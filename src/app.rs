@@ -16,7 +16,7 @@ use crate::pnt::{Pnt, DEFAULT_SCENE};
 use crate::scene::gas::{gas_scene, GasOptions};
 use crate::scene::{load_scene, parse_scene, Scene};
 use crate::tps::resume::{Goal, RunPlan, Session, TpsCheckpoint};
-use crate::tps::run::{Provenance, TpsRun};
+use crate::tps::run::{Provenance, RunStats, TpsRun};
 use crate::tps::sector::{AnyTpsRun, SectorOptions, SectorRun};
 
 pub type AppResult<T> = Result<T, Box<dyn std::error::Error>>;
@@ -565,14 +565,21 @@ fn bench_both(scene: &Scene, events: u64, opts: &SectorOptions) -> AppResult<Str
     let mut par = SectorRun::from_state(&scene.system, state, opts, false)?;
     par.run_events(events, |_| {})?;
     let p = par.stats(Provenance::default());
+    Ok(comparison(&s, &p).to_string())
+}
+
+/// The line `bench ... --engine both` prints: a sequential run's stats `s` against the
+/// sector engine's `p` on the same scene and events.
+fn comparison(s: &RunStats, p: &RunStats) -> serde_json::Value {
     let ps = p.parallel.clone().unwrap_or_default();
-    Ok(json!({
+    json!({
         "particles": s.particles,
         "events": p.events,
+        "sim_time": p.sim_time,
         "sequential_events_per_second": s.events_per_second,
         "parallel_events_per_second": p.events_per_second,
         "speedup": s.wall_seconds / p.wall_seconds,
-        "hashes_match": s.trace_hash == p.trace_hash,
+        "hashes_match": s.trace_hash == p.trace_hash && s.events == p.events,
         "sequential_trace_hash": s.trace_hash,
         "parallel_trace_hash": p.trace_hash,
         "threads": p.threads,
@@ -585,7 +592,6 @@ fn bench_both(scene: &Scene, events: u64, opts: &SectorOptions) -> AppResult<Str
         "mode": ps.mode,
         "sector_stats": ps,
     })
-    .to_string())
 }
 
 /// `bench pnt`: times a PNT scene (to `until`, default the scene's); with `--engine both`,
@@ -602,10 +608,6 @@ pub fn bench_pnt(
         None => parse_scene(DEFAULT_SCENE, "<default PNT scene>")?,
     };
     let pnt = Pnt::from_scene(scene)?;
-    let sector_opts = SectorOptions {
-        threads,
-        ..SectorOptions::default()
-    };
     if engine_name == "both" {
         let seq = run_pnt(
             &pnt,
@@ -619,48 +621,20 @@ pub fn bench_pnt(
             &PntRunOptions {
                 until,
                 engine_name: "parallel".into(),
-                sectors: Some(sector_opts),
+                sectors: pnt_engine("parallel", threads)?.1,
                 ..PntRunOptions::default()
             },
         )?;
-        let (s, p) = (&seq.stats, &par.stats);
-        let ps = p.parallel.clone().unwrap_or_default();
-        return Ok(json!({
-            "particles": s.particles,
-            "events": p.events,
-            "sim_time": p.sim_time,
-            "sequential_events_per_second": s.events_per_second,
-            "parallel_events_per_second": p.events_per_second,
-            "speedup": s.wall_seconds / p.wall_seconds,
-            "hashes_match": s.trace_hash == p.trace_hash && s.events == p.events,
-            "sequential_trace_hash": s.trace_hash,
-            "parallel_trace_hash": p.trace_hash,
-            "threads": p.threads,
-            "sectors": ps.sectors,
-            "windows": ps.windows,
-            "validation_failure_rate": ps.validation_failure_rate,
-            "halo_fraction": ps.halo_fraction,
-            "serial_fraction": ps.serial_fraction,
-            "discarded_fraction": ps.discarded_fraction,
-            "mode": ps.mode,
-            "sector_stats": ps,
-        })
-        .to_string());
+        return Ok(comparison(&seq.stats, &par.stats).to_string());
     }
+    let (engine, sectors) = pnt_engine(engine_name, threads)?;
     let res = run_pnt(
         &pnt,
         &PntRunOptions {
-            engine: engine(
-                if engine_name == "parallel" {
-                    "sequential"
-                } else {
-                    engine_name
-                },
-                threads,
-            )?,
+            engine,
             engine_name: engine_name.into(),
             until,
-            sectors: (engine_name == "parallel").then_some(sector_opts),
+            sectors,
             ..PntRunOptions::default()
         },
     )?;

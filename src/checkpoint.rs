@@ -116,6 +116,11 @@ impl std::error::Error for CheckpointError {}
 /// The bytes of a checkpoint holding `state`.
 pub fn encode_checkpoint<T: Serialize>(state: &T) -> Result<Vec<u8>, String> {
     let payload = postcard::to_stdvec(state).map_err(|e| e.to_string())?;
+    Ok(seal_payload(&payload))
+}
+
+/// The checkpoint container (header, `payload`, checksum) around already encoded bytes.
+pub fn seal_payload(payload: &[u8]) -> Vec<u8> {
     let version = CRATE_VERSION.as_bytes();
     debug_assert!(version.len() <= MAX_VERSION_LEN);
     let mut bytes = Vec::with_capacity(payload.len() + 40 + version.len());
@@ -124,10 +129,10 @@ pub fn encode_checkpoint<T: Serialize>(state: &T) -> Result<Vec<u8>, String> {
     bytes.extend_from_slice(&(version.len() as u16).to_le_bytes());
     bytes.extend_from_slice(version);
     bytes.extend_from_slice(&(payload.len() as u64).to_le_bytes());
-    bytes.extend_from_slice(&payload);
+    bytes.extend_from_slice(payload);
     let sum = checksum(&bytes);
     bytes.extend_from_slice(&sum.to_le_bytes());
-    Ok(bytes)
+    bytes
 }
 
 /// The state in checkpoint `bytes`, or why they are refused. Never panics, never returns a

@@ -14,7 +14,7 @@ use proptest::test_runner::{Config, TestCaseError, TestRunner};
 use serde::{Deserialize, Serialize};
 
 use tps_devs::checkpoint::{
-    decode_checkpoint, encode_checkpoint, CheckpointFault, CRATE_VERSION, FORMAT_VERSION, MAGIC,
+    decode_checkpoint, encode_checkpoint, seal_payload, CheckpointFault, CRATE_VERSION, MAGIC,
 };
 use tps_devs::pnt::Pnt;
 use tps_devs::scene::parse_scene;
@@ -308,21 +308,6 @@ fn state() -> State {
         queue: vec![None, Some((u64::MAX, -3))],
     }
 }
-
-/// A valid container around raw payload bytes (right magic, versions, length, checksum).
-fn seal(payload: &[u8]) -> Vec<u8> {
-    let mut b = MAGIC.to_vec();
-    b.extend_from_slice(&FORMAT_VERSION.to_le_bytes());
-    b.extend_from_slice(&(CRATE_VERSION.len() as u16).to_le_bytes());
-    b.extend_from_slice(CRATE_VERSION.as_bytes());
-    b.extend_from_slice(&(payload.len() as u64).to_le_bytes());
-    b.extend_from_slice(payload);
-    let mut h = tps_devs::devs::Fnv64::new();
-    h.write(&b);
-    b.extend_from_slice(&h.finish().to_le_bytes());
-    b
-}
-
 #[derive(Debug, Clone)]
 enum Damage {
     Flip(usize, u8),
@@ -408,7 +393,7 @@ fn fuzz_checkpoints(cases: u32) {
     runner(cases)
         .run(
             &prop::collection::vec(any::<u8>(), 0..300),
-            |p| match decode_checkpoint::<State>(&seal(&p)) {
+            |p| match decode_checkpoint::<State>(&seal_payload(&p)) {
                 Ok(_) | Err(CheckpointFault::Payload(_)) => Ok(()),
                 Err(f) => Err(TestCaseError::fail(format!("{f}"))),
             },
@@ -515,11 +500,11 @@ fn write_checkpoint_corpus() {
         ),
         (
             "bad-sealed-huge-sequence.tpsck",
-            seal(&[7, 0, 0xff, 0xff, 0xff, 0xff, 0xff, 0xff, 0xff, 0xff, 0x7f]),
+            seal_payload(&[7, 0, 0xff, 0xff, 0xff, 0xff, 0xff, 0xff, 0xff, 0xff, 0x7f]),
         ),
         (
             "bad-sealed-garbage.tpsck",
-            seal(b"\xff\xff\xff\xff\xff\xff\xff\xff\xff\xff\x01"),
+            seal_payload(b"\xff\xff\xff\xff\xff\xff\xff\xff\xff\xff\x01"),
         ),
     ];
     let mut trailing = good.clone();

@@ -10,7 +10,7 @@ use std::process::Command;
 use proptest::prelude::*;
 use proptest::test_runner::{Config, TestRunner};
 use tps_devs::app::{resume_file, ResumeArgs};
-use tps_devs::checkpoint::{list_checkpoints, CRATE_VERSION, FORMAT_VERSION, MAGIC};
+use tps_devs::checkpoint::{list_checkpoints, seal_payload, CRATE_VERSION, MAGIC};
 use tps_devs::scene::gas::GasOptions;
 use tps_devs::scene::spec::Lattice;
 
@@ -53,21 +53,6 @@ fn checkpoint_of(dir: &Path, scene: &str, args: &[&str]) -> Vec<u8> {
 fn header_len() -> usize {
     MAGIC.len() + 4 + 2 + CRATE_VERSION.len() + 8
 }
-
-/// A valid container around `payload`.
-fn seal(payload: &[u8]) -> Vec<u8> {
-    let mut b = MAGIC.to_vec();
-    b.extend_from_slice(&FORMAT_VERSION.to_le_bytes());
-    b.extend_from_slice(&(CRATE_VERSION.len() as u16).to_le_bytes());
-    b.extend_from_slice(CRATE_VERSION.as_bytes());
-    b.extend_from_slice(&(payload.len() as u64).to_le_bytes());
-    b.extend_from_slice(payload);
-    let mut h = tps_devs::devs::Fnv64::new();
-    h.write(&b);
-    b.extend_from_slice(&h.finish().to_le_bytes());
-    b
-}
-
 /// One damage to a payload: a byte changed, or an 8-byte word (an f64, a length) replaced.
 #[derive(Debug, Clone)]
 enum Damage {
@@ -116,7 +101,7 @@ fn hurt(mut b: Vec<u8>, d: &Damage) -> Vec<u8> {
 fn fuzz(tag: &str, good: &[u8], scene_text: &str, args: ResumeArgs, cases: u32) -> u32 {
     let dir = scratch(tag);
     let payload = &good[header_len()..good.len() - 8];
-    assert_eq!(seal(payload), good, "the container layout changed");
+    assert_eq!(seal_payload(payload), good, "the container layout changed");
     let text = scene_text.as_bytes();
     let start = payload
         .windows(text.len())
@@ -131,7 +116,7 @@ fn fuzz(tag: &str, good: &[u8], scene_text: &str, args: ResumeArgs, cases: u32) 
         .run(&prop::collection::vec(damage(), 1..3), |ds| {
             let r = ds.iter().fold(rest.clone(), hurt);
             let p = [&r[..start], text, &r[start..]].concat();
-            std::fs::write(&file, seal(&p)).unwrap();
+            std::fs::write(&file, seal_payload(&p)).unwrap();
             k.set(k.get() + 1);
             let mut a = args.clone();
             a.out = Some(dir.join(format!("out{}", k.get() % 4)));

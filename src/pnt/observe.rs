@@ -139,31 +139,34 @@ pub struct EventCounter {
     action_potentials: Vec<(f64, u32)>,
 }
 
+impl EventCounter {
+    /// Notes action potential `k` at `t`, once however many ports carry it.
+    pub fn note_action_potential(&mut self, t: Time, k: u32) {
+        if !self.action_potentials.iter().any(|&(_, j)| j == k) {
+            self.action_potentials.push((t.as_f64(), k));
+        }
+    }
+
+    /// Counts and logs a physics record of `kind` for particle `id` that left the
+    /// responder at `t` (fusions and escapes; other kinds are not logged).
+    pub fn record(&mut self, t: Time, kind: EventKind, id: u32) {
+        match kind {
+            EventKind::Fusion => {
+                self.fusions += 1;
+                self.log.push((t.as_f64(), "fusion".into(), id.to_string()));
+            }
+            EventKind::Escape => self.log.push((t.as_f64(), "escape".into(), id.to_string())),
+            _ => {}
+        }
+    }
+}
+
 impl Observer<Msg> for EventCounter {
     fn on_output(&mut self, t: Time, model: u32, _port: PortId, msg: &Msg) {
-        if let Msg::Signal(Signal::ActionPotential(k)) = msg {
-            // One record per action potential, however many ports carry it.
-            if !self.action_potentials.iter().any(|&(_, j)| j == *k) {
-                self.action_potentials.push((t.as_f64(), *k));
-            }
-            return;
-        }
-        if model != self.responder {
-            return;
-        }
-        if let Msg::Physics(r) = msg {
-            match r.kind {
-                EventKind::Fusion => {
-                    self.fusions += 1;
-                    self.log
-                        .push((t.as_f64(), "fusion".into(), r.ids[0].to_string()));
-                }
-                EventKind::Escape => {
-                    self.log
-                        .push((t.as_f64(), "escape".into(), r.ids[0].to_string()))
-                }
-                _ => {}
-            }
+        match msg {
+            Msg::Signal(Signal::ActionPotential(k)) => self.note_action_potential(t, *k),
+            Msg::Physics(r) if model == self.responder => self.record(t, r.kind, r.ids[0]),
+            _ => {}
         }
     }
 }
@@ -329,12 +332,7 @@ impl Driver {
     fn counter(&self) -> EventCounter {
         match self {
             Driver::Kernel(_, c) => c.lock().clone(),
-            Driver::Sectors(r) => EventCounter {
-                responder: 0,
-                fusions: r.log.fusions,
-                log: r.log.log.clone(),
-                action_potentials: r.log.action_potentials.clone(),
-            },
+            Driver::Sectors(r) => r.log.clone(),
         }
     }
 
@@ -498,13 +496,8 @@ pub fn resume_pnt(
     let counter = std::mem::take(&mut observed.counter);
     let run = match &o.sectors {
         Some(so) => {
-            let log = super::parallel::UpperLog {
-                action_potentials: counter.action_potentials,
-                fusions: counter.fusions,
-                log: counter.log,
-            };
             let mut r = super::parallel::PntSectorRun::resume(
-                pnt, so, &ck.state, ck.trace, ck.window, log,
+                pnt, so, &ck.state, ck.trace, ck.window, counter,
             )?;
             if let Some(c) = ck.sectors {
                 r.tps.restore_carry(c);

@@ -20,6 +20,7 @@
 use std::sync::Arc;
 
 use super::models::Kinase;
+use super::observe::EventCounter;
 use super::resume::PntModelState;
 use super::{Pnt, Uppers};
 use crate::devs::{Engine, Observer, PortId, Simulator, Time};
@@ -29,31 +30,10 @@ use crate::tps::responder::Responder;
 use crate::tps::run::{Provenance, RunStats, WindowState};
 use crate::tps::sector::{SectorOptions, SectorRun};
 
-/// What the PNT run logs as the models speak: action potentials and fusions or escapes.
-#[derive(Clone, Debug, Default)]
-pub struct UpperLog {
-    pub action_potentials: Vec<(f64, u32)>,
-    pub fusions: usize,
-    pub log: Vec<(f64, String, String)>,
-}
-
-impl UpperLog {
-    fn record(&mut self, t: Time, kind: EventKind, id: u32) {
-        match kind {
-            EventKind::Fusion => {
-                self.fusions += 1;
-                self.log.push((t.as_f64(), "fusion".into(), id.to_string()));
-            }
-            EventKind::Escape => self.log.push((t.as_f64(), "escape".into(), id.to_string())),
-            _ => {}
-        }
-    }
-}
-
 /// Notes the action potentials a whole-model instant fires (fusions and escapes are
 /// logged from the committed records).
 struct InstantLog<'a> {
-    log: &'a mut UpperLog,
+    log: &'a mut EventCounter,
 }
 
 impl Observer<Msg> for InstantLog<'_> {
@@ -61,10 +41,7 @@ impl Observer<Msg> for InstantLog<'_> {
         let Msg::Signal(Signal::ActionPotential(k)) = msg else {
             return;
         };
-        // One record per action potential, however many ports carry it.
-        if !self.log.action_potentials.iter().any(|&(_, j)| j == *k) {
-            self.log.action_potentials.push((t.as_f64(), *k));
-        }
+        self.log.note_action_potential(t, *k);
     }
 }
 
@@ -89,7 +66,7 @@ pub struct PntSectorRun {
     pnt: Pnt,
     pub tps: SectorRun,
     upper: Simulator<Msg>,
-    pub log: UpperLog,
+    pub log: EventCounter,
     /// Instants run on the whole PNT model, and kinase recoveries taken inside windows.
     pub whole_instants: u64,
     pub kinase_instants: u64,
@@ -106,7 +83,7 @@ impl PntSectorRun {
             pnt: pnt.clone(),
             tps,
             upper,
-            log: UpperLog::default(),
+            log: EventCounter::default(),
             whole_instants: 0,
             kinase_instants: 0,
             scheduled_until: Time::ZERO,
@@ -295,7 +272,7 @@ impl PntSectorRun {
         state: &PntModelState,
         trace: PhysicsTrace,
         window: WindowState,
-        log: UpperLog,
+        log: EventCounter,
     ) -> Result<PntSectorRun, String> {
         pnt.check_state(state)?;
         let keep = trace.keeps_bytes();
