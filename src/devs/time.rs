@@ -8,6 +8,26 @@
 use std::cmp::Ordering;
 use std::fmt;
 
+/// `x.floor()`, bit for bit (signed zeros, infinities and NaN included), without the
+/// library call that `f64::floor` is on targets without SSE4.1: event times, calendar
+/// buckets and cell coordinates take one on every prediction.
+#[inline]
+pub fn floor(x: f64) -> f64 {
+    // Beyond 2^52 every f64 is an integer (and so are the infinities); NaN fails the test.
+    if !(x.abs() < 4_503_599_627_370_496.0) {
+        return x;
+    }
+    let t = x as i64 as f64;
+    if t > x {
+        t - 1.0
+    } else if t == 0.0 {
+        // x in [0, 1) gives +0, and -0 stays -0, as floor does.
+        0.0f64.copysign(x)
+    } else {
+        t
+    }
+}
+
 /// An instant of simulated time. `Time::INFINITY` is later than every finite instant.
 #[derive(Clone, Copy, PartialEq, Default, serde::Serialize, serde::Deserialize)]
 pub struct Time {
@@ -60,7 +80,7 @@ impl Time {
         if t == f64::INFINITY {
             return Ok(Time::INFINITY);
         }
-        let whole = t.floor();
+        let whole = floor(t);
         if whole >= MAX_EPOCH as f64 {
             return Err(TimeError::TooLarge);
         }
@@ -115,7 +135,7 @@ impl Time {
                 offset: s,
             };
         }
-        let whole = s.floor();
+        let whole = floor(s);
         if whole >= MAX_EPOCH as f64 || self.epoch >= MAX_EPOCH - whole as i64 {
             return Time::INFINITY;
         }
@@ -231,6 +251,52 @@ impl fmt::Display for Time {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn floor_is_the_library_floor_bit_for_bit() {
+        let mut xs = vec![
+            0.0,
+            -0.0,
+            0.5,
+            -0.5,
+            1.0,
+            -1.0,
+            1.0 - f64::EPSILON / 2.0,
+            -f64::MIN_POSITIVE,
+            f64::MIN_POSITIVE,
+            4_503_599_627_370_495.5,
+            -4_503_599_627_370_495.5,
+            4_503_599_627_370_496.0,
+            9.3e18,
+            -9.3e18,
+            1e300,
+            -1e300,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            f64::MAX,
+            f64::MIN,
+        ];
+        // Integers and their neighbours in ulps, over many magnitudes.
+        let mut state = 0x9e37_79b9_7f4a_7c15u64;
+        for _ in 0..20_000 {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            let mag = 10f64.powi((state % 40) as i32 - 20);
+            let x = ((state >> 11) as f64 / (1u64 << 53) as f64 - 0.5) * mag;
+            xs.push(x);
+            let r = x.round();
+            xs.extend([
+                r,
+                f64::from_bits(r.to_bits() + 1),
+                f64::from_bits(r.to_bits().max(1) - 1),
+            ]);
+        }
+        for x in xs {
+            assert_eq!(floor(x).to_bits(), x.floor().to_bits(), "floor({x:e})");
+        }
+        assert!(floor(f64::NAN).is_nan());
+    }
 
     #[test]
     fn nan_and_negative_are_rejected() {

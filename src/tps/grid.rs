@@ -5,6 +5,16 @@ use glam::DVec3;
 
 use super::msg::NONE;
 
+/// `c.rem_euclid(dims)`, with the division only for a coordinate outside the grid.
+#[inline]
+fn wrap_coord(c: i32, dims: i32) -> i32 {
+    if (0..dims).contains(&c) {
+        c
+    } else {
+        c.rem_euclid(dims)
+    }
+}
+
 /// A regular grid over `[0, extent)` in a subvolume's local frame, wrapped on periodic axes.
 #[derive(Clone, Debug)]
 pub struct CellGrid {
@@ -46,7 +56,7 @@ impl CellGrid {
     #[inline]
     pub fn coords(&self, p: DVec3) -> [i32; 3] {
         std::array::from_fn(|a| {
-            let c = (p[a] / self.cell[a]).floor();
+            let c = crate::devs::time::floor(p[a] / self.cell[a]);
             let c = if c.is_finite() {
                 c.clamp(-1e9, 1e9) as i32
             } else {
@@ -63,7 +73,7 @@ impl CellGrid {
     /// Flat index of (unwrapped) cell coordinates.
     #[inline]
     pub fn index(&self, c: [i32; 3]) -> usize {
-        let w = |a: usize| c[a].rem_euclid(self.dims[a]) as usize;
+        let w = |a: usize| wrap_coord(c[a], self.dims[a]) as usize;
         (w(2) * self.dims[1] as usize + w(1)) * self.dims[0] as usize + w(0)
     }
 
@@ -81,32 +91,22 @@ impl CellGrid {
     /// z outermost, x innermost.
     #[inline]
     pub fn neighbours(&self, c: [i32; 3], out: &mut [usize; 27]) -> usize {
-        // Wrapped coordinates along each axis, once per axis rather than once per cell.
-        let along = |a: usize| -> ([usize; 3], usize) {
-            let (lo, hi) = if self.wrap[a] {
-                match self.dims[a] {
-                    1 => (0, 0),
-                    2 => (0, 1),
-                    _ => (-1, 1),
-                }
-            } else {
-                (
-                    if c[a] > 0 { -1 } else { 0 },
-                    if c[a] < self.dims[a] - 1 { 1 } else { 0 },
-                )
-            };
-            let mut w = [0usize; 3];
-            let mut n = 0;
-            for d in lo..=hi {
-                w[n] = (c[a] + d).rem_euclid(self.dims[a]) as usize;
-                n += 1;
-            }
-            (w, n)
-        };
-        let (xs, nx) = along(0);
-        let (ys, ny) = along(1);
-        let (zs, nz) = along(2);
+        let (xs, nx) = self.around(c, 0);
+        let (ys, ny) = self.around(c, 1);
+        let (zs, nz) = self.around(c, 2);
         let (dx, dy) = (self.dims[0] as usize, self.dims[1] as usize);
+        if (nx, ny, nz) == (3, 3, 3) {
+            // The common case, with fixed trip counts the compiler unrolls.
+            for (iz, &z) in zs.iter().enumerate() {
+                for (iy, &y) in ys.iter().enumerate() {
+                    let row = (z * dy + y) * dx;
+                    for (ix, &x) in xs.iter().enumerate() {
+                        out[(iz * 3 + iy) * 3 + ix] = row + x;
+                    }
+                }
+            }
+            return 27;
+        }
         let mut n = 0;
         for &z in &zs[..nz] {
             for &y in &ys[..ny] {
@@ -118,6 +118,42 @@ impl CellGrid {
             }
         }
         n
+    }
+
+    /// The distinct wrapped coordinates next to `c` along axis `a` (itself included), in
+    /// increasing offset order, and how many there are.
+    #[inline(always)]
+    fn around(&self, c: [i32; 3], a: usize) -> ([usize; 3], usize) {
+        let dims = self.dims[a];
+        let (lo, hi) = if self.wrap[a] {
+            match dims {
+                1 => (0, 0),
+                2 => (0, 1),
+                _ => (-1, 1),
+            }
+        } else {
+            (
+                if c[a] > 0 { -1 } else { 0 },
+                if c[a] < dims - 1 { 1 } else { 0 },
+            )
+        };
+        // One division at most: the neighbours of a wrapped coordinate are one step
+        // either way, wrapped by a comparison.
+        let base = wrap_coord(c[a], dims);
+        let mut w = [0usize; 3];
+        let mut n = 0;
+        for d in lo..=hi {
+            let v = base + d;
+            w[n] = if v < 0 {
+                v + dims
+            } else if v >= dims {
+                v - dims
+            } else {
+                v
+            } as usize;
+            n += 1;
+        }
+        (w, n)
     }
 
     /// The cells that a step from the cell before `c` to `c` (along `axis`, direction
@@ -195,6 +231,33 @@ impl CellGrid {
             dims: d,
             wrap,
             heads: Vec::new(),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn neighbours_wrap_like_rem_euclid() {
+        let g = CellGrid::new(DVec3::new(5.0, 2.0, 1.0), 1.0, [true, true, true], 1000);
+        for c in [[0, 0, 0], [4, 1, 0], [-1, 3, 7], [9, -6, -1]] {
+            let mut out = [0usize; 27];
+            let n = g.neighbours(c, &mut out);
+            let mut want = Vec::new();
+            for dz in -1..=1 {
+                for dy in -1..=1 {
+                    for dx in -1..=1 {
+                        want.push(g.index([c[0] + dx, c[1] + dy, c[2] + dz]));
+                    }
+                }
+            }
+            want.sort_unstable();
+            want.dedup();
+            let mut got = out[..n].to_vec();
+            got.sort_unstable();
+            assert_eq!(got, want, "around {c:?}");
         }
     }
 }

@@ -44,8 +44,11 @@ impl Images {
     #[inline(always)]
     pub fn separation_in_image(&self, raw_ref: DVec3, raw_now: DVec3) -> DVec3 {
         let mut d = raw_ref;
-        // Nearly always within half a box: compare instead of calling `round`, which is
-        // a library call on the hot path.
+        // Nearly always within half a box: one vector comparison first, instead of
+        // calling `round` (a library call on the hot path) or six scalar tests.
+        if !raw_now.abs().cmpgt(self.half).any() {
+            return d;
+        }
         if raw_now.x > self.half.x || raw_now.x < -self.half.x {
             d.x -= self.size.x * (raw_now.x / self.size.x).round();
         }
@@ -56,6 +59,12 @@ impl Images {
             d.z -= self.size.z * (raw_now.z / self.size.z).round();
         }
         d
+    }
+
+    /// Whether every pair separated by at most `span` along each axis (nearest image) is
+    /// far from every other image, so that [`Self::other_images`] is `None` for it.
+    pub fn only_nearest_within(&self, span: DVec3) -> bool {
+        span.cmplt(self.near).all()
     }
 
     /// For a pair separated by `sep_now` (nearest image), the shift to the next-nearest

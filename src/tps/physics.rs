@@ -407,7 +407,7 @@ pub fn wrap_position(x: DVec3, box_len: DVec3, periodic: [bool; 3]) -> (DVec3, [
             continue;
         }
         let l = box_len[k];
-        let s = (x[k] / l).floor();
+        let s = crate::devs::time::floor(x[k] / l);
         let mut y = x[k] - s * l;
         let mut s = s as i32;
         if y < 0.0 {

@@ -87,7 +87,7 @@ impl SlotQueue {
     /// The bucket number of a time: monotone in the time (an f64 sum rounds monotonically).
     #[inline]
     fn number(&self, t: Time) -> i64 {
-        (t.as_f64() * self.rate).floor() as i64
+        crate::devs::time::floor(t.as_f64() * self.rate) as i64
     }
 
     #[inline]

@@ -169,6 +169,9 @@ pub struct Subvolume {
     candidates: Vec<u32>,
     touched: Vec<u32>,
     species_of: Arc<Vec<u16>>,
+    /// Blocking needs nothing but the nearest image and a fixed contact distance: the
+    /// neighbour scan's short path (see [`Self::scan`]).
+    plain_blocking: bool,
     /// Events processed since the slots were last put in cell order.
     since_sort: u64,
     stats: SubvolumeStats,
@@ -196,8 +199,17 @@ impl Subvolume {
             }
         };
         let n = members.len();
+        // Candidates lie in adjacent cells, under two cell widths apart along an axis (a
+        // third for rounding); a short wrapped axis puts every particle among them.
+        let images = world.images();
+        let span = grid.cell * 3.0;
+        let plain_blocking = matches!(region, Region::Whole)
+            && world.compression.is_none()
+            && (0..3).all(|a| !grid.wrap[a] || grid.dims[a] >= 4)
+            && images.only_nearest_within(span);
         let mut s = Subvolume {
-            images: world.images(),
+            plain_blocking,
+            images,
             world,
             region,
             grid,
@@ -517,48 +529,89 @@ impl Subvolume {
                 q = self.links[q as usize].next;
             }
         }
-        for &q in candidates.iter() {
-            let om = self.meta[q as usize];
-            if om.id == mm.id || (mm.immovable && om.immovable) {
-                continue;
+        if self.plain_blocking {
+            // The short path: `pair_event_at` for blocking with one image, no growth and no
+            // ownership test, its receding test taken before the pair's rule is read. The
+            // same operations on the same values: the same bits.
+            for &q in candidates.iter() {
+                let om = self.meta[q as usize];
+                if om.id == mm.id || (mm.immovable && om.immovable) {
+                    continue;
+                }
+                let other = &self.hot[q as usize];
+                let (tr, x_me, lag) = if other.t0 <= me.t0 {
+                    (me.t0, me_x0, me_lag)
+                } else {
+                    (other.t0, me.at(other.t0), now.since(other.t0))
+                };
+                let x_other = other.at(tr);
+                let ((a, am), (b, bm), raw) = if mm.id < om.id {
+                    ((me, mm), (other, om), x_other - x_me)
+                } else {
+                    ((other, om), (me, mm), x_me - x_other)
+                };
+                let dv = b.v - a.v;
+                let dx = self.images.separation_in_image(raw, raw + dv * lag);
+                if dx.dot(dv) >= 0.0 {
+                    continue;
+                }
+                let d = w.pair(am.species, bm.species).blocking;
+                if let Some(dt) = physics::predict_blocking(dx, dv, d) {
+                    consider(Entry {
+                        time: tr.plus(dt).max(now),
+                        kind: EventKind::Collision as u8,
+                        i: am.id,
+                        j: bm.id,
+                        aux: 0,
+                        ci: am.counter,
+                        cj: bm.counter,
+                    });
+                }
             }
-            let other = &self.hot[q as usize];
-            // The later start (either if equal: equal times are equal bits).
-            let (tr, x_me, lag) = if other.t0 <= me.t0 {
-                (me.t0, me_x0, me_lag)
-            } else {
-                (other.t0, me.at(other.t0), now.since(other.t0))
-            };
-            let x_other = other.at(tr);
-            let e = if mm.id < om.id {
-                let d = w.pair(mm.species, om.species).blocking;
-                let x = (x_me, x_other);
-                self.pair_event_at(
-                    (me, mm),
-                    (other, om),
-                    x,
-                    tr,
-                    lag,
-                    d,
-                    EventKind::Collision,
-                    now,
-                )
-            } else {
-                let d = w.pair(om.species, mm.species).blocking;
-                let x = (x_other, x_me);
-                self.pair_event_at(
-                    (other, om),
-                    (me, mm),
-                    x,
-                    tr,
-                    lag,
-                    d,
-                    EventKind::Collision,
-                    now,
-                )
-            };
-            if let Some(e) = e {
-                consider(e);
+        } else {
+            for &q in candidates.iter() {
+                let om = self.meta[q as usize];
+                if om.id == mm.id || (mm.immovable && om.immovable) {
+                    continue;
+                }
+                let other = &self.hot[q as usize];
+                // The later start (either if equal: equal times are equal bits).
+                let (tr, x_me, lag) = if other.t0 <= me.t0 {
+                    (me.t0, me_x0, me_lag)
+                } else {
+                    (other.t0, me.at(other.t0), now.since(other.t0))
+                };
+                let x_other = other.at(tr);
+                let e = if mm.id < om.id {
+                    let d = w.pair(mm.species, om.species).blocking;
+                    let x = (x_me, x_other);
+                    self.pair_event_at(
+                        (me, mm),
+                        (other, om),
+                        x,
+                        tr,
+                        lag,
+                        d,
+                        EventKind::Collision,
+                        now,
+                    )
+                } else {
+                    let d = w.pair(om.species, mm.species).blocking;
+                    let x = (x_other, x_me);
+                    self.pair_event_at(
+                        (other, om),
+                        (me, mm),
+                        x,
+                        tr,
+                        lag,
+                        d,
+                        EventKind::Collision,
+                        now,
+                    )
+                };
+                if let Some(e) = e {
+                    consider(e);
+                }
             }
         }
         // Tethers.
