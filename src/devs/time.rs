@@ -13,8 +13,8 @@ use std::fmt;
 /// buckets and cell coordinates take one on every prediction.
 #[inline]
 pub fn floor(x: f64) -> f64 {
-    // Beyond 2^52 every f64 is an integer (and so are the infinities); NaN fails the test.
-    if !(x.abs() < 4_503_599_627_370_496.0) {
+    // Beyond 2^52 every f64 is an integer (and so are the infinities); NaN goes this way.
+    if x.is_nan() || x.abs() >= 4_503_599_627_370_496.0 {
         return x;
     }
     let t = x as i64 as f64;
