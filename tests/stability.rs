@@ -868,19 +868,41 @@ fn grazing_collisions_predicted_from_far_away() {
     assert!(missed.is_empty(), "{name}: grazes missed: {missed:?}");
 }
 
-#[test]
-#[ignore = "bug: loading in the default PNT scene (restitution time 0.001, seed 3) stands still at t = 162.78 (Livelock): a loaded pair whose one member is docked (tethered to an anchor) re-loads after every tether collision, which halves the member's radial speed until it is rounding noise"]
-fn loading_in_the_pnt_scene() {
-    // Vesicles (mass 1) and synapsin (0.25) in a sphere, tethered by binding and docking:
-    // loading meets tethers. The exact scene runs to t = 1500 in about 20 s. (Seeds 1, 2, 4
-    // and 5 reach t = 400 since the session-3 merges; seed 3 does not.)
-    let text = tps_devs::pnt::DEFAULT_SCENE
-        .replace("seed = 1", "seed = 3\n[loading]\nrestitution_time = 0.001");
+/// The default PNT scene with loading (restitution time 0.001) and `seed`, run to t = 400.
+/// Vesicles (mass 1) and synapsin (0.25) in a sphere, tethered by binding and docking:
+/// loading meets tethers. Seed 3 used to stand still at t = 162.78: a docked vesicle loaded
+/// with a neighbour was pulled out of its group by its anchor tether, re-loaded with it at
+/// once, and so on at ever shorter intervals (a Zeno sequence). Tethers now pull a loaded
+/// member's group whole (`Responder::body_group`). About 8 s a seed here.
+fn pnt_with_loading(seed: u64) {
+    let what = format!("pnt + loading, seed {seed}");
+    let text = tps_devs::pnt::DEFAULT_SCENE.replace(
+        "seed = 1",
+        &format!("seed = {seed}\n[loading]\nrestitution_time = 0.001"),
+    );
     let s = tps_devs::scene::parse_scene(&text, "pnt-default.toml + loading").unwrap();
     let mut r = start(&s, [1, 1, 1], INSTANT_BOUND);
-    run_to(&mut r, 400.0, 10_000_000).unwrap_or_else(|e| panic!("{e}"));
-    let found = check_state(&r, TIGHT_PNT, "pnt + loading");
-    check_stats(&stats(&mut r), found, TIGHT_PNT, "pnt + loading");
+    run_to(&mut r, 400.0, 10_000_000).unwrap_or_else(|e| panic!("{what}: {e}"));
+    assert!(
+        r.sim.next_time().as_f64() > 400.0,
+        "{what}: stopped at t = {}",
+        r.now().as_f64()
+    );
+    let found = check_state(&r, TIGHT_PNT, &what);
+    check_stats(&stats(&mut r), found, TIGHT_PNT, &what);
+}
+
+#[test]
+fn loading_in_the_pnt_scene() {
+    pnt_with_loading(3);
+}
+
+#[test]
+#[ignore = "long: five seeds, about 45 s"]
+fn loading_in_the_pnt_scene_seeds_1_to_5() {
+    for seed in 1..=5 {
+        pnt_with_loading(seed);
+    }
 }
 
 /// Coordinates up to 500 nm: ulp(500) = 1.1e-13, so a few ulps of d = 25..40 is ~1e-14

@@ -444,6 +444,7 @@ impl Responder {
                 let approaching = dx.dot(dv) < 0.0;
                 let (mut vi, mut vj) = (self.parts[i].traj.v, self.parts[j].traj.v);
                 let mut loaded = false;
+                let mut tether_impulse = None;
                 let mut virial = 0.0;
                 let strain;
                 let (inv_i, inv_j) = (self.parts[i].inv_mass, self.parts[j].inv_mass);
@@ -474,13 +475,19 @@ impl Responder {
                     let d = tethered.expect("checked");
                     strain = (dist - d) / d;
                     if !approaching && dist > 0.0 {
+                        // A tether from outside a loaded group pulls the group whole.
                         let n = dx / dist;
-                        let jimp = physics::collision_impulse(n, dv, inv_i, inv_j, e);
-                        (vi, vj) = physics::apply_pair_impulse(vi, vj, inv_i, inv_j, jimp);
+                        let (bi, bj) = (self.body_inv_mass(c.i, c.j), self.body_inv_mass(c.j, c.i));
+                        if bi + bj > 0.0 {
+                            tether_impulse = Some(physics::collision_impulse(n, dv, bi, bj, e));
+                        }
                     }
                 }
-                // A load has already moved every member at the group's velocity.
-                if !loaded {
+                if let Some(jimp) = tether_impulse {
+                    self.kick_body(c.i, c.j, jimp, t);
+                    self.kick_body(c.j, c.i, -jimp, t);
+                } else if !loaded {
+                    // A load has already moved every member at the group's velocity.
                     self.respond(c.i, xi, vi, t);
                     self.respond(c.j, xj, vj, t);
                 }
@@ -505,15 +512,17 @@ impl Responder {
                 let x = self.parts[i].traj.at(t);
                 let dx = self.world.separation(x, p);
                 let dist = dx.length();
-                let mut v = self.parts[i].traj.v;
+                let v = self.parts[i].traj.v;
                 let strain = (dist - link.tether.length) / link.tether.length;
-                // Δv = 0 − v; separating when Δx·Δv > 0.
-                if dx.dot(-v) > 0.0 && dist > 0.0 {
-                    let jimp =
-                        physics::collision_impulse(dx / dist, -v, self.parts[i].inv_mass, 0.0, e);
-                    v = physics::apply_impulse(v, self.parts[i].inv_mass, jimp);
+                // Δv = 0 − v; separating when Δx·Δv > 0. The anchor is immovable (inverse
+                // mass 0) and pulls a loaded member's group whole.
+                let inv = self.body_inv_mass(c.i, NONE);
+                if dx.dot(-v) > 0.0 && dist > 0.0 && inv > 0.0 {
+                    let jimp = physics::collision_impulse(dx / dist, -v, inv, 0.0, e);
+                    self.kick_body(c.i, NONE, jimp, t);
+                } else {
+                    self.respond(c.i, x, v, t);
                 }
-                self.respond(c.i, x, v, t);
                 self.record_with(
                     port::COLLISION,
                     EventKind::TetherCollision,
@@ -527,7 +536,7 @@ impl Responder {
                 let i = c.i as usize;
                 let wall = self.world.walls[c.aux as usize];
                 let x = self.parts[i].traj.at(t);
-                let mut v = self.parts[i].traj.v;
+                let v = self.parts[i].traj.v;
                 let n = wall.normal(x);
                 // Growing radii: the surface closes on the wall ṙ faster.
                 let rdot = self.world.species[self.parts[i].species as usize].radius
@@ -541,7 +550,7 @@ impl Responder {
                 };
                 // A loaded group meets the wall as one body: its total mass takes the
                 // impulse, so it keeps moving together instead of colliding with itself.
-                let inv = self.body_inv_mass(c.i);
+                let inv = self.body_inv_mass(c.i, NONE);
                 let jw = match wall {
                     _ if !moving_out => DVec3::ZERO,
                     Wall::Plane { high, .. } if rdot > 0.0 => {
@@ -550,10 +559,7 @@ impl Responder {
                     }
                     _ => physics::wall_impulse(n, v, inv, e),
                 };
-                if !self.kick_group(c.i, jw, t) {
-                    v = physics::apply_impulse(v, self.parts[i].inv_mass, jw);
-                    self.respond(c.i, x, v, t);
-                }
+                self.kick_body(c.i, NONE, jw, t);
                 self.record(port::COLLISION, EventKind::WallCollision, c.i, NONE);
                 self.try_dock(c.i, c.aux as u16, x, t);
             }
@@ -714,30 +720,50 @@ impl Responder {
         1.0 / m
     }
 
-    /// Inverse mass of the body particle `i` moves with: its loaded group, or itself.
-    fn body_inv_mass(&self, i: u32) -> f64 {
-        match self.group_of[i as usize] {
+    /// The body an outside impulse on particle `i` moves: its loaded group whole, or `i`
+    /// alone (`NONE`). An impulse from a wall, an anchor, a random impulse or a tether to a
+    /// particle outside the group acts on the group as one rigid body: were it to move one
+    /// member, the group's common motion would break, the member would collide with its
+    /// own group again (a chord), and a member held by a tether could re-load and be pulled
+    /// out again at ever shorter intervals without end (a Zeno livelock). `partner` is the
+    /// other particle of a pair impulse (`NONE` for none); between two members of one
+    /// group an impulse is internal and moves each alone.
+    fn body_group(&self, i: u32, partner: u32) -> u32 {
+        let g = self.group_of[i as usize];
+        if partner != NONE && self.group_of[partner as usize] == g {
+            NONE
+        } else {
+            g
+        }
+    }
+
+    /// Inverse mass of the body of `i` against `partner` (see [`Self::body_group`]): its
+    /// group's total mass (0 if a member is immovable), or its own.
+    fn body_inv_mass(&self, i: u32, partner: u32) -> f64 {
+        match self.body_group(i, partner) {
             NONE => self.parts[i as usize].inv_mass,
             g => self.side_inv_mass(&self.groups[g as usize].members),
         }
     }
 
-    /// Applies momentum `dp` to the loaded group of particle `i`, if it is in one, moving
-    /// every member at the new common velocity. False if `i` is not loaded.
-    fn kick_group(&mut self, i: u32, dp: DVec3, t: Time) -> bool {
-        let g = self.group_of[i as usize];
-        if g == NONE {
-            return false;
-        }
-        let inv = self.body_inv_mass(i);
-        let v = self.parts[i as usize].traj.v + dp * inv;
-        let mut members = self.groups[g as usize].members.clone();
-        members.sort_unstable();
+    /// Applies momentum `dp` to the body of `i` against `partner` (see
+    /// [`Self::body_group`]): every member of a loaded group moves at the new common
+    /// velocity, since the group shares one velocity; a lone particle takes it alone.
+    fn kick_body(&mut self, i: u32, partner: u32, dp: DVec3, t: Time) {
+        let inv = self.body_inv_mass(i, partner);
+        let v = physics::apply_impulse(self.parts[i as usize].traj.v, inv, dp);
+        let members = match self.body_group(i, partner) {
+            NONE => vec![i],
+            g => {
+                let mut m = self.groups[g as usize].members.clone();
+                m.sort_unstable();
+                m
+            }
+        };
         for m in members {
             let x = self.parts[m as usize].traj.at(t);
             self.respond(m, x, v, t);
         }
-        true
     }
 
     /// Restitutes group `g`: the loads in reverse order, each giving back the velocities
@@ -952,7 +978,9 @@ impl Responder {
         let v = physics::random_impulse_velocity(p.traj.v, ri.alpha, ri.kt, p.mass, xi);
         let dp = (v - p.traj.v) * p.mass;
         // A loaded member passes its kick to the whole group.
-        if !self.kick_group(id, dp, t) {
+        if self.group_of[id as usize] != NONE {
+            self.kick_body(id, NONE, dp, t);
+        } else {
             self.respond(id, x, v, t);
         }
         self.record(port::IMPULSE, EventKind::Impulse, id, NONE);
