@@ -55,3 +55,41 @@ fn loading_never_creates_energy() {
         "box = [10.0, 10.0, 10.0]\nperiodic = [true, true, true]",
     );
 }
+
+#[test]
+fn loading_with_taut_tethers_never_creates_energy_and_keeps_momentum() {
+    // Chains of beads tethered at d_t − d_b = 1e-6 (scenes/stiff/taut_chains.toml, elastic,
+    // no RI): every load meets tethers, and a tether from outside a loaded group pulls the
+    // group whole (`Responder::body_group`). Tether impulses between groups conserve
+    // momentum like pair collisions, so the total momentum moves only at wall collisions;
+    // the chains sit mid-box and the check stops at the first wall record.
+    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/scenes/stiff/taut_chains.toml");
+    let text = std::fs::read_to_string(path).unwrap().replace(
+        "seed = 1\n",
+        "seed = 1\n[loading]\nrestitution_time = 0.01\n",
+    );
+    let mut run = start(&scene(&text));
+    let (e0, p0, s0) = kinetics(&run);
+    let mut loads = 0;
+    for k in 0..40 {
+        run.run_events(1000, |_| {}).unwrap();
+        let t = run.now();
+        let (e, p, _) = kinetics(&run);
+        assert!(
+            e <= e0 * (1.0 + 1e-9),
+            "kinetic energy {e0} -> {e} after {} events",
+            1000 * (k + 1)
+        );
+        if run.trace.tally().wall_collisions == 0 {
+            assert!(
+                (p - p0).length() <= 1e-12 * s0,
+                "momentum {p0} -> {p} after {} events",
+                1000 * (k + 1)
+            );
+        }
+        let g = geometry(&run, t);
+        assert!(g.overlap < 1e-9 && g.tether_excess < 1e-9, "{g:?}");
+        loads = run.responder().stats().loads;
+    }
+    assert!(loads > 100, "only {loads} loads");
+}
