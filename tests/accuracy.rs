@@ -1,7 +1,7 @@
 //! The work-precision suites: the Brownian-dynamics baseline against free diffusion and
 //! hard-core exclusion, loading at restitution time 0 against the exact run, the low-φ
-//! long-time self-diffusion of the TPS RI gas against Cichocki–Felderhof, and the
-//! `accuracy` command's CSV.
+//! long-time self-diffusion of the TPS RI gas against Cichocki–Felderhof, the Figure-15
+//! series error of the PNT rows, and the `accuracy` command's CSV.
 
 use std::process::Command;
 
@@ -10,8 +10,13 @@ use rand::SeedableRng;
 use rand_xoshiro::Xoshiro256PlusPlus;
 use tps_devs::accuracy::bd::BrownianBox;
 use tps_devs::accuracy::diffusion::{mean_and_standard_error, tps_diffusion, DiffusionSetup};
-use tps_devs::accuracy::restitution::measure;
-use tps_devs::accuracy::{restitution_setup, window_setup, COLUMNS, WINDOW_SETTINGS};
+use tps_devs::accuracy::restitution::{
+    measure, pnt_setup, series_error, PNT_DISTANCE, PNT_REMAINING,
+};
+use tps_devs::accuracy::{
+    restitution_setup, restitution_times, window_setup, COLUMNS, WINDOW_SETTINGS,
+};
+use tps_devs::pnt::observe::Sample;
 use tps_devs::tps::rng::uniform01;
 
 #[test]
@@ -118,6 +123,32 @@ fn restitution_time_zero_is_the_exact_run() {
 }
 
 #[test]
+fn figure15_series_error_is_the_rms_over_sample_times() {
+    let sample = |t: f64, remaining: usize, d: f64| Sample {
+        t,
+        vesicles_remaining: remaining,
+        docked: 0,
+        released_total: 0,
+        recycled_total: 0,
+        mean_normalized_distance: d,
+        bound_synapsin_fraction: 0.0,
+        clusters: 0,
+        largest_cluster: 0,
+    };
+    let exact = [sample(0.0, 200, 0.2), sample(5.0, 190, 0.3)];
+    let run = [sample(0.0, 197, 0.5), sample(5.0, 194, -0.1)];
+    let e = series_error(&run, &exact).unwrap();
+    // Differences (0.3, −0.4) and (−3, 4): RMS √((0.09 + 0.16)/2) and √((9 + 16)/2).
+    assert!((e.distance - 0.125f64.sqrt()).abs() < 1e-15, "{e:?}");
+    assert_eq!(e.remaining, 12.5f64.sqrt());
+    assert_eq!(e.samples, 2);
+    assert_eq!(series_error(&exact, &exact).unwrap().distance, 0.0);
+    let shifted = [sample(0.0, 200, 0.2), sample(6.0, 190, 0.3)];
+    assert!(series_error(&shifted, &exact).is_err());
+    assert!(series_error(&exact[..1], &exact).is_err());
+}
+
+#[test]
 fn low_density_ri_gas_diffuses_at_cichocki_felderhof() {
     // φ = 0.05, λ = 100 at D0 = 1: 1000 spheres over 32 Brownian times. D_L/D0 = 1 − 2.10φ
     // = 0.895 to first order in φ. The bound is 4 standard errors of the measurement plus
@@ -160,10 +191,16 @@ fn accuracy_command_writes_a_parseable_csv() {
         String::from_utf8_lossy(&out.stderr)
     );
     let (header, rows) = tps_devs::output::read_csv(&dir.join("accuracy.csv")).unwrap();
-    assert_eq!(header, COLUMNS);
-    // exact, another seed and two restitution times, each with Z and the light mean free time.
-    assert_eq!(rows.len(), 8);
-    let col = |name: &str| COLUMNS.iter().position(|c| *c == name).unwrap();
+    assert_eq!(header[..COLUMNS.len()], COLUMNS);
+    assert_eq!(header[COLUMNS.len()..], ["samples"]);
+    // The gas: exact, another seed and two restitution times, each with Z and the light
+    // mean free time. The nerve terminal: exact, another seed, restitution time 0 and the
+    // same two times, each with the two Figure-15 errors.
+    let times = restitution_times(true);
+    assert_eq!(times.len(), 2);
+    assert_eq!(rows.len(), 8 + 2 * (3 + times.len()));
+    let col = |name: &str| header.iter().position(|c| c == name).unwrap();
+    let num = |r: &Vec<String>, name: &str| -> f64 { r[col(name)].parse().unwrap() };
     for r in &rows {
         assert_eq!(r[col("suite")], "restitution");
         for c in [
@@ -187,6 +224,60 @@ fn accuracy_command_writes_a_parseable_csv() {
     }
     assert!(dir.join("restitution_z_seconds.png").exists());
     assert!(dir.join("restitution_z_events.svg").exists());
+    // The PNT rows: each series error is a difference from the exact run (reference 0).
+    let pnt: Vec<&Vec<String>> = rows
+        .iter()
+        .filter(|r| r[col("series")].starts_with("PNT"))
+        .collect();
+    assert_eq!(pnt.len(), 2 * (3 + times.len()));
+    let find = |series: &str, tau: f64, obs: &str| {
+        let hits: Vec<&&Vec<String>> = pnt
+            .iter()
+            .filter(|r| {
+                r[col("series")] == series
+                    && num(r, "knob_value") == tau
+                    && r[col("observable")] == obs
+            })
+            .collect();
+        assert_eq!(hits.len(), 1, "{series} at {tau}, {obs}: {hits:?}");
+        (*hits[0]).clone()
+    };
+    let (dist, remaining) = (PNT_DISTANCE, PNT_REMAINING);
+    let exact = find("PNT exact", 0.0, dist);
+    assert_eq!(exact[col("reference_kind")], "self");
+    let setup = pnt_setup(true);
+    for r in &pnt {
+        assert_eq!(num(r, "reference"), 0.0);
+        assert_eq!(num(r, "abs_error"), num(r, "value"));
+        // Sampled every 5 from 0 to the end, at the same times in every run.
+        assert_eq!(num(r, "samples"), setup.until / 5.0 + 1.0, "{r:?}");
+        // Normalized distances lie in [0, 1]; 200 vesicles at most remain.
+        let bound = if r[col("observable")] == dist {
+            1.0
+        } else {
+            200.0
+        };
+        assert!(num(r, "value") < bound, "{r:?}");
+    }
+    for obs in [dist, remaining] {
+        assert_eq!(num(&find("PNT exact", 0.0, obs), "value"), 0.0);
+        // Loading at restitution time 0 is the exact run: the same series and events.
+        let zero = find("PNT loading", 0.0, obs);
+        assert_eq!(num(&zero, "value"), 0.0, "{zero:?}");
+        assert_eq!(num(&zero, "events"), num(&exact, "events"));
+    }
+    // Another seed and loading both move the vesicles: their distance series differ.
+    assert!(num(&find("PNT exact seed 2", 0.0, dist), "value") > 0.0);
+    for &tau in times {
+        let r = find("PNT loading", tau, dist);
+        assert!(num(&r, "value") > 0.0, "{r:?}");
+    }
+    assert!(dir
+        .join("restitution_figure_15_distance_rms_error_seconds.png")
+        .exists());
+    assert!(dir
+        .join("restitution_figure_15_remaining_rms_error_events.svg")
+        .exists());
     let _ = std::fs::remove_dir_all(&dir);
     let out = Command::new(env!("CARGO_BIN_EXE_tps-devs"))
         .args(["accuracy", "nonsense", "--quick", "--out"])

@@ -93,6 +93,15 @@ impl Row {
     pub fn rel_error(&self) -> f64 {
         self.abs_error() / self.reference.abs()
     }
+    /// The error a plot shows: relative, or absolute where the reference is 0 (an error
+    /// measured as a difference from the reference run, such as an RMS over a series).
+    pub fn plotted_error(&self) -> f64 {
+        if self.reference == 0.0 {
+            self.abs_error()
+        } else {
+            self.rel_error()
+        }
+    }
 }
 
 /// The columns of `accuracy.csv`, in order.
@@ -170,8 +179,8 @@ impl Report {
     }
 
     /// Writes `accuracy.csv` and, per observable, `<suite>_<observable>_seconds.png/.svg`
-    /// (and `_events` for the restitution suite): relative error against run time, log–log,
-    /// one series per method and system. Rows that are their own reference (error 0) are
+    /// (and `_events` for the restitution suite): relative error (absolute where the
+    /// reference is 0) against run time, log–log, one series per method and system. Rows that are their own reference (error 0) are
     /// left out of the plots.
     pub fn write(&self, out: &Path) -> Result<Vec<PathBuf>, String> {
         std::fs::create_dir_all(out).map_err(|e| format!("{}: {e}", out.display()))?;
@@ -201,7 +210,7 @@ impl Report {
                     } else {
                         r.wall_seconds
                     };
-                    let y = r.rel_error();
+                    let y = r.plotted_error();
                     if !(x > 0.0 && y > 0.0 && x.is_finite() && y.is_finite()) {
                         continue;
                     }
@@ -224,17 +233,18 @@ impl Report {
                 let log_x = hi >= 10.0 * lo;
                 let stem = out.join(format!("{}_{}_{axis}", self.suite.name(), slug(obs)));
                 let title = format!("{}: error of {obs} against {label}", self.suite.name());
+                let relative = self
+                    .rows
+                    .iter()
+                    .any(|r| r.observable == obs && r.reference != 0.0);
+                let y_label = if relative {
+                    format!("relative error of {obs}")
+                } else {
+                    obs.to_string()
+                };
                 files.extend(
-                    xy_plot(
-                        &stem,
-                        &title,
-                        label,
-                        &format!("relative error of {obs}"),
-                        &series,
-                        log_x,
-                        true,
-                    )
-                    .map_err(|e| e.to_string())?,
+                    xy_plot(&stem, &title, label, &y_label, &series, log_x, true)
+                        .map_err(|e| e.to_string())?,
                 );
             }
         }
@@ -258,6 +268,15 @@ pub fn run_suite(suite: Suite, o: &AccuracyOptions) -> Result<Report, String> {
         Suite::Window => window_suite(o)?,
     };
     Ok(Report { suite, rows })
+}
+
+/// The restitution times of the restitution suite (besides the exact runs).
+pub fn restitution_times(quick: bool) -> &'static [f64] {
+    if quick {
+        &[0.01, 0.1]
+    } else {
+        &[0.001, 0.003, 0.01, 0.03, 0.1]
+    }
 }
 
 /// The heavy–light scene of the restitution suite.
@@ -286,11 +305,7 @@ pub fn restitution_setup(quick: bool) -> LoadingSetup {
 
 fn restitution_suite(o: &AccuracyOptions) -> Result<Vec<Row>, String> {
     let setup = restitution_setup(o.quick);
-    let times: &[f64] = if o.quick {
-        &[0.01, 0.1]
-    } else {
-        &[0.001, 0.003, 0.01, 0.03, 0.1]
-    };
+    let times = restitution_times(o.quick);
     let exact = restitution::measure(&setup, None)?;
     let report = |what: &str, m: &restitution::LoadingMeasured| {
         if o.progress {
@@ -344,6 +359,7 @@ fn restitution_suite(o: &AccuracyOptions) -> Result<Vec<Row>, String> {
             });
         }
     }
+    rows.extend(restitution::pnt_rows(o.quick, times, o.progress)?);
     Ok(rows)
 }
 
