@@ -273,10 +273,10 @@ fn accuracy_command_writes_a_parseable_csv() {
         assert!(num(&r, "value") > 0.0, "{r:?}");
     }
     assert!(dir
-        .join("restitution_figure_15_distance_rms_error_seconds.png")
+        .join("restitution_figure_15_distance_seconds.png")
         .exists());
     assert!(dir
-        .join("restitution_figure_15_remaining_rms_error_events.svg")
+        .join("restitution_figure_15_vesicles_remaining_events.svg")
         .exists());
     let _ = std::fs::remove_dir_all(&dir);
     let out = Command::new(env!("CARGO_BIN_EXE_tps-devs"))

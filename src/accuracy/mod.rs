@@ -180,7 +180,8 @@ impl Report {
 
     /// Writes `accuracy.csv` and, per observable, `<suite>_<observable>_seconds.png/.svg`
     /// (and `_events` for the restitution suite): relative error (absolute where the
-    /// reference is 0) against run time, log–log, one series per method and system. Rows that are their own reference (error 0) are
+    /// reference is 0) against run time, each axis log-scaled where it spans a decade, one
+    /// series per method and system. Rows that are their own reference (error 0) are
     /// left out of the plots.
     pub fn write(&self, out: &Path) -> Result<Vec<PathBuf>, String> {
         std::fs::create_dir_all(out).map_err(|e| format!("{}: {e}", out.display()))?;
@@ -227,10 +228,14 @@ impl Report {
                     continue;
                 }
                 // A log axis spanning less than a decade gets no tick labels from the
-                // plotting helper, so such a narrow run-time range is drawn linear.
-                let xs = series.iter().flat_map(|s| s.points.iter().map(|p| p.0));
-                let (lo, hi) = xs.fold((f64::INFINITY, 0.0f64), |(a, b), x| (a.min(x), b.max(x)));
-                let log_x = hi >= 10.0 * lo;
+                // plotting helper, so such a narrow range is drawn linear.
+                let spans_a_decade = |v: &dyn Fn(&(f64, f64)) -> f64| {
+                    let vs = series.iter().flat_map(|s| s.points.iter().map(v));
+                    let (lo, hi) =
+                        vs.fold((f64::INFINITY, 0.0f64), |(a, b), x| (a.min(x), b.max(x)));
+                    hi >= 10.0 * lo
+                };
+                let (log_x, log_y) = (spans_a_decade(&|p| p.0), spans_a_decade(&|p| p.1));
                 let stem = out.join(format!("{}_{}_{axis}", self.suite.name(), slug(obs)));
                 let title = format!("{}: error of {obs} against {label}", self.suite.name());
                 let relative = self
@@ -240,10 +245,10 @@ impl Report {
                 let y_label = if relative {
                     format!("relative error of {obs}")
                 } else {
-                    obs.to_string()
+                    format!("error of {obs}")
                 };
                 files.extend(
-                    xy_plot(&stem, &title, label, &y_label, &series, log_x, true)
+                    xy_plot(&stem, &title, label, &y_label, &series, log_x, log_y)
                         .map_err(|e| e.to_string())?,
                 );
             }

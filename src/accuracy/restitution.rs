@@ -229,10 +229,10 @@ pub fn series_error(run: &[Sample], exact: &[Sample]) -> Result<SeriesError, Str
     })
 }
 
-/// Observables of the PNT rows: the RMS differences of [`SeriesError`], whose reference
-/// is 0 (the exact run's own series).
-pub const PNT_DISTANCE: &str = "Figure-15 distance RMS error";
-pub const PNT_REMAINING: &str = "Figure-15 remaining RMS error";
+/// Observables of the PNT rows. A row's value is the RMS error of [`SeriesError`], a
+/// difference from the exact run's series, so its reference is 0.
+pub const PNT_DISTANCE: &str = "Figure-15 distance";
+pub const PNT_REMAINING: &str = "Figure-15 vesicles remaining";
 
 /// The PNT system of the suite: shorter for `quick`.
 pub fn pnt_setup(quick: bool) -> PntLoadingSetup {
