@@ -303,6 +303,12 @@ impl Pnt {
         Ok(pnt)
     }
 
+    /// Distance of a vesicle centre at `x` from the active zone's centre, in compartment
+    /// diameters: the quantity whose mean over remaining vesicles Figure 15 plots.
+    pub fn normalized_distance(&self, x: DVec3) -> f64 {
+        (x - self.active_zone).length() / (2.0 * self.radius)
+    }
+
     /// The PNT coupled model of Figure 12 with its own `action` model, which fires the
     /// scene's action potentials.
     pub fn build(&self) -> Coupled<Msg> {

@@ -54,6 +54,20 @@ fn take_due(q: &mut BinaryHeap<Reverse<(Time, u32)>>, t: Time) -> Vec<u32> {
     ids
 }
 
+/// How long synapsin `id` stays without affinity after action potential `k`: an
+/// exponential time at `rate` (the kinase's recovery), keyed by the particle and the action
+/// potential so that every engine, and the time-stepped baseline, draws the same.
+pub fn affinity_recovery_delay(seed: u64, id: u32, k: u32, rate: f64) -> f64 {
+    let mut rng = keyed_rng(seed, DrawKind::Affinity, id as u64, NONE as u64, k as u64);
+    exponential(&mut rng, rate)
+}
+
+/// Whether docked vesicle `id` fuses at action potential `k`, with the release probability.
+pub fn fuses(seed: u64, id: u32, k: u32, probability: f64) -> bool {
+    let mut rng = keyed_rng(seed, DrawKind::Fusion, id as u64, NONE as u64, k as u64);
+    uniform01(&mut rng) < probability
+}
+
 /// Fires action potentials at given times, numbered from 0.
 #[derive(Clone)]
 pub struct Action {
@@ -188,17 +202,8 @@ impl Atomic<Msg> for Kinase {
                 self.pending.clear();
                 if self.recovery_rate > 0.0 {
                     for &id in &self.synapsin {
-                        let mut rng = keyed_rng(
-                            self.seed,
-                            DrawKind::Affinity,
-                            id as u64,
-                            NONE as u64,
-                            *k as u64,
-                        );
-                        self.pending.push(Reverse((
-                            t.plus(exponential(&mut rng, self.recovery_rate)),
-                            id,
-                        )));
+                        let delay = affinity_recovery_delay(self.seed, id, *k, self.recovery_rate);
+                        self.pending.push(Reverse((t.plus(delay), id)));
                     }
                 }
             }
@@ -300,14 +305,7 @@ impl Atomic<Msg> for Fusion {
             match (port, m) {
                 (0, Msg::Signal(Signal::ActionPotential(k))) => {
                     for &id in &self.docked {
-                        let mut rng = keyed_rng(
-                            self.seed,
-                            DrawKind::Fusion,
-                            id as u64,
-                            NONE as u64,
-                            *k as u64,
-                        );
-                        if uniform01(&mut rng) < self.probability {
+                        if fuses(self.seed, id, *k, self.probability) {
                             self.scheduled.push(Reverse((t.plus(self.delay), id)));
                         }
                     }

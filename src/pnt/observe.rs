@@ -15,7 +15,7 @@ use crate::output::{
     XyzCell, XyzProgress, XyzWriter,
 };
 use crate::tps::msg::{EventKind, Msg, Signal, TetherEnd};
-use crate::tps::responder::Responder;
+use crate::tps::responder::{Link, Responder};
 use crate::tps::run::{Provenance, RunStats, TpsRun};
 
 /// Columns of `series.csv`.
@@ -46,10 +46,42 @@ pub struct Sample {
     pub largest_cluster: usize,
 }
 
+/// What the observables need of one particle: the one view every method (the event-driven
+/// responder, the time-stepped baseline of `accuracy::bd_pnt`) gives of its state, so that
+/// one definition of the series serves them all.
+#[derive(Clone, Copy, Debug)]
+pub struct ParticleView<'a> {
+    pub species: u16,
+    pub present: bool,
+    pub position: glam::DVec3,
+    pub links: &'a [Link],
+}
+
 /// Computes the observables from the responder's state at `t`.
 pub fn sample(pnt: &Pnt, r: &Responder, t: Time, released_total: usize) -> Sample {
+    let views: Vec<ParticleView> = r
+        .particles()
+        .iter()
+        .map(|p| ParticleView {
+            species: p.species,
+            present: p.present,
+            position: p.traj.at(t),
+            links: &p.links,
+        })
+        .collect();
     let recycled_total = r.insertions_total() as usize;
-    let ps = r.particles();
+    sample_of(pnt, t.as_f64(), &views, released_total, recycled_total)
+}
+
+/// The observables of particles `ps` (indexed by particle id) at `t`: the definition of
+/// the Figure-15 series and the rest of `series.csv`.
+pub fn sample_of(
+    pnt: &Pnt,
+    t: f64,
+    ps: &[ParticleView],
+    released_total: usize,
+    recycled_total: usize,
+) -> Sample {
     let mut remaining = 0;
     let mut docked = 0;
     let mut dist = 0.0;
@@ -66,7 +98,7 @@ pub fn sample(pnt: &Pnt, r: &Responder, t: Time, released_total: usize) -> Sampl
             {
                 docked += 1;
             }
-            dist += (p.traj.at(t) - pnt.active_zone).length() / (2.0 * pnt.radius);
+            dist += pnt.normalized_distance(p.position);
         } else if Some(p.species) == pnt.synapsin {
             syn += 1;
             if p.links
@@ -91,7 +123,7 @@ pub fn sample(pnt: &Pnt, r: &Responder, t: Time, released_total: usize) -> Sampl
         if !p.present {
             continue;
         }
-        for l in &p.links {
+        for l in p.links {
             if let TetherEnd::Particle(j) = l.tether.other {
                 let (a, b) = (find(&mut parent, i), find(&mut parent, j as usize));
                 if a != b {
@@ -109,7 +141,7 @@ pub fn sample(pnt: &Pnt, r: &Responder, t: Time, released_total: usize) -> Sampl
     }
     let sizes: Vec<usize> = count.into_iter().filter(|&c| c >= 2).collect();
     Sample {
-        t: t.as_f64(),
+        t,
         vesicles_remaining: remaining,
         docked,
         released_total,

@@ -216,6 +216,38 @@ fn dynamic_serial(i: u32, counter: u32) -> u64 {
     (1 << 63) | ((i as u64) << 32) | counter as u64
 }
 
+/// Where recycling puts a removed particle of radius `r` back: the first of up to 10,000
+/// tries that lies in the ball (`center`, `radius`), inside every wall, and where `clash`
+/// finds no particle within blocking distance. Try `k` draws its point from `rng_for(k)`:
+/// uniform in the cube around the ball, kept if inside it. `None` if every try fails.
+pub fn insertion_spot<R: rand::RngCore>(
+    world: &World,
+    center: DVec3,
+    radius: f64,
+    r: f64,
+    mut rng_for: impl FnMut(u64) -> R,
+    clash: impl Fn(DVec3) -> bool,
+) -> Option<DVec3> {
+    for attempt in 0..10_000u64 {
+        let mut rng = rng_for(attempt);
+        let u = DVec3::new(
+            uniform01(&mut rng),
+            uniform01(&mut rng),
+            uniform01(&mut rng),
+        ) * 2.0
+            - DVec3::ONE;
+        if u.length_squared() > 1.0 {
+            continue;
+        }
+        let x = center + u * radius;
+        if world.walls.iter().any(|w| w.crosses(x, r)) || clash(x) {
+            continue;
+        }
+        return Some(x);
+    }
+    None
+}
+
 /// Unwrapped position of `p` at `t`: its trajectory plus the periodic images it crossed.
 pub fn unwrapped_position(world: &World, p: &Particle, t: Time) -> DVec3 {
     let l = world.space.box_len();
@@ -838,10 +870,8 @@ impl Responder {
         if !self.free_valence(i) {
             return;
         }
-        if let Wall::SphereInside { center, .. } = self.world.walls[wall as usize] {
-            if (x - center).normalize_or_zero().dot(rule.axis) < rule.cos_cap {
-                return;
-            }
+        if !rule.covers(&self.world.walls[wall as usize], x) {
+            return;
         }
         let key = self.parts[i as usize].counter as u64;
         let mut rng = keyed_rng(
@@ -993,37 +1023,24 @@ impl Responder {
         let r = sp.radius;
         let kt = sp.ri.map_or(0.0, |ri| ri.kt);
         let counter = self.parts[i].counter as u64;
-        for attempt in 0..10_000u64 {
-            let mut rng = keyed_rng(
-                self.world.seed,
-                DrawKind::Placement,
-                id as u64,
-                attempt,
-                counter,
-            );
-            let u = DVec3::new(
-                uniform01(&mut rng),
-                uniform01(&mut rng),
-                uniform01(&mut rng),
-            ) * 2.0
-                - DVec3::ONE;
-            if u.length_squared() > 1.0 {
-                continue;
-            }
-            let x = center + u * radius;
-            if self.world.walls.iter().any(|w| w.crosses(x, r)) {
-                continue;
-            }
-            let me = self.parts[i].species;
-            let clash = self.parts.iter().enumerate().any(|(j, q)| {
-                q.present
-                    && j != i
-                    && self.world.separation(x, q.traj.at(t)).length()
-                        < self.world.pair(me, q.species).blocking
-            });
-            if clash {
-                continue;
-            }
+        let me = self.parts[i].species;
+        let seed = self.world.seed;
+        let spot = insertion_spot(
+            &self.world,
+            center,
+            radius,
+            r,
+            |attempt| keyed_rng(seed, DrawKind::Placement, id as u64, attempt, counter),
+            |x| {
+                self.parts.iter().enumerate().any(|(j, q)| {
+                    q.present
+                        && j != i
+                        && self.world.separation(x, q.traj.at(t)).length()
+                            < self.world.pair(me, q.species).blocking
+                })
+            },
+        );
+        if let Some(x) = spot {
             let v = if kt > 0.0 && self.parts[i].inv_mass > 0.0 {
                 let mut vr = keyed_rng(
                     self.world.seed,
@@ -1044,7 +1061,6 @@ impl Responder {
             self.stats.insertions += 1;
             self.inserted_total += 1;
             self.record(port::INSERTION, EventKind::Insertion, id, NONE);
-            return;
         }
     }
 

@@ -169,6 +169,20 @@ pub struct WallBinding {
     pub off_rate: f64,
 }
 
+impl WallBinding {
+    /// True if a particle centred at `x` touches `wall` inside this rule's cap (a spherical
+    /// wall: within the half-angle around `axis` seen from the centre; any other wall: all
+    /// of it).
+    pub fn covers(&self, wall: &Wall, x: DVec3) -> bool {
+        match *wall {
+            Wall::SphereInside { center, .. } => {
+                (x - center).normalize_or_zero().dot(self.axis) >= self.cos_cap
+            }
+            Wall::Plane { .. } => true,
+        }
+    }
+}
+
 /// Loading (from the TPS thesis): colliding particles join a group that moves at its
 /// common (full, not only normal) velocity, and get their relative motion and collision
 /// impulses back at a restitution time. Fewer events for a light particle rattling
