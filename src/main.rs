@@ -41,13 +41,13 @@ enum Command {
     /// synapsin binding: means and 95% intervals) and a plot.
     Sweep(SweepCli),
     /// Work-precision report: error against run time for a knob (restitution, overdamped,
-    /// brownian, window); writes accuracy.csv and log–log plots.
+    /// brownian, window, brownian-pnt); writes accuracy.csv and log–log plots.
     Accuracy(AccuracyCli),
 }
 
 #[derive(Args)]
 struct AccuracyCli {
-    /// restitution, overdamped, brownian or window.
+    /// restitution, overdamped, brownian, window or brownian-pnt.
     suite: String,
     /// Output folder.
     #[arg(long, default_value = "out")]

@@ -148,57 +148,82 @@ fn min_image(d: DVec3, l: f64) -> DVec3 {
     d - (d / l).round() * l
 }
 
-/// A cell list over the periodic box: cells at least σ wide, so every sphere a proposal can
-/// touch is in its own cell or the 26 around it.
-struct CellList {
+/// A cell list over a cube, periodic (the Brownian box) or bounded (a compartment's
+/// bounding cube, [`super::bd_pnt`]): cells at least the largest blocking distance wide, so
+/// every sphere a proposal can touch is in its own cell or the 26 around it.
+pub(crate) struct CellList {
     /// Cells per axis.
     n: usize,
     side: f64,
+    /// Lower corner of the cube.
+    origin: DVec3,
+    periodic: bool,
     cells: Vec<Vec<u32>>,
 }
 
 impl CellList {
     fn new(wrapped: &[DVec3], box_len: f64, sigma: f64) -> CellList {
-        // Fewer than three cells per axis would visit a cell twice; one cell then holds all.
-        // Wider cells than σ are still correct; a few per sphere is enough.
-        let cap = ((8 * wrapped.len().max(1)) as f64).cbrt().ceil();
-        let n = (box_len / sigma).floor().min(cap).max(1.0) as usize;
-        let n = if n < 3 { 1 } else { n };
-        let mut c = CellList {
-            n,
-            side: box_len / n as f64,
-            cells: vec![Vec::new(); n * n * n],
-        };
+        let mut c = CellList::empty(DVec3::ZERO, box_len, sigma, wrapped.len(), true);
         for (i, &x) in wrapped.iter().enumerate() {
-            let k = c.index(x);
-            c.cells[k].push(i as u32);
+            c.insert(i, x);
         }
         c
     }
 
+    /// An empty list over the cube [origin, origin + len)³ for about `n` spheres whose
+    /// blocking distances are at most `reach`; positions outside the cube file into its
+    /// border cells, which stays correct (only slower) for a bounded cube.
+    pub(crate) fn empty(origin: DVec3, len: f64, reach: f64, n: usize, periodic: bool) -> CellList {
+        // Fewer than three cells per axis would visit a cell twice; one cell then holds all.
+        // Wider cells than σ are still correct; a few per sphere is enough.
+        let cap = ((8 * n.max(1)) as f64).cbrt().ceil();
+        let n = (len / reach).floor().min(cap).max(1.0) as usize;
+        let n = if n < 3 { 1 } else { n };
+        CellList {
+            n,
+            side: len / n as f64,
+            origin,
+            periodic,
+            cells: vec![Vec::new(); n * n * n],
+        }
+    }
+
     fn coord(&self, x: f64) -> usize {
+        // `as` saturates: a position below the cube files into cell 0.
         ((x / self.side) as usize).min(self.n - 1)
     }
 
     fn index(&self, x: DVec3) -> usize {
-        (self.coord(x.z) * self.n + self.coord(x.y)) * self.n + self.coord(x.x)
+        let r = x - self.origin;
+        (self.coord(r.z) * self.n + self.coord(r.y)) * self.n + self.coord(r.x)
     }
 
-    fn relocate(&mut self, i: usize, from: DVec3, to: DVec3) {
-        let (a, b) = (self.index(from), self.index(to));
-        if a != b {
-            let cell = &mut self.cells[a];
-            let k = cell
-                .iter()
-                .position(|&m| m as usize == i)
-                .expect("a sphere is filed in the cell of its position");
-            cell.swap_remove(k);
-            self.cells[b].push(i as u32);
+    /// Files sphere `i` at `x`.
+    pub(crate) fn insert(&mut self, i: usize, x: DVec3) {
+        let k = self.index(x);
+        self.cells[k].push(i as u32);
+    }
+
+    /// Takes sphere `i`, filed at `x`, out.
+    pub(crate) fn remove(&mut self, i: usize, x: DVec3) {
+        let at = self.index(x);
+        let cell = &mut self.cells[at];
+        let k = cell
+            .iter()
+            .position(|&m| m as usize == i)
+            .expect("a sphere is filed in the cell of its position");
+        cell.swap_remove(k);
+    }
+
+    pub(crate) fn relocate(&mut self, i: usize, from: DVec3, to: DVec3) {
+        if self.index(from) != self.index(to) {
+            self.remove(i, from);
+            self.insert(i, to);
         }
     }
 
     /// Calls `f` with every sphere in the cells around `x` until it returns false.
-    fn for_near(&self, x: DVec3, mut f: impl FnMut(usize) -> bool) {
+    pub(crate) fn for_near(&self, x: DVec3, mut f: impl FnMut(usize) -> bool) {
         if self.n == 1 {
             for &j in &self.cells[0] {
                 if !f(j as usize) {
@@ -208,17 +233,25 @@ impl CellList {
             return;
         }
         let n = self.n as isize;
+        let r = x - self.origin;
         let (cx, cy, cz) = (
-            self.coord(x.x) as isize,
-            self.coord(x.y) as isize,
-            self.coord(x.z) as isize,
+            self.coord(r.x) as isize,
+            self.coord(r.y) as isize,
+            self.coord(r.z) as isize,
         );
+        let axis = |c: isize| -> Option<usize> {
+            if self.periodic {
+                Some(c.rem_euclid(n) as usize)
+            } else {
+                (0..n).contains(&c).then_some(c as usize)
+            }
+        };
         for dz in -1..=1 {
-            let z = (cz + dz).rem_euclid(n) as usize;
+            let Some(z) = axis(cz + dz) else { continue };
             for dy in -1..=1 {
-                let y = (cy + dy).rem_euclid(n) as usize;
+                let Some(y) = axis(cy + dy) else { continue };
                 for dx in -1..=1 {
-                    let xx = (cx + dx).rem_euclid(n) as usize;
+                    let Some(xx) = axis(cx + dx) else { continue };
                     for &j in &self.cells[(z * self.n + y) * self.n + xx] {
                         if !f(j as usize) {
                             return;

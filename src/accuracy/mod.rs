@@ -7,9 +7,11 @@
 //! Suites: `restitution` (loading's restitution time), `overdamped` (RI rate towards the
 //! Brownian limit at fixed D0), `brownian` (a time-stepped Brownian-dynamics baseline beside
 //! TPS), `window` (the sector engine's window length against the sequential trace; the
-//! error there is identically zero by contract, so its plot is run time against the knob).
+//! error there is identically zero by contract, so its plot is run time against the knob),
+//! `brownian-pnt` (the baseline beside the event-driven PNT on the Figure-15 series).
 
 pub mod bd;
+pub mod bd_pnt;
 pub mod diffusion;
 pub mod restitution;
 pub mod window;
@@ -29,10 +31,17 @@ pub enum Suite {
     Overdamped,
     Brownian,
     Window,
+    BrownianPnt,
 }
 
 impl Suite {
-    pub const NAMES: [&'static str; 4] = ["restitution", "overdamped", "brownian", "window"];
+    pub const NAMES: [&'static str; 5] = [
+        "restitution",
+        "overdamped",
+        "brownian",
+        "window",
+        "brownian-pnt",
+    ];
 
     pub fn name(self) -> &'static str {
         Self::NAMES[self as usize]
@@ -47,6 +56,7 @@ impl FromStr for Suite {
             "overdamped" => Ok(Suite::Overdamped),
             "brownian" => Ok(Suite::Brownian),
             "window" => Ok(Suite::Window),
+            "brownian-pnt" => Ok(Suite::BrownianPnt),
             o => Err(format!(
                 "unknown accuracy suite '{o}': use one of {}",
                 Suite::NAMES.join(", ")
@@ -182,6 +192,10 @@ impl Report {
             files.extend(window_plot(&self.rows, out)?);
             return Ok(files);
         }
+        if self.suite == Suite::BrownianPnt {
+            files.extend(bd_pnt::bd_pnt_plots(&self.rows, out)?);
+            return Ok(files);
+        }
         let mut observables: Vec<&str> = Vec::new();
         for r in &self.rows {
             if !observables.contains(&r.observable) {
@@ -256,6 +270,7 @@ pub fn run_suite(suite: Suite, o: &AccuracyOptions) -> Result<Report, String> {
         Suite::Overdamped => diffusion_suite(o, false)?,
         Suite::Brownian => diffusion_suite(o, true)?,
         Suite::Window => window_suite(o)?,
+        Suite::BrownianPnt => bd_pnt::bd_pnt_suite(o)?,
     };
     Ok(Report { suite, rows })
 }

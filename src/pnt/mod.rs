@@ -309,6 +309,12 @@ impl Pnt {
         (x - self.active_zone).length() / (2.0 * self.radius)
     }
 
+    /// The ball recycled vesicles come back in: the compartment less a vesicle radius.
+    pub fn recycling_ball(&self) -> (DVec3, f64) {
+        let vesicle_radius = self.scene.system.world.species[self.vesicle as usize].radius;
+        (self.center, self.radius - vesicle_radius)
+    }
+
     /// The PNT coupled model of Figure 12 with its own `action` model, which fires the
     /// scene's action potentials.
     pub fn build(&self) -> Coupled<Msg> {
@@ -340,8 +346,8 @@ impl Pnt {
             Kinase::new(seed, s, ids, self.spec.affinity_recovery_rate)
         });
         let recycle = self.spec.recycle_delay.map(|delay| {
-            let vesicle_radius = sys.world.species[self.vesicle as usize].radius;
-            Recycle::new(delay, self.center, self.radius - vesicle_radius)
+            let (center, radius) = self.recycling_ball();
+            Recycle::new(delay, center, radius)
         });
         Uppers {
             action: Action::new(times),

@@ -435,23 +435,27 @@ struct Stops {
 /// memory the stop lists (and the samples) take.
 pub const MAX_STOPS: f64 = 1e7;
 
+/// The times a run samples at: every multiple of `step` before `until`, and `until`.
+/// `key` names the setting in the error when that asks for more than [`MAX_STOPS`].
+pub fn stop_grid(until: f64, step: f64, key: &str) -> Result<Vec<f64>, String> {
+    let count = (until / step).ceil() + 1.0;
+    if count > MAX_STOPS {
+        return Err(format!(
+            "{key} = {step} asks for {count:.3e} stops up to t = {until}; at most \
+             {MAX_STOPS:.0e} are allowed: raise the interval"
+        ));
+    }
+    let mut v: Vec<f64> = (0..)
+        .map(|k| k as f64 * step)
+        .take_while(|&t| t < until)
+        .collect();
+    v.push(until);
+    Ok(v)
+}
+
 impl Stops {
     fn new(until: f64, dt: f64, frame_dt: Option<f64>, snapshots: &[f64]) -> Result<Stops, String> {
-        let grid = |step: f64, key: &str| {
-            let count = (until / step).ceil() + 1.0;
-            if count > MAX_STOPS {
-                return Err(format!(
-                    "{key} = {step} asks for {count:.3e} stops up to t = {until}; at most \
-                     {MAX_STOPS:.0e} are allowed: raise the interval"
-                ));
-            }
-            let mut v: Vec<f64> = (0..)
-                .map(|k| k as f64 * step)
-                .take_while(|&t| t < until)
-                .collect();
-            v.push(until);
-            Ok(v)
-        };
+        let grid = |step: f64, key: &str| stop_grid(until, step, key);
         let mut snaps: Vec<f64> = snapshots.iter().copied().filter(|&t| t <= until).collect();
         snaps.sort_by(f64::total_cmp);
         snaps.dedup();
