@@ -259,3 +259,217 @@ fn every_window_length_commits_the_sequential_trace() {
     assert!(dir.join("window_seconds.png").exists());
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+mod bd_pnt {
+    use tps_devs::accuracy::bd_pnt::{
+        bd_pnt_plan, bd_pnt_scene, bd_pnt_scene_with, BdPnt, BdPntPlan, OBSERVABLES, TPS_SERIES,
+    };
+    use tps_devs::accuracy::{run_suite, AccuracyOptions, Suite};
+    use tps_devs::pnt::Pnt;
+    use tps_devs::scene::parse_scene;
+
+    #[test]
+    fn bd_pnt_never_overlaps_leaves_the_sphere_or_overstretches_a_tether() {
+        // The default nerve terminal (200 vesicles, 600 synapsin) with action potentials at
+        // 20 and 30, at a large step (synapsin moves 7 nm rms per axis, more than the 6 nm
+        // of slack its tethers have): most proposals hit a neighbour, a tether or the wall
+        // and must be rejected. Every pair and tether is checked after every step.
+        let plan = bd_pnt_plan(true);
+        let pnt = bd_pnt_scene(&plan, 1).unwrap();
+        let dt = 0.2;
+        let mut bd = BdPnt::new(&pnt, dt, 7).unwrap();
+        for k in 1..=(plan.until / dt).round() as u64 {
+            bd.run_to(k as f64 * dt);
+            let b = bd.breaches();
+            // Accepted moves keep |Δx|² ≥ d², so only the rounding of a square root is left.
+            assert!(b.overlap <= 1e-9, "overlap {} at step {k}", b.overlap);
+            assert!(
+                b.tether_excess <= 1e-9,
+                "tether excess {} at step {k}",
+                b.tether_excess
+            );
+            assert!(
+                b.wall_excess <= 1e-9,
+                "wall excess {} at step {k}",
+                b.wall_excess
+            );
+        }
+        let c = bd.counts;
+        assert!(c.rejections > c.attempts / 10, "{c:?}");
+        // The constraints were exercised: tethers made, docks made, tethers broken by the
+        // action potentials.
+        assert!(
+            c.bindings > 100 && c.dockings > 0 && c.unbindings > 100,
+            "{c:?}"
+        );
+    }
+
+    /// A dilute gas of `n` vesicles (D0 = 30 / (1 · 2 · (1 − 0.25)) = 20) in a sphere of
+    /// radius 5000, without binding, docking or action potentials.
+    fn free_vesicles(n: usize) -> Pnt {
+        let text = format!(
+            r#"
+seed = 4
+[space]
+sphere = {{ radius = 5000.0 }}
+[[species]]
+name = "vesicle"
+radius = 20.0
+mass = 1.0
+ri = {{ rate = 2.0, alpha = 0.25, kt = 30.0 }}
+[[generate]]
+species = "vesicle"
+count = {n}
+kt = 30.0
+within = {{ center = [0.0, 0.0, 0.0], radius = 3000.0 }}
+[pnt]
+vesicle = "vesicle"
+until = 10.0
+"#
+        );
+        Pnt::from_scene(parse_scene(&text, "free vesicles").unwrap()).unwrap()
+    }
+
+    #[test]
+    fn bd_pnt_free_vesicles_have_msd_six_d0_t() {
+        // 2000 vesicles at volume fraction 6e-4, 3000 nm from a wall they cannot reach (rms
+        // displacement 35 nm): nearly every move is taken and |Δx|² / 6t has mean D0 = 20
+        // with a relative SD of √(2/3) per vesicle, an SE of 1.8% over 2000. The bound is
+        // 4.5 of those; D0 without (1 − α) (15), without λ (40) or kT/m (30) is 25% or more
+        // off.
+        let pnt = free_vesicles(2000);
+        let mut bd = BdPnt::new(&pnt, 0.1, 11).unwrap();
+        let x0 = bd.positions();
+        bd.run_to(10.0);
+        assert!((bd.time() - 10.0).abs() < 1e-12);
+        assert!(
+            bd.counts.rejections * 100 < bd.counts.attempts,
+            "{:?}",
+            bd.counts
+        );
+        let per: Vec<f64> = bd
+            .positions()
+            .iter()
+            .zip(&x0)
+            .map(|(x, y)| (*x - *y).length_squared() / (6.0 * 10.0))
+            .collect();
+        let (d, se) = super::mean_and_standard_error(&per);
+        let d0 = 20.0;
+        assert!(se < 0.02 * d0, "SE {se}");
+        assert!(
+            (d - d0).abs() < 4.5 * 0.0183 * d0,
+            "MSD/6t = {d} ± {se}, expected D0 = {d0}"
+        );
+    }
+
+    #[test]
+    fn bd_pnt_vesicles_leave_only_by_fusion_and_return_only_by_recycling() {
+        // Release probability 1 and recycling after 10: every docked vesicle fuses 2 after
+        // each of five action potentials and comes back 10 later. After every step, the
+        // change in vesicles remaining is returns − fusions of that step, and remaining +
+        // released − recycled is the 200 the scene started with.
+        let plan = BdPntPlan {
+            until: 120.0,
+            action_potentials: (20.0, 20.0, 5),
+            ..bd_pnt_plan(true)
+        };
+        let edits = [
+            ("pnt.release_probability", "1.0"),
+            ("pnt.recycle_delay", "10.0"),
+        ];
+        let pnt = bd_pnt_scene_with(&plan, 2, &edits).unwrap();
+        let dt = 0.25;
+        let mut bd = BdPnt::new(&pnt, dt, 5).unwrap();
+        let mut last = bd.sample();
+        let mut last_counts = bd.counts;
+        assert_eq!(last.vesicles_remaining, 200);
+        for k in 1..=(plan.until / dt).round() as u64 {
+            bd.run_to(k as f64 * dt);
+            let s = bd.sample();
+            let c = bd.counts;
+            let fused = (c.fusions - last_counts.fusions) as i64;
+            let back = (c.insertions - last_counts.insertions) as i64;
+            let change = s.vesicles_remaining as i64 - last.vesicles_remaining as i64;
+            assert_eq!(change, back - fused, "step {k}: {last:?} -> {s:?}");
+            assert_eq!(
+                s.vesicles_remaining + s.released_total - s.recycled_total,
+                200,
+                "step {k}: {s:?}"
+            );
+            assert_eq!(s.released_total as u64, c.fusions);
+            assert_eq!(s.recycled_total as u64, c.insertions);
+            (last, last_counts) = (s, c);
+        }
+        // Fusions fall on the first step boundary at or after an action potential plus the
+        // fusion delay (2); returns 10 after their fusion.
+        let aps: Vec<f64> = (0..5).map(|k| 20.0 + 20.0 * k as f64).collect();
+        for &(t, kind, id) in &bd.log {
+            let ok = match kind {
+                "fusion" => aps.iter().any(|a| t >= a + 2.0 - 1e-9 && t < a + 2.0 + dt),
+                _ => bd
+                    .log
+                    .iter()
+                    .any(|&(f, k, j)| k == "fusion" && j == id && (t - f - 10.0).abs() < 1e-9),
+            };
+            assert!(ok, "{kind} of {id} at {t}");
+        }
+        assert!(bd.counts.fusions >= 3, "{:?}", bd.counts);
+        assert!(bd.counts.insertions >= 1, "{:?}", bd.counts);
+    }
+
+    #[test]
+    fn brownian_pnt_quick_suite_writes_its_rows() {
+        let o = AccuracyOptions {
+            quick: true,
+            progress: false,
+        };
+        let plan = bd_pnt_plan(true);
+        let report = run_suite(Suite::BrownianPnt, &o).unwrap();
+        let means = if plan.bd_seeds.len() > 1 {
+            plan.steps.len()
+        } else {
+            0
+        };
+        let per_obs = plan.tps_seeds.len() + plan.bd_seeds.len() * plan.steps.len() + means;
+        assert_eq!(report.rows.len(), OBSERVABLES.len() * per_obs);
+        for r in &report.rows {
+            assert!(r.value.is_finite() && r.value >= 0.0, "{r:?}");
+            assert!(r.wall_seconds > 0.0 && r.events > 0, "{r:?}");
+            let extra = |c: &str| r.extra.iter().find(|e| e.0 == c).map(|e| e.1);
+            let refs = extra("reference_seeds").unwrap();
+            if r.series == TPS_SERIES {
+                assert_eq!(r.knob_value, 0.0);
+                assert_eq!(refs, plan.tps_seeds.len() as f64 - 1.0);
+            } else {
+                assert!(plan.steps.contains(&r.knob_value), "{r:?}");
+                assert_eq!(refs, plan.tps_seeds.len() as f64);
+                let rej = extra("rejected_fraction").unwrap();
+                assert!(rej > 0.0 && rej < 1.0, "{r:?}");
+            }
+        }
+        // Two reference seeds, each against the other: the same RMS twice.
+        for (obs, _) in OBSERVABLES {
+            let tps: Vec<f64> = report
+                .rows
+                .iter()
+                .filter(|r| r.observable == obs && r.series == TPS_SERIES)
+                .map(|r| r.value)
+                .collect();
+            assert_eq!(tps.len(), 2);
+            assert_eq!(tps[0], tps[1], "{obs}");
+        }
+        let dir = std::env::temp_dir().join(format!("bd-pnt-quick-{}", std::process::id()));
+        let files = report.write(&dir).unwrap();
+        let csv = std::fs::read_to_string(dir.join("accuracy.csv")).unwrap();
+        assert_eq!(csv.lines().count(), 1 + report.rows.len());
+        assert!(csv.lines().next().unwrap().ends_with("rejected_fraction"));
+        for (obs, _) in OBSERVABLES {
+            let stem = format!("brownian-pnt_{}_seconds", obs.replace(' ', "_"));
+            for ext in ["png", "svg"] {
+                let p = dir.join(format!("{stem}.{ext}"));
+                assert!(files.contains(&p) && p.exists(), "{}", p.display());
+            }
+        }
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+}

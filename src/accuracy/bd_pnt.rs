@@ -670,7 +670,7 @@ pub fn bd_pnt_plan(quick: bool) -> BdPntPlan {
             until: 400.0,
             action_potentials: (200.0, 100.0, 2),
             tps_seeds: vec![1, 2, 3, 4],
-            bd_seeds: vec![1],
+            bd_seeds: vec![1, 2, 3, 4],
             steps: vec![1.0, 0.5, 0.2, 0.1, 0.05, 0.02, 0.01],
         }
     }
@@ -678,6 +678,15 @@ pub fn bd_pnt_plan(quick: bool) -> BdPntPlan {
 
 /// The default PNT scene with `plan`'s span and action potentials, at scene seed `seed`.
 pub fn bd_pnt_scene(plan: &BdPntPlan, seed: u64) -> Result<Pnt, String> {
+    bd_pnt_scene_with(plan, seed, &[])
+}
+
+/// [`bd_pnt_scene`] with further `(dotted key, value)` edits, as `sweep` makes them.
+pub fn bd_pnt_scene_with(
+    plan: &BdPntPlan,
+    seed: u64,
+    edits: &[(&str, &str)],
+) -> Result<Pnt, String> {
     let file = "the default PNT scene";
     let mut doc: toml::Value =
         toml::from_str(crate::pnt::DEFAULT_SCENE).map_err(|e| format!("{file}: {e}"))?;
@@ -697,6 +706,9 @@ pub fn bd_pnt_scene(plan: &BdPntPlan, seed: u64) -> Result<Pnt, String> {
         format!("{interval:?}"),
     )?;
     set(&mut doc, "pnt.action_potentials.count", count.to_string())?;
+    for (k, v) in edits {
+        set(&mut doc, k, v.to_string())?;
+    }
     if let Some(toml::Value::Table(t)) = doc.get_mut("pnt") {
         t.remove("snapshots");
     }
@@ -713,20 +725,20 @@ pub const OBSERVABLES: [(&str, fn(&Sample) -> f64); 3] = [
     ("bound synapsin fraction", |s| s.bound_synapsin_fraction),
 ];
 
-/// The pointwise mean of several runs' series of one observable.
-fn mean_series(runs: &[&[Sample]], f: fn(&Sample) -> f64) -> Vec<f64> {
+/// The pointwise mean of several series.
+fn mean_series(runs: &[Vec<f64>]) -> Vec<f64> {
     let n = runs[0].len();
     (0..n)
-        .map(|k| runs.iter().map(|r| f(&r[k])).sum::<f64>() / runs.len() as f64)
+        .map(|k| runs.iter().map(|r| r[k]).sum::<f64>() / runs.len() as f64)
         .collect()
 }
 
-/// RMS over sample times of `run`'s observable against `reference`.
-pub fn rms_against(run: &[Sample], reference: &[f64], f: fn(&Sample) -> f64) -> f64 {
-    let s: f64 = run
+/// The error norm of the suite: RMS over sample times of `series` against `reference`.
+pub fn rms_between(series: &[f64], reference: &[f64]) -> f64 {
+    let s: f64 = series
         .iter()
         .zip(reference)
-        .map(|(x, r)| (f(x) - r).powi(2))
+        .map(|(x, r)| (x - r).powi(2))
         .sum();
     (s / reference.len() as f64).sqrt()
 }
@@ -778,13 +790,13 @@ pub fn bd_pnt_suite(o: &AccuracyOptions) -> Result<Vec<Row>, String> {
         return Err("brownian-pnt: the runs' series have different sample grids".into());
     }
     let mut rows = Vec::new();
+    let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
     for (obs, f) in OBSERVABLES {
-        let all: Vec<&[Sample]> = tps.iter().map(|r| r.1.as_slice()).collect();
-        let reference = mean_series(&all, f);
-        let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
-        let row = |series: String, knob_value: f64, run: &[Sample], refs: &[f64], seed: u64| {
-            let own: Vec<f64> = run.iter().map(f).collect();
-            let rms = rms_against(run, refs, f);
+        let values = |run: &[Sample]| run.iter().map(f).collect::<Vec<f64>>();
+        let all: Vec<Vec<f64>> = tps.iter().map(|r| values(&r.1)).collect();
+        let reference = mean_series(&all);
+        let row = |series: String, knob_value: f64, own: &[f64], refs: &[f64], n_refs: usize| {
+            let rms = rms_between(own, refs);
             let ref_mean = mean(refs);
             Row {
                 suite: "brownian-pnt",
@@ -799,43 +811,59 @@ pub fn bd_pnt_suite(o: &AccuracyOptions) -> Result<Vec<Row>, String> {
                 events: 0,
                 wall_seconds: 0.0,
                 extra: vec![
-                    ("seed", seed as f64),
-                    ("series_mean", mean(&own)),
+                    ("series_mean", mean(own)),
                     ("reference_mean", ref_mean),
                     ("relative_rms", rms / ref_mean.abs()),
+                    ("reference_seeds", n_refs as f64),
                 ],
             }
         };
-        for (k, (seed, samples, events, secs)) in tps.iter().enumerate() {
-            let others: Vec<&[Sample]> = tps
-                .iter()
-                .enumerate()
-                .filter(|(m, _)| *m != k)
-                .map(|(_, r)| r.1.as_slice())
+        for (k, (seed, _, events, secs)) in tps.iter().enumerate() {
+            let others: Vec<Vec<f64>> = (0..all.len())
+                .filter(|&m| m != k)
+                .map(|m| all[m].clone())
                 .collect();
-            let refs = mean_series(&others, f);
-            let mut r = row(TPS_SERIES.into(), 0.0, samples, &refs, *seed);
+            let mut r = row(
+                TPS_SERIES.into(),
+                0.0,
+                &all[k],
+                &mean_series(&others),
+                others.len(),
+            );
             r.events = *events;
             r.wall_seconds = *secs;
-            r.extra.push(("reference_seeds", others.len() as f64));
+            r.extra.push(("seed", *seed as f64));
             rows.push(r);
         }
+        let rejected = |c: &BdPntCounts| c.rejections as f64 / c.attempts.max(1) as f64;
         for (seed, dt, run) in &bd {
-            let mut r = row(
-                format!("BD seed {seed}"),
-                *dt,
-                &run.samples,
-                &reference,
-                *seed,
-            );
+            let own = values(&run.samples);
+            let mut r = row(format!("BD seed {seed}"), *dt, &own, &reference, tps.len());
             r.events = run.counts.attempts;
             r.wall_seconds = run.seconds;
-            r.extra.push(("reference_seeds", tps.len() as f64));
-            r.extra.push((
-                "rejected_fraction",
-                run.counts.rejections as f64 / run.counts.attempts.max(1) as f64,
-            ));
+            r.extra.push(("seed", *seed as f64));
+            r.extra.push(("rejected_fraction", rejected(&run.counts)));
             rows.push(r);
+        }
+        // The baseline's mean over its seeds: most of the seed noise averages out, so what
+        // is left above the reference's own noise is the method's bias.
+        if plan.bd_seeds.len() > 1 {
+            for &dt in &plan.steps {
+                let runs: Vec<&BdPntRun> = bd.iter().filter(|r| r.1 == dt).map(|r| &r.2).collect();
+                let own = mean_series(&runs.iter().map(|r| values(&r.samples)).collect::<Vec<_>>());
+                let mut r = row(
+                    format!("BD mean of {} seeds", runs.len()),
+                    dt,
+                    &own,
+                    &reference,
+                    tps.len(),
+                );
+                r.events = runs.iter().map(|r| r.counts.attempts).sum();
+                r.wall_seconds = runs.iter().map(|r| r.seconds).sum();
+                let rej = runs.iter().map(|r| rejected(&r.counts)).sum::<f64>();
+                r.extra.push(("rejected_fraction", rej / runs.len() as f64));
+                rows.push(r);
+            }
         }
     }
     Ok(rows)
@@ -849,29 +877,29 @@ pub const TPS_SERIES: &str = "TPS exact one seed";
 pub fn bd_pnt_plots(rows: &[Row], out: &Path) -> Result<Vec<PathBuf>, String> {
     let mut files = Vec::new();
     for (obs, _) in OBSERVABLES {
-        let mut series: Vec<XySeries> = Vec::new();
+        let mut keyed: Vec<(&str, XySeries)> = Vec::new();
         for r in rows.iter().filter(|r| r.observable == obs) {
             let (x, y) = (r.wall_seconds, r.abs_error());
             if !(x > 0.0 && y > 0.0 && x.is_finite() && y.is_finite()) {
                 continue;
             }
-            let name = if r.series == TPS_SERIES {
-                "TPS, one exact run (noise floor)".to_string()
-            } else {
-                format!("{}, dt from {} down", r.series, r.knob_value)
-            };
-            match series
-                .iter_mut()
-                .find(|s| s.name.starts_with(&r.series) || s.name == name)
-            {
-                Some(s) => s.points.push((x, y)),
-                None => series.push(XySeries {
-                    name,
-                    points: vec![(x, y)],
-                    y_intervals: None,
-                }),
+            match keyed.iter_mut().find(|k| k.0 == r.series) {
+                Some(k) => k.1.points.push((x, y)),
+                None => keyed.push((
+                    &r.series,
+                    XySeries {
+                        name: if r.series == TPS_SERIES {
+                            "TPS, one exact run (noise floor)".to_string()
+                        } else {
+                            format!("{}, dt from {} down", r.series, r.knob_value)
+                        },
+                        points: vec![(x, y)],
+                        y_intervals: None,
+                    },
+                )),
             }
         }
+        let mut series: Vec<XySeries> = keyed.into_iter().map(|k| k.1).collect();
         if series.is_empty() {
             continue;
         }
