@@ -718,8 +718,11 @@ pub fn bd_pnt_scene_with(
     Pnt::from_scene(scene).map_err(|e| e.to_string())
 }
 
-/// The observables the suite compares, by name.
-pub const OBSERVABLES: [(&str, fn(&Sample) -> f64); 3] = [
+/// An observable of the series: its name and how a sample gives it.
+pub type Observable = (&'static str, fn(&Sample) -> f64);
+
+/// The observables the suite compares.
+pub const OBSERVABLES: [Observable; 3] = [
     ("mean normalized distance", |s| s.mean_normalized_distance),
     ("vesicles remaining", |s| s.vesicles_remaining as f64),
     ("bound synapsin fraction", |s| s.bound_synapsin_fraction),
