@@ -445,6 +445,16 @@ until = 10.0
                 assert_eq!(refs, plan.tps_seeds.len() as f64);
                 let rej = extra("rejected_fraction").unwrap();
                 assert!(rej > 0.0 && rej < 1.0, "{r:?}");
+                // Every rejection has at least one cause.
+                let causes: f64 = [
+                    "rejected_by_wall",
+                    "rejected_by_tether",
+                    "rejected_by_contact",
+                ]
+                .iter()
+                .map(|c| extra(c).unwrap())
+                .sum();
+                assert!(causes >= rej - 1e-12, "{r:?}");
             }
         }
         // Two reference seeds, each against the other: the same RMS twice.
@@ -462,7 +472,9 @@ until = 10.0
         let files = report.write(&dir).unwrap();
         let csv = std::fs::read_to_string(dir.join("accuracy.csv")).unwrap();
         assert_eq!(csv.lines().count(), 1 + report.rows.len());
-        assert!(csv.lines().next().unwrap().ends_with("rejected_fraction"));
+        assert!(csv.lines().next().unwrap().ends_with(
+            "rejected_fraction,rejected_by_wall,rejected_by_tether,rejected_by_contact"
+        ));
         for (obs, _) in OBSERVABLES {
             let stem = format!("brownian-pnt_{}_seconds", obs.replace(' ', "_"));
             for ext in ["png", "svg"] {

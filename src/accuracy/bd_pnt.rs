@@ -75,6 +75,11 @@ pub struct BdPntCounts {
     /// Moves proposed and rejected.
     pub attempts: u64,
     pub rejections: u64,
+    /// Rejections by cause (a move may have several): through a wall, beyond a tether,
+    /// into a neighbour.
+    pub rejected_wall: u64,
+    pub rejected_tether: u64,
+    pub rejected_contact: u64,
     /// Tethers made between particles, and dockings (tethers to the wall).
     pub bindings: u64,
     pub dockings: u64,
@@ -479,6 +484,9 @@ impl BdPnt {
                 continue;
             }
             self.counts.rejections += 1;
+            self.counts.rejected_wall += wall.is_some() as u64;
+            self.counts.rejected_tether += stretched as u64;
+            self.counts.rejected_contact += !contacts.is_empty() as u64;
             if let Some(w) = wall {
                 self.try_dock(i, w, x, y);
             }
@@ -776,9 +784,12 @@ pub fn bd_pnt_suite(o: &AccuracyOptions) -> Result<Vec<Row>, String> {
             let r = run_bd_pnt(&pnt, dt, seed, plan.until)?;
             if o.progress {
                 eprintln!(
-                    "brownian-pnt BD seed {seed}, dt = {dt}: {} moves, {:.1}% rejected, {} bindings, {} dockings, {} fusions, {:.2} s",
+                    "brownian-pnt BD seed {seed}, dt = {dt}: {} moves, {:.1}% rejected ({:.1}% by tethers, {:.1}% by neighbours, {:.1}% by the wall), {} bindings, {} dockings, {} fusions, {:.2} s",
                     r.counts.attempts,
                     100.0 * r.counts.rejections as f64 / r.counts.attempts.max(1) as f64,
+                    100.0 * r.counts.rejected_tether as f64 / r.counts.attempts.max(1) as f64,
+                    100.0 * r.counts.rejected_contact as f64 / r.counts.attempts.max(1) as f64,
+                    100.0 * r.counts.rejected_wall as f64 / r.counts.attempts.max(1) as f64,
                     r.counts.bindings,
                     r.counts.dockings,
                     r.counts.fusions,
@@ -846,6 +857,14 @@ pub fn bd_pnt_suite(o: &AccuracyOptions) -> Result<Vec<Row>, String> {
             r.wall_seconds = run.seconds;
             r.extra.push(("seed", *seed as f64));
             r.extra.push(("rejected_fraction", rejected(&run.counts)));
+            let c = &run.counts;
+            let per_move = |n: u64| n as f64 / c.attempts.max(1) as f64;
+            r.extra
+                .push(("rejected_by_wall", per_move(c.rejected_wall)));
+            r.extra
+                .push(("rejected_by_tether", per_move(c.rejected_tether)));
+            r.extra
+                .push(("rejected_by_contact", per_move(c.rejected_contact)));
             rows.push(r);
         }
         // The baseline's mean over its seeds: most of the seed noise averages out, so what
