@@ -55,7 +55,7 @@ use crate::tps::msg::{Tether, TetherEnd};
 use crate::tps::responder::{insertion_spot, Link};
 use crate::tps::rng::{exponential, standard_normal3, uniform01};
 use crate::tps::theory::ri_diffusion_coefficient;
-use crate::tps::world::{Wall, World};
+use crate::tps::world::{Space, Wall, World};
 
 /// One particle of the baseline: where it stands, and its tethers in the responder's form
 /// (so the series sees both methods alike).
@@ -584,8 +584,6 @@ impl BdPnt {
         self.parts.iter().map(|p| p.x).collect()
     }
 }
-
-use crate::tps::world::Space;
 
 /// Where the centre's move from `x` (inside) to `y` (through `wall`) crosses the surface
 /// of centres touching the wall.
