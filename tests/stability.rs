@@ -35,8 +35,9 @@
 //! bound. A smaller bias is left (+6e-19 and +1.1e-18 per blocking and tether collision,
 //! z = 15 and 28), from the rounding of the velocity updates.
 //!
-//! The parallel-versus-sequential part of the issue waits for the sector engine; where it
-//! is cheap, a case checks instead that 1 and 8 subvolumes commit the same physics trace.
+//! - the sector engine, at 2 and 3 threads, commits the sequential physics trace
+//!   (`sector_matches_sequential`, over each case's first events); where it is cheap, a
+//!   case also checks that 1 and 8 subvolumes commit the same trace.
 
 use std::path::PathBuf;
 
@@ -307,6 +308,41 @@ fn decomposition_independent(name: &str, until: f64) {
     assert_eq!((one, n), (eight, m), "{name}: 1 vs 8 subvolumes differ");
 }
 
+/// The sector engine at 2 and 3 threads commits exactly the sequential physics trace over
+/// the first `events` physics events of `name` (DESIGN's trace contract), whatever mode
+/// (windows or serial rounds) it chooses for the scene.
+fn sector_matches_sequential(name: &str, events: u64) {
+    sector_matches_sequential_on(name, &scene(name), events);
+}
+
+fn sector_matches_sequential_on(name: &str, s: &Scene, events: u64) {
+    let mut seq = TpsRun::new(s.system.build("TPS"), Engine::Sequential, false).unwrap();
+    seq.run_events(events, |_| {}).unwrap();
+    let want = stats(&mut seq);
+    assert!(
+        want.events >= events.min(1000),
+        "{name}: only {} events",
+        want.events
+    );
+    for threads in [2, 3] {
+        let o = SectorOptions {
+            threads: Some(threads),
+            ..Default::default()
+        };
+        let mut par = SectorRun::new(&s.system, &o, false)
+            .unwrap_or_else(|e| panic!("{name}: sector engine refused: {e}"));
+        par.run_events(events, |_| {})
+            .unwrap_or_else(|e| panic!("{name}: sector engine at {threads} threads: {e}"));
+        let got = par.stats(Provenance::default());
+        let mode = got.parallel.as_ref().map(|p| p.mode.clone());
+        assert_eq!(
+            (got.events, &got.trace_hash),
+            (want.events, &want.trace_hash),
+            "{name}: sector engine at {threads} threads ({mode:?}) vs sequential"
+        );
+    }
+}
+
 // Event budgets keep the CI part well under a second per case. The minimum simulated
 // times are a quarter of what these scenes reach (measured: mass ratio ~110 events per
 // unit time, size ratio ~50, taut chains ~3.6e7): a run whose clock crawls far behind its
@@ -323,6 +359,7 @@ fn mass_ratio_ten_thousand() {
         TIGHT,
     );
     assert!(st.collisions > 30_000, "too few pair collisions: {st:?}");
+    sector_matches_sequential("mass_ratio.toml", 20_000);
 }
 
 #[test]
@@ -336,6 +373,7 @@ fn size_ratio_twenty() {
         TIGHT,
     );
     assert!(st.collisions > 5_000, "too few pair collisions: {st:?}");
+    sector_matches_sequential("size_ratio.toml", 10_000);
     // (No 8-subvolume check: cubes of side 15 are too small for the big-big contact
     // distance 10, and the detector refuses them.)
 }
@@ -353,6 +391,7 @@ fn taut_tether_chains() {
     );
     assert!(st.tether_collisions > 50_000, "{st:?}");
     decomposition_independent("taut_chains.toml", 1e-4);
+    sector_matches_sequential("taut_chains.toml", 20_000);
 }
 
 /// The impact parameter of grazing pair k as the f64 positions hold it: the distance of
@@ -404,6 +443,7 @@ fn grazing_collisions() {
         max_physics_at_one_instant(&mut r)
     );
     assert!(st.collisions >= 16, "{st:?}");
+    sector_matches_sequential(name, 2_000);
 }
 
 #[test]
@@ -426,6 +466,7 @@ fn lattice_rows_simultaneous_head_on() {
     }
     assert_eq!(st.energy_drift, Some(0.0));
     decomposition_independent(name, 40.0);
+    sector_matches_sequential(name, 20_000);
 }
 
 #[test]
@@ -435,17 +476,17 @@ fn lattice_cross_simultaneous() {
     let most = max_physics_at_one_instant(&mut r);
     println!("lattice cross: max physics at one instant {most}");
     assert!(most >= 50, "only {most} events at one instant");
+    sector_matches_sequential(name, 20_000);
 }
 
 #[test]
 
 fn lattice_cross_decomposition_independent() {
-    // Both runs agree up to t = 14 exactly. There, the first bag of collisions holds
-    // (212, 215) with 8 subvolumes but not with one: a subvolume keeps one entry per
-    // particle, its minimum among the events whose contact point it owns, so which of a
-    // particle's simultaneous events is in a heap depends on the cubes. The 8-subvolume
-    // run applies (212, 215) before (208, 212), the 1-subvolume run after it; by t = 40
-    // the 8-subvolume trace has 1971 events against 1972.
+    // These runs used to part at t = 14: the first bag of collisions held (212, 215) with 8
+    // subvolumes but not with one, because a subvolume kept only one of a particle's
+    // simultaneous events (its least among those whose contact point it owns), so which
+    // one depended on the cubes. Subvolumes now file every event at a slot's earliest time
+    // (`Subvolume::scan`), and the traces agree to t = 40.
     decomposition_independent("lattice_cross.toml", 40.0);
 }
 
@@ -471,6 +512,7 @@ fn coordinates_around_a_million() {
     );
     assert!(st.collisions > 10_000, "{st:?}");
     decomposition_independent("far_sphere.toml", 20.0);
+    sector_matches_sequential("far_sphere.toml", 20_000);
 }
 
 #[test]
@@ -490,6 +532,7 @@ fn coordinates_around_two_million_in_a_box() {
     );
     let secs = t.elapsed().as_secs_f64();
     assert!(secs < 5.0, "1,000 events took {secs} s");
+    sector_matches_sequential("far_corner.toml", 1_000);
 }
 
 /// An inelastic run (e = 0.5, no RI): run to `until` within `max_events`; time must reach
@@ -524,6 +567,7 @@ fn inelastic_case(name: &str, until: f64, max_events: u64) {
             r.physics_events()
         );
     }
+    sector_matches_sequential(name, 20_000);
 }
 
 #[test]
@@ -586,6 +630,7 @@ fn very_high_random_impulse_rate() {
         (got - msd).abs() < 0.29 * msd,
         "{name}: MSD {got:e}, theory {msd:e}"
     );
+    sector_matches_sequential(name, 50_000);
 }
 
 // Cases that need features the crate does not have yet. Each scene is written in
@@ -725,6 +770,7 @@ fn simulated_time_offset_1e9() {
         TIGHT,
     );
     assert!(r.now().as_f64() >= 1e9, "the run did not start at 1e9");
+    sector_matches_sequential("time_offset_1e9.toml", 20_000);
 }
 
 #[test]
@@ -890,6 +936,7 @@ fn pnt_with_loading(seed: u64) {
     );
     let found = check_state(&r, TIGHT_PNT, &what);
     check_stats(&stats(&mut r), found, TIGHT_PNT, &what);
+    sector_matches_sequential_on(&what, &s, 20_000);
 }
 
 #[test]
