@@ -148,6 +148,9 @@ impl Atomic<u64> for RandAtom {
         }
         self.pick_ta();
     }
+    fn fork(&self) -> Option<Box<dyn Atomic<u64>>> {
+        Some(Box::new(self.clone()))
+    }
     fn confluent(&mut self, t: Time, bag: &Bag<u64>) {
         if self.own_conf {
             self.fold(0x3333);
@@ -299,4 +302,102 @@ proptest! {
             }
         }
     }
+}
+
+/// The trace records and model states of `sim` after it runs to t = 12 with `late` injected.
+fn finish(mut sim: Simulator<u64>, late: (Time, u16, u64)) -> Outcome {
+    sim.inject(late.0, late.1, late.2).unwrap();
+    let result = sim
+        .run_until(Time::new(12.0).unwrap(), &mut NoObserver)
+        .map_err(|e| e.to_string());
+    let trace = sim.trace().unwrap();
+    Outcome {
+        result,
+        records: trace.records().unwrap().to_vec(),
+        hash: trace.hash(),
+        stats: *sim.stats(),
+        states: (0..sim.flat().len())
+            .map(|i| sim.model::<RandAtom>(i).unwrap().clone())
+            .collect(),
+    }
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 32, ..ProptestConfig::default() })]
+
+    /// A simulator forked after any number of steps (between the micro-steps of an instant
+    /// too), run forward with the same later input, makes exactly the original's steps.
+    #[test]
+    fn a_forked_simulator_runs_forward_as_the_original(seed in any::<u64>(), steps in 0usize..60) {
+        let mut rng = Rng(seed);
+        let mut ids = 0;
+        let (root, n_in, _) = random_coupled(&mut rng, "root".into(), 0, &mut ids);
+        let mut sim = Simulator::new(root, Engine::Sequential).expect("generated wiring is valid");
+        sim.enable_trace(true);
+        sim.set_livelock_bound(20_000);
+        for _ in 0..4 {
+            let at = Time::new(0.25 * rng.below(40) as f64).unwrap();
+            sim.inject(at, rng.below(n_in as u64) as u16, rng.next()).unwrap();
+        }
+        let mut stepped = Ok(());
+        for _ in 0..steps {
+            match sim.step(&mut NoObserver) {
+                Ok(Some(_)) => {}
+                Ok(None) => break,
+                Err(e) => {
+                    stepped = Err(e.to_string());
+                    break;
+                }
+            }
+        }
+        prop_assume!(stepped.is_ok());
+        let fork = sim.try_fork().unwrap();
+        prop_assert_eq!(fork.now(), sim.now());
+        prop_assert_eq!(fork.next_time(), sim.next_time());
+        let late = (
+            sim.now().max(Time::new(0.25 * rng.below(48) as f64).unwrap()),
+            rng.below(n_in as u64) as u16,
+            rng.next(),
+        );
+        let a = finish(sim, late);
+        let b = finish(fork, late);
+        prop_assert!(a.stats.transitions() > 0);
+        prop_assert_eq!(&b.result, &a.result);
+        prop_assert_eq!(b.hash, a.hash);
+        prop_assert_eq!(&b.records, &a.records);
+        prop_assert_eq!(&b.states, &a.states);
+        prop_assert_eq!(b.stats, a.stats);
+    }
+}
+
+/// A model that keeps the default `fork` (none).
+struct Fixed;
+
+impl Atomic<u64> for Fixed {
+    fn time_advance(&self) -> f64 {
+        f64::INFINITY
+    }
+    fn output(&self, _t: Time, _out: &mut Outbox<u64>) {}
+    fn internal(&mut self, _t: Time) {}
+    fn external(&mut self, _t: Time, _e: f64, _bag: &Bag<u64>) {}
+}
+
+#[test]
+fn a_simulator_with_a_model_that_cannot_fork_refuses_naming_it() {
+    let mut root = Coupled::new("root");
+    root.add_atomic(
+        "copyable",
+        RandAtom {
+            state: 1,
+            ins: 1,
+            outs: 0,
+            zero_budget: 0,
+            sigma: 1.0,
+            own_conf: false,
+        },
+    );
+    root.add_atomic("fixed", Fixed);
+    let sim = Simulator::new(root, Engine::Sequential).unwrap();
+    let err = sim.try_fork().err().expect("a model cannot fork");
+    assert!(err.to_string().contains("root.fixed"), "{err}");
 }

@@ -159,6 +159,33 @@ pub struct FlatModel<M> {
 }
 
 impl<M: 'static> FlatModel<M> {
+    /// Every model forked (see [`Atomic::fork`]) and the routing copied; fails naming the
+    /// first model that cannot fork.
+    pub(crate) fn try_fork(&self) -> Result<FlatModel<M>, DevsError> {
+        let models = self
+            .models
+            .iter()
+            .zip(&self.names)
+            .map(|(m, name)| {
+                m.fork().ok_or_else(|| DevsError::NotForkable {
+                    model: name.clone(),
+                })
+            })
+            .collect::<Result<_, _>>()?;
+        Ok(FlatModel {
+            models,
+            names: self.names.clone(),
+            input_names: self.input_names.clone(),
+            output_names: self.output_names.clone(),
+            port_start: self.port_start.clone(),
+            routes: self.routes.clone(),
+            dests: self.dests.clone(),
+            root_inputs: self.root_inputs.clone(),
+            root_outputs: self.root_outputs.clone(),
+            root_input_routes: self.root_input_routes.clone(),
+        })
+    }
+
     pub fn len(&self) -> usize {
         self.models.len()
     }

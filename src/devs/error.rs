@@ -32,6 +32,8 @@ pub enum DevsError {
     },
     /// Injected input at a time earlier than the simulation's current time.
     InputInPast { time: Time, now: Time },
+    /// A simulator cannot be forked because one of its models cannot be copied.
+    NotForkable { model: String },
 }
 
 impl fmt::Display for DevsError {
@@ -78,6 +80,10 @@ impl fmt::Display for DevsError {
                     "input injected at t = {time}, before the current time {now}"
                 )
             }
+            DevsError::NotForkable { model } => write!(
+                f,
+                "model '{model}' cannot be forked (its `Atomic::fork` returns None)"
+            ),
         }
     }
 }

@@ -113,6 +113,14 @@ pub trait Atomic<M>: AsAny + Send {
         self.internal(t);
         self.external(t, 0.0, bag);
     }
+
+    /// A deep copy of the model's whole state, which run forward from the same instant
+    /// with the same inputs makes the same transitions and outputs as this model: what
+    /// [`crate::devs::Simulator::try_fork`] needs to take a model set back to where it was
+    /// forked. `None` (the default) for models that cannot be copied.
+    fn fork(&self) -> Option<Box<dyn Atomic<M>>> {
+        None
+    }
 }
 
 /// Outputs a model has decided on in a transition and will emit at once (ta = 0): the

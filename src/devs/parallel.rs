@@ -263,6 +263,13 @@ impl<M: Send + Sync + 'static> ParallelExec<M> {
         self.threads
     }
 
+    /// A new engine with this one's threads and thresholds (its own workers).
+    pub(crate) fn like(&self) -> Self {
+        let mut e = Self::new(self.threads, self.threshold);
+        e.output_threshold = self.output_threshold;
+        e
+    }
+
     pub fn threshold(&self) -> usize {
         self.threshold
     }

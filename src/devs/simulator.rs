@@ -104,6 +104,7 @@ pub(crate) fn transition<M: 'static>(
     model.next_event_time(t)
 }
 
+#[derive(Clone)]
 struct Injected<M> {
     time: Time,
     seq: u64,
@@ -209,6 +210,44 @@ impl<M: Message> Simulator<M> {
             trace: None,
             exec,
             flat,
+        })
+    }
+
+    /// A deep copy of the simulator and every model in it, standing at the same instant
+    /// with the same pending inputs, schedule, statistics and trace: run forward with the
+    /// same further inputs, it makes exactly the steps this one makes. This is how a caller
+    /// takes a model set back in time: fork it, run the original, and keep the fork. Fails,
+    /// naming the model, if a model cannot fork (see [`Atomic::fork`]). A parallel engine's
+    /// fork gets workers of its own.
+    pub fn try_fork(&self) -> Result<Self, DevsError> {
+        Ok(Simulator {
+            flat: self.flat.try_fork()?,
+            tl: self.tl.clone(),
+            tn: self.tn.clone(),
+            schedule: self.schedule.clone(),
+            bags: self.bags.clone(),
+            imminent: self.imminent.clone(),
+            again: self.again.clone(),
+            merge_scratch: Vec::new(),
+            receiver_bits: self.receiver_bits.clone(),
+            receivers: self.receivers.clone(),
+            work: self.work.clone(),
+            next_times: self.next_times.clone(),
+            outboxes: (0..self.outboxes.len())
+                .map(|_| Outbox::default())
+                .collect(),
+            digests: self.digests.clone(),
+            root_out: self.root_out.clone(),
+            injected: self.injected.clone(),
+            injected_seq: self.injected_seq,
+            now: self.now,
+            stepped: self.stepped,
+            micro: self.micro,
+            at_instant: self.at_instant,
+            livelock_bound: self.livelock_bound,
+            stats: self.stats,
+            trace: self.trace.clone(),
+            exec: self.exec.as_ref().map(ParallelExec::like),
         })
     }
 

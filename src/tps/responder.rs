@@ -144,6 +144,7 @@ pub struct Group {
     pub serial: u64,
 }
 
+#[derive(Clone)]
 enum Action {
     Collision(Collision),
     Impulse(u32, DVec3),
@@ -164,6 +165,7 @@ impl Action {
     }
 }
 
+#[derive(Clone)]
 pub struct Responder {
     world: Arc<World>,
     parts: Vec<Particle>,
@@ -1085,6 +1087,10 @@ impl Responder {
 impl Atomic<Msg> for Responder {
     fn input_ports(&self) -> Vec<String> {
         port::IN_NAMES.iter().map(|s| s.to_string()).collect()
+    }
+
+    fn fork(&self) -> Option<Box<dyn Atomic<Msg>>> {
+        Some(Box::new(self.clone()))
     }
 
     fn output_ports(&self) -> Vec<String> {

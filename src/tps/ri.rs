@@ -19,6 +19,7 @@ pub struct RiStream {
     pub next: Option<Time>,
 }
 
+#[derive(Clone)]
 pub struct RandomImpulseGenerator {
     seed: u64,
     rates: Vec<f64>,
@@ -151,6 +152,10 @@ impl RandomImpulseGenerator {
 impl Atomic<Msg> for RandomImpulseGenerator {
     fn input_ports(&self) -> Vec<String> {
         vec!["stop".into(), "start".into()]
+    }
+
+    fn fork(&self) -> Option<Box<dyn Atomic<Msg>>> {
+        Some(Box::new(self.clone()))
     }
 
     fn output_ports(&self) -> Vec<String> {

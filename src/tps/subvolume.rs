@@ -139,6 +139,7 @@ pub struct SubvolumeStats {
     pub stale: u64,
 }
 
+#[derive(Clone)]
 pub struct Subvolume {
     world: Arc<World>,
     region: Region,
@@ -1015,6 +1016,10 @@ fn permute<T>(v: &mut [T], order: &[u32], done: &mut Vec<bool>) {
 impl Atomic<Msg> for Subvolume {
     fn input_ports(&self) -> Vec<String> {
         vec!["in".into()]
+    }
+
+    fn fork(&self) -> Option<Box<dyn Atomic<Msg>>> {
+        Some(Box::new(self.clone()))
     }
 
     fn output_ports(&self) -> Vec<String> {

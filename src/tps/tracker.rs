@@ -142,6 +142,7 @@ struct Track {
     next: Option<Crossing>,
 }
 
+#[derive(Clone)]
 pub struct Tracker {
     world: Arc<World>,
     lattice: Lattice,
@@ -471,6 +472,10 @@ impl Tracker {
 impl Atomic<Msg> for Tracker {
     fn input_ports(&self) -> Vec<String> {
         vec!["response".into()]
+    }
+
+    fn fork(&self) -> Option<Box<dyn Atomic<Msg>>> {
+        Some(Box::new(self.clone()))
     }
 
     fn output_ports(&self) -> Vec<String> {
