@@ -278,6 +278,10 @@ struct SectorCli {
     /// A fixed window length in simulated time [default: adaptive].
     #[arg(long)]
     sector_window: Option<f64>,
+    /// Rebuild a failed window's sector models instead of continuing in forks of them
+    /// (to measure what the forks save).
+    #[arg(long)]
+    sector_no_forks: bool,
 }
 
 impl SectorCli {
@@ -287,6 +291,7 @@ impl SectorCli {
             sectors: self.sectors,
             delta: self.sector_delta,
             window: self.sector_window,
+            forks: Some(!self.sector_no_forks),
         }
     }
 }

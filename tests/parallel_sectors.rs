@@ -131,24 +131,32 @@ fn many_seeds_match_sequential() {
 }
 
 /// Tiny allowances and long fixed windows make windows fail all the time; the trace must
-/// not change, and failures must have happened.
+/// not change, and failures must have happened. With forks (the default) the windows after
+/// failures continue in the forks instead of rebuilding every sector's models.
 #[test]
 fn forced_validation_failures_keep_the_trace() {
     let s = gas(864, 0.4, 7, Lattice::Fcc, None);
-    let par = check(
-        &s,
-        5_000,
-        SectorOptions {
-            threads: Some(2),
-            sectors: Some(4),
-            delta: Some(0.02),
-            window: Some(0.5),
-        },
-        "forced failures",
-    );
+    let forced = |forks| SectorOptions {
+        threads: Some(2),
+        sectors: Some(4),
+        delta: Some(0.02),
+        window: Some(0.5),
+        forks,
+    };
+    let seq = sequential(&s, 5_000);
+    let par = sectors(&s, 5_000, forced(None));
+    assert_same(&seq, &par, "forced failures");
     let p = par.parallel.unwrap();
     assert!(p.failed_windows > 0, "{p:?}");
     assert!(p.validation_failure_rate.unwrap() > 0.5, "{p:?}");
+    let rebuilt = sectors(&s, 5_000, forced(Some(false)));
+    assert_same(&seq, &rebuilt, "forced failures, no forks");
+    let r = rebuilt.parallel.unwrap();
+    assert_eq!((r.forks, r.fork_resumes), (0, 0), "{r:?}");
+    // Nearly every failure rebuilt without forks; with them, most continued in forks.
+    assert!(r.rebuilds * 2 > r.failed_windows, "{r:?}");
+    assert!(p.fork_resumes * 2 > p.failed_windows, "{p:?}");
+    assert!(p.rebuilds * 2 < r.rebuilds, "{p:?}\n{r:?}");
 }
 
 /// The stiff scenes of the stability suite: walls, spheres, tethers, mass and size ratios,
@@ -324,6 +332,7 @@ fn wrong_valence_of_halo_copies_is_caught() {
         sectors: Some(8),
         delta: Some(0.02),
         window: Some(0.1),
+        forks: None,
     };
     let par = check(&s, 40_000, thin, "thin halos");
     let p = par.parallel.unwrap();

@@ -55,6 +55,10 @@ pub struct SectorOptions {
     pub delta: Option<f64>,
     /// A fixed window length in simulated time; adaptive when `None`.
     pub window: Option<f64>,
+    /// Whether each sector forks its models at a window's start, so that after a failure
+    /// the fork is re-run to the commit point and continues there instead of a rebuild
+    /// (default: yes). Off only to measure what the forks save.
+    pub forks: Option<bool>,
 }
 
 /// The sector engine's own figures, reported in stats beside the physics.
@@ -108,6 +112,19 @@ pub struct SectorStats {
     pub cpu_seconds_sectors: f64,
     /// Physics events simulated by all sectors (halo copies and discarded work included).
     pub simulated_events: u64,
+    /// Sector model sets forked at a window's start (see [`SectorOptions::forks`]).
+    #[serde(default)]
+    pub forks: u64,
+    /// Failed windows whose sectors continued in their forks (re-run to the commit point)
+    /// instead of rebuilding.
+    #[serde(default)]
+    pub fork_resumes: u64,
+    /// Seconds (summed over sectors, on their threads) spent forking models and freeing
+    /// the copies no longer needed, and re-running forks to the last commit point.
+    #[serde(default)]
+    pub seconds_fork: f64,
+    #[serde(default)]
+    pub seconds_catch_up: f64,
 }
 
 /// Slabs along one axis: sector k holds `[lo + k w, lo + (k + 1) w)`.
@@ -248,6 +265,11 @@ struct SectorSim {
     /// Particles the window's scheduled inputs change (an affinity regained changes no
     /// trajectory and makes no record, so snapshots and commits must be told).
     touched: Vec<u32>,
+    /// The models as they stood at this window's start (synchronised, before the window's
+    /// scheduled inputs), or models to free on the sector's own thread.
+    spare: Option<Box<SectorSim>>,
+    /// A fork waiting to be re-run to this boundary, where a failed window committed up to.
+    catch_up: Option<Time>,
 }
 
 impl SectorSim {
@@ -271,7 +293,56 @@ impl SectorSim {
             synced_at: Time::INFINITY,
             counted: (0, 0),
             touched: Vec::new(),
+            spare: None,
+            catch_up: None,
         })
+    }
+
+    /// A deep copy of these models standing where they stand (see
+    /// [`Simulator::try_fork`]); an error names a model that cannot fork.
+    fn fork(&self) -> Result<SectorSim, String> {
+        Ok(SectorSim {
+            sim: self.sim.try_fork().map_err(|e| e.to_string())?,
+            responder: self.responder,
+            ri: self.ri,
+            rec: Recorder {
+                responder: self.rec.responder,
+                records: self.rec.records.clone(),
+                updates: self.rec.updates.clone(),
+                links: self.rec.links.clone(),
+            },
+            synced: self.synced.clone(),
+            synced_at: self.synced_at,
+            counted: self.counted,
+            touched: self.touched.clone(),
+            spare: None,
+            catch_up: None,
+        })
+    }
+
+    /// A fork taken at a failed window's start, re-run to `b`, the boundary the window
+    /// committed up to. Deterministic, so it makes exactly the failed run's steps before
+    /// `b` and stands where those models stood at `b`: its own particles are the committed
+    /// ones, its halo copies what the failed run had, to be re-synchronised like kept
+    /// models'. `None` if an event is due exactly at `b` (its order against the
+    /// re-synchronisation would differ from the sequential run's): then a rebuild.
+    fn caught_up(mut self, b: Time) -> Result<Option<SectorSim>, String> {
+        self.run_before(b).map_err(|e| e.to_string())?;
+        if self.sim.next_time() <= b {
+            return Ok(None);
+        }
+        // The failed window's commit counted these steps already, and its logs are
+        // not this window's.
+        self.counted = (
+            self.sim.stats().transitions(),
+            self.responder().stats().stale,
+        );
+        self.rec.records.clear();
+        self.rec.updates.clear();
+        self.rec.links.clear();
+        self.synced.clear();
+        self.touched.clear();
+        Ok(Some(self))
     }
 
     /// Transitions and stale predictions since the last call.
@@ -520,7 +591,12 @@ struct Speculation {
     /// Seconds spent building the models, and then running them (snapshots included).
     built: f64,
     ran: f64,
+    /// Seconds spent forking the models and freeing spent ones, and re-running a fork.
+    forked: f64,
+    caught: f64,
     rebuilt: bool,
+    /// The models are a fork re-run to this window's start after a failure.
+    resumed: bool,
     /// The particles the models held at the window's start.
     present: Vec<bool>,
     snapshots: Vec<Snapshot>,
@@ -537,7 +613,17 @@ struct Speculation {
 /// 0.155 with 5% and 0.5, and built sector models 10.3 s against 13.5 s.
 const WINDOW_GROWTH: f64 = 1.02;
 /// What fraction of the running mean failure horizon a window aims at after a failure.
+/// With forks a failure costs a re-run of the fork, not a rebuild, but aiming further
+/// did not pay: at N = 97 556 (build margin 1.6, 1e6 events) aims 0.4, 0.6, 0.8 simulated
+/// 1.23, 1.25, 1.29 M events in 81, 74, 60 windows, discarding 4%, 7%, 11% of the run.
 const WINDOW_AIM: f64 = 0.4;
+
+/// How far beyond its halo a fresh build of a sector's models reaches, in halo widths.
+/// The margin lets kept models (and forks) serve later windows while particles drift, and
+/// it delays the error front from the models' edge, so windows last longer: at N = 97 556,
+/// η = 0.4, 1e6 events, margins 1.25, 1.6, 2.0 ran 152, 74, 39 windows (forks, aim 0.6)
+/// with 10, 1, 1 rebuilds for halo fractions 0.14, 0.18, 0.25.
+const BUILD_MARGIN: f64 = 1.6;
 
 /// The displacement allowance δ in units of the reach. A thinner halo (`reach + 2δ`) costs
 /// less redundant work but shortens the failure horizon, so windows are shorter and fail
@@ -618,10 +704,21 @@ struct RoundInput {
     plans: Arc<Vec<Plan>>,
     /// Inputs an upper hierarchy scheduled (kinase recoveries), by time.
     inputs: Arc<Vec<(Time, Msg)>>,
-    /// A re-run to t*: the particle sets each sector's models held when it was validated.
-    replay: Option<Vec<Vec<bool>>>,
+    /// A re-run to t*: in forks of the validated models, or in models rebuilt over the
+    /// particle sets they held.
+    replay: Option<Replay>,
     t_e: Time,
     check: bool,
+    /// Whether each sector forks its models at the window's start.
+    fork: bool,
+}
+
+/// How a window that failed before its first snapshot is run again to its t*.
+enum Replay {
+    /// In the forks taken at the window's start (the tasks carry them).
+    Forks,
+    /// In models rebuilt over the particle sets the validated models held.
+    Rebuild(Vec<Vec<bool>>),
 }
 
 /// One sector's work in a window, as a worker takes it from the board.
@@ -671,16 +768,37 @@ impl SectorTask {
         let (t_e, check) = (round.t_e, round.check);
         let plan = &round.plans[self.k];
         let mask: &[bool] = match &round.replay {
-            Some(m) => &m[self.k],
-            None => &plan.build_mask,
+            Some(Replay::Rebuild(m)) => &m[self.k],
+            _ => &plan.build_mask,
         };
         let n = state.particles.len();
         let t_w = state.t;
+        // Models the coordinator handed back only to be freed go here, on this thread.
+        let clock = std::time::Instant::now();
+        let mut live = self.live.take();
+        if let Some(sim) = &mut live {
+            drop(sim.spare.take());
+        }
+        let mut forked = clock.elapsed().as_secs_f64();
+        // A fork of the last (failed) window's models first catches up to its commit.
+        let clock = std::time::Instant::now();
+        let resumed = live.as_ref().is_some_and(|s| s.catch_up.is_some());
+        let live = match live {
+            Some(mut sim) if resumed => {
+                let b = sim.catch_up.take().expect("resumed");
+                debug_assert_eq!(b, t_w);
+                sim.caught_up(b)?
+            }
+            other => other,
+        };
+        let caught = clock.elapsed().as_secs_f64();
         let clock = std::time::Instant::now();
         // Kept models: every halo copy that differs from its owner's committed state is set
         // to it at the boundary (the commit of the last window, published in `round`); a
-        // copy whose tethers or affinity differ needs new models.
-        let kept = match self.live.take() {
+        // copy whose tethers or affinity differ needs new models. A re-run in a fork starts
+        // where the fork was taken: synchronised already.
+        let kept = match live {
+            Some(sim) if matches!(round.replay, Some(Replay::Forks)) => Some(sim),
             Some(mut sim) if sim.holds(&plan.mask) => sim.sync_to(state)?.then_some(sim),
             _ => None,
         };
@@ -691,6 +809,15 @@ impl SectorTask {
             }
             None => (SectorSim::build(system, state, Some(mask))?, true, 0),
         };
+        let built = clock.elapsed().as_secs_f64();
+        // The fork stands before the window's scheduled inputs: whoever re-runs it gives
+        // it those before the boundary it runs to.
+        if round.fork {
+            let clock = std::time::Instant::now();
+            sim.spare = sim.fork().ok().map(Box::new);
+            forked += clock.elapsed().as_secs_f64();
+        }
+        let clock = std::time::Instant::now();
         sim.touched = upper::inject_inputs(&mut sim.sim, &round.inputs, t_w, t_e)?;
         // Who is in these models: a re-run to t* must simulate exactly these.
         let present: Vec<bool> = sim
@@ -699,7 +826,8 @@ impl SectorTask {
             .iter()
             .map(|p| p.present)
             .collect();
-        let built = clock.elapsed().as_secs_f64();
+        let built = built + clock.elapsed().as_secs_f64();
+        let clock = std::time::Instant::now();
         // Snapshots of the own particles at stage boundaries inside the window:
         // a window that fails later commits up to the last one before its t*
         // without running anything again.
@@ -736,7 +864,7 @@ impl SectorTask {
                 .map_err(|e| e.to_string())?;
         }
         let t_end = stopped.unwrap_or(t_e);
-        let ran = clock.elapsed().as_secs_f64() - built;
+        let ran = clock.elapsed().as_secs_f64();
         let log = sim.take_updates();
         let (by_particle, first) = index_updates(n, log);
         let links = bonds::LinkIndex::new(n, std::mem::take(&mut sim.rec.links));
@@ -747,7 +875,10 @@ impl SectorTask {
             links,
             built,
             ran,
+            forked,
+            caught,
             rebuilt,
+            resumed: resumed && !rebuilt,
             synced,
             cpu: 0.0,
             present,
@@ -803,6 +934,8 @@ pub struct SectorRun {
     /// Running mean of how far into a window failures came (infinite before the first).
     horizon_mean: f64,
     adaptive: bool,
+    /// Whether sectors fork their models at each window's start.
+    forks: bool,
     pool: devs_sync::Pool<SectorJob>,
     threads: usize,
     /// Why the scene runs in serial rounds only, if it does.
@@ -897,6 +1030,7 @@ impl SectorRun {
             window_len,
             horizon_mean: f64::INFINITY,
             adaptive: opts.window.is_none(),
+            forks: opts.forks.unwrap_or(true),
             pool,
             threads,
             stats: SectorStats {
@@ -1058,7 +1192,7 @@ impl SectorRun {
                     } else {
                         let d = s.distance_to(u, k);
                         plan.mask[i] = d <= self.halo;
-                        plan.build_mask[i] = d <= 1.25 * self.halo;
+                        plan.build_mask[i] = d <= BUILD_MARGIN * self.halo;
                     }
                 }
                 // Tether partners always come along, however far a tether stretched.
@@ -1090,7 +1224,7 @@ impl SectorRun {
         let clock = std::time::Instant::now();
         let plans = Arc::new(self.plans());
         let live = self.live.take();
-        let specs = self.speculate(&plans, live, None, t_e, true)?;
+        let specs = self.speculate(&plans, live, None, t_e, true, self.forks)?;
         self.stats.seconds_speculate += clock.elapsed().as_secs_f64();
         let clock = std::time::Instant::now();
         let owner = self.owners(&plans);
@@ -1191,8 +1325,16 @@ impl SectorRun {
                     .sum::<u64>();
                 self.adapt(t_w, t_star, t_e, speculated);
                 let clock = std::time::Instant::now();
-                self.commit(&plans, &owner, specs, b, Some(k));
-                self.live = None;
+                let mut specs = specs;
+                let forks = self.forks_to_resume(&mut specs, t_w, b)?;
+                let sims = self.commit(&plans, &owner, specs, b, Some(k));
+                self.live = forks.map(|mut forks| {
+                    // The failed models are freed on their sectors' threads.
+                    for (f, s) in forks.iter_mut().zip(sims) {
+                        f.spare = Some(Box::new(s));
+                    }
+                    forks
+                });
                 self.stats.seconds_commit += clock.elapsed().as_secs_f64();
                 return Ok(true);
             }
@@ -1203,19 +1345,51 @@ impl SectorRun {
                 .iter()
                 .map(|s| s.sim.rec.records.iter().filter(|r| r.0 >= t_star).count() as u64)
                 .sum::<u64>();
-            // The very models that were validated, rebuilt from the committed state: they
-            // commit the same events before t*.
-            let present: Vec<Vec<bool>> = specs.into_iter().map(|s| s.present).collect();
+            // The very models that were validated, as forked at the window's start or
+            // rebuilt from the committed state: they commit the same events before t*.
             let clock = std::time::Instant::now();
-            let specs = self.speculate(&plans, None, Some(present), t_star, false)?;
+            let specs = if specs.iter().all(|s| s.sim.spare.is_some()) {
+                let forks = specs
+                    .into_iter()
+                    .map(|s| {
+                        let mut sim = s.sim;
+                        let mut fork = *sim.spare.take().expect("checked");
+                        fork.spare = Some(Box::new(sim));
+                        fork
+                    })
+                    .collect();
+                self.stats.fork_resumes += 1;
+                self.speculate(
+                    &plans,
+                    Some(forks),
+                    Some(Replay::Forks),
+                    t_star,
+                    false,
+                    false,
+                )?
+            } else {
+                let present: Vec<Vec<bool>> = specs.into_iter().map(|s| s.present).collect();
+                let replay = Some(Replay::Rebuild(present));
+                self.speculate(&plans, None, replay, t_star, false, false)?
+            };
             self.stats.seconds_rerun += clock.elapsed().as_secs_f64();
             specs
         } else {
             specs
         };
         self.adapt(t_w, t_star, t_e, speculated);
+        // A halo failure's t* is the time of an event the re-run models have due there,
+        // which would stop them being kept (see `keep`). Nothing happens in any sector
+        // between its last step and t*, so the boundary just after the last step is the
+        // same commit with no event at it.
+        let b = specs
+            .iter()
+            .map(|s| s.sim.sim.now().next_up())
+            .max()
+            .filter(|&b| b > t_w && b < t_star && t_star < t_e)
+            .unwrap_or(t_star);
         let clock = std::time::Instant::now();
-        let sims = self.commit(&plans, &owner, specs, t_star, None);
+        let sims = self.commit(&plans, &owner, specs, b, None);
         self.keep(sims)?;
         self.stats.seconds_commit += clock.elapsed().as_secs_f64();
         Ok(true)
@@ -1333,9 +1507,10 @@ impl SectorRun {
         &mut self,
         plans: &Arc<Vec<Plan>>,
         live: Option<Vec<SectorSim>>,
-        replay: Option<Vec<Vec<bool>>>,
+        replay: Option<Replay>,
         t_e: Time,
         check: bool,
+        fork: bool,
     ) -> Result<Vec<Speculation>, String> {
         let round = Arc::new(RoundInput {
             system: Arc::clone(&self.system),
@@ -1345,6 +1520,7 @@ impl SectorRun {
             replay,
             t_e,
             check,
+            fork,
         });
         let mut live: Vec<Option<SectorSim>> = match live {
             Some(v) => v.into_iter().map(Some).collect(),
@@ -1370,9 +1546,14 @@ impl SectorRun {
         self.stats.synced_copies += specs.iter().map(|s| s.synced as u64).sum::<u64>();
         self.stats.seconds_build += specs.iter().map(|s| s.built).sum::<f64>();
         self.stats.seconds_run += specs.iter().map(|s| s.ran).sum::<f64>();
+        self.stats.seconds_fork += specs.iter().map(|s| s.forked).sum::<f64>();
+        self.stats.seconds_catch_up += specs.iter().map(|s| s.caught).sum::<f64>();
         self.stats.cpu_seconds_sectors += specs.iter().map(|s| s.cpu).sum::<f64>();
-        let longest = specs.iter().map(|s| s.built + s.ran).fold(0.0, f64::max);
-        let mean = specs.iter().map(|s| s.built + s.ran).sum::<f64>() / specs.len() as f64;
+        self.stats.forks += specs.iter().filter(|s| s.sim.spare.is_some()).count() as u64;
+        self.stats.fork_resumes += specs.iter().any(|s| s.resumed) as u64;
+        let busy = |s: &Speculation| s.built + s.ran + s.forked + s.caught;
+        let longest = specs.iter().map(busy).fold(0.0, f64::max);
+        let mean = specs.iter().map(busy).sum::<f64>() / specs.len() as f64;
         self.stats.seconds_imbalance += longest - mean;
         self.stats.simulated_events += specs
             .iter()
@@ -1387,6 +1568,29 @@ impl SectorRun {
             .sum::<u64>();
         self.stats.rebuilds += specs.iter().any(|s| s.rebuilt) as u64;
         Ok(specs)
+    }
+
+    /// The forks the sectors took at the start of a window that failed and commits up to
+    /// its snapshot at `b`, given the window's scheduled inputs before `b` and set to
+    /// catch up to `b` in the next window (on their own threads); `None` if a sector has
+    /// no fork (then the next window rebuilds).
+    fn forks_to_resume(
+        &self,
+        specs: &mut [Speculation],
+        t_w: Time,
+        b: Time,
+    ) -> Result<Option<Vec<SectorSim>>, String> {
+        if specs.iter().any(|s| s.sim.spare.is_none()) {
+            return Ok(None);
+        }
+        let mut forks = Vec::with_capacity(specs.len());
+        for spec in specs {
+            let mut fork = *spec.sim.spare.take().expect("checked");
+            upper::inject_inputs(&mut fork.sim, &self.inputs, t_w, b)?;
+            fork.catch_up = Some(b);
+            forks.push(fork);
+        }
+        Ok(Some(forks))
     }
 
     /// Commits every event before `t_star` and the state there; gives the models back.
