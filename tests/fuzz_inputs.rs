@@ -14,7 +14,8 @@ use proptest::test_runner::{Config, TestCaseError, TestRunner};
 use serde::{Deserialize, Serialize};
 
 use tps_devs::checkpoint::{
-    decode_checkpoint, encode_checkpoint, seal_payload, CheckpointFault, CRATE_VERSION, MAGIC,
+    decode_checkpoint, encode_checkpoint, seal_payload, CheckpointFault, CRATE_VERSION,
+    FORMAT_VERSION, MAGIC,
 };
 use tps_devs::pnt::Pnt;
 use tps_devs::scene::parse_scene;
@@ -488,7 +489,7 @@ fn write_checkpoint_corpus() {
         ),
         (
             "bad-future-format.tpsck",
-            hurt(good.clone(), &Damage::Word(8, 2)),
+            hurt(good.clone(), &Damage::Word(8, FORMAT_VERSION as u64 + 1)),
         ),
         (
             "bad-flipped-payload.tpsck",

@@ -99,8 +99,9 @@ fn check(text: &str, t_end: f64, samples: usize) -> Checked {
         let mut l = DVec3::ZERO;
         let mut scale = 0.0;
         for (p, x) in run.responder().particles().iter().zip(x) {
-            if p.inv_mass > 0.0 {
-                let m = p.mass * (x - center.unwrap()).cross(p.traj.v);
+            let w = run.responder().world();
+            if w.inv_mass(p.species) > 0.0 {
+                let m = w.mass(p.species) * (x - center.unwrap()).cross(p.traj.v);
                 l += m;
                 scale += m.length();
             }
@@ -114,7 +115,7 @@ fn check(text: &str, t_end: f64, samples: usize) -> Checked {
         .particles()
         .iter()
         .enumerate()
-        .filter(|(_, p)| p.inv_mass == 0.0)
+        .filter(|(_, p)| run.responder().world().inv_mass(p.species) == 0.0)
         .map(|(i, p)| (i, p.traj.at(run.now())))
         .collect();
     let mut worst = geometry(&run, run.now());

@@ -23,8 +23,9 @@ fn momentum(r: &Responder) -> (glam::DVec3, f64) {
     let mut p = glam::DVec3::ZERO;
     let mut scale = 0.0;
     for q in r.particles() {
-        p += q.mass * q.traj.v;
-        scale += q.mass * q.traj.v.length();
+        let m = r.world().mass(q.species);
+        p += m * q.traj.v;
+        scale += m * q.traj.v.length();
     }
     (p, scale)
 }

@@ -8,7 +8,7 @@ use std::sync::Arc;
 use glam::DVec3;
 
 use super::msg::{Msg, Response, Tether, TetherEnd, Trajectory};
-use super::responder::{port, Link, Particle, Responder};
+use super::responder::{port, Link, Links, Particle, Responder};
 use super::ri::RandomImpulseGenerator;
 use super::state::TpsState;
 use super::subvolume::{Region, Subvolume};
@@ -66,7 +66,6 @@ impl System {
             .particles
             .iter()
             .map(|p| {
-                let sp = &w.species[p.species as usize];
                 let (x0, _) = w.wrap(p.position);
                 Particle {
                     traj: Trajectory {
@@ -77,12 +76,10 @@ impl System {
                     counter: 0,
                     tick: 0,
                     species: p.species,
-                    inv_mass: sp.inv_mass(),
-                    mass: sp.mass,
                     image: [0; 3],
                     present: true,
                     affinity: true,
-                    links: Vec::new(),
+                    links: Links::default(),
                 }
             })
             .collect();

@@ -74,6 +74,76 @@ pub struct Link {
     pub breaks_at: Option<Time>,
 }
 
+/// A particle's tethers. Almost every particle of a large system holds none, so the list
+/// costs one pointer while empty (a `Vec` costs three words): `None` is the only empty
+/// form, so that equal lists compare equal. Checkpoints store it as a plain sequence.
+// The box is the point: it makes the empty list one word.
+#[allow(clippy::box_collection)]
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Links(Option<Box<Vec<Link>>>);
+
+impl Links {
+    pub fn push(&mut self, link: Link) {
+        self.0.get_or_insert_with(Default::default).push(link);
+    }
+
+    /// Removes and returns the link at `index`, which must be in range.
+    pub fn remove(&mut self, index: usize) -> Link {
+        let list = self
+            .0
+            .as_mut()
+            .unwrap_or_else(|| panic!("link {index} of a particle without tethers"));
+        let link = list.remove(index);
+        if list.is_empty() {
+            self.0 = None;
+        }
+        link
+    }
+
+    pub fn clear(&mut self) {
+        self.0 = None;
+    }
+}
+
+impl std::ops::Deref for Links {
+    type Target = [Link];
+    fn deref(&self) -> &[Link] {
+        self.0.as_deref().map_or(&[], Vec::as_slice)
+    }
+}
+
+impl std::ops::DerefMut for Links {
+    fn deref_mut(&mut self) -> &mut [Link] {
+        self.0.as_deref_mut().map_or(&mut [], Vec::as_mut_slice)
+    }
+}
+
+impl<'a> IntoIterator for &'a Links {
+    type Item = &'a Link;
+    type IntoIter = std::slice::Iter<'a, Link>;
+    fn into_iter(self) -> Self::IntoIter {
+        self.iter()
+    }
+}
+
+impl From<Vec<Link>> for Links {
+    fn from(list: Vec<Link>) -> Links {
+        Links((!list.is_empty()).then(|| Box::new(list)))
+    }
+}
+
+impl serde::Serialize for Links {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        s.collect_seq(self.iter())
+    }
+}
+
+impl<'de> serde::Deserialize<'de> for Links {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Links, D::Error> {
+        Vec::<Link>::deserialize(d).map(Links::from)
+    }
+}
+
 #[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Particle {
     pub traj: Trajectory,
@@ -85,14 +155,13 @@ pub struct Particle {
     /// made from an older trajectory are recognised as stale.
     #[serde(default)]
     pub tick: u32,
+    /// Mass and inverse mass are the species' ([`World::mass`], [`World::inv_mass`]).
     pub species: u16,
-    pub inv_mass: f64,
-    pub mass: f64,
     /// Periodic image of the trajectory's start point, for unwrapped positions.
     pub image: [i32; 3],
     pub present: bool,
     pub affinity: bool,
-    pub links: Vec<Link>,
+    pub links: Links,
 }
 
 /// The responder's own counters of the statistics window. Physics counts and diagnostics
@@ -481,7 +550,7 @@ impl Responder {
                 let mut tether_impulse = None;
                 let mut virial = 0.0;
                 let strain;
-                let (inv_i, inv_j) = (self.parts[i].inv_mass, self.parts[j].inv_mass);
+                let (inv_i, inv_j) = (self.inv_mass_of(i), self.inv_mass_of(j));
                 if c.kind == EventKind::Collision {
                     let d0 = self
                         .world
@@ -671,12 +740,7 @@ impl Responder {
         let members: Vec<(f64, DVec3)> = self.groups[g as usize]
             .members
             .iter()
-            .map(|&m| {
-                (
-                    self.parts[m as usize].inv_mass,
-                    self.parts[m as usize].traj.v,
-                )
-            })
+            .map(|&m| (self.inv_mass_of(m as usize), self.parts[m as usize].traj.v))
             .collect();
         let v = physics::group_velocity(&members);
         let exchange: Vec<(u32, DVec3)> = self.groups[g as usize]
@@ -726,26 +790,34 @@ impl Responder {
     fn exchange_virial(&self, dv: &[(u32, DVec3)], t: Time) -> f64 {
         let Some(&(r, _)) = dv
             .iter()
-            .find(|(m, _)| self.parts[*m as usize].inv_mass == 0.0)
+            .find(|(m, _)| self.inv_mass_of(*m as usize) == 0.0)
             .or(dv.first())
         else {
             return 0.0;
         };
         let x_ref = self.parts[r as usize].traj.at(t);
         dv.iter()
-            .filter(|(m, _)| self.parts[*m as usize].inv_mass > 0.0)
+            .filter(|(m, _)| self.inv_mass_of(*m as usize) > 0.0)
             .map(|&(m, d)| {
                 let p = &self.parts[m as usize];
-                self.world.separation(x_ref, p.traj.at(t)).dot(d * p.mass)
+                self.world
+                    .separation(x_ref, p.traj.at(t))
+                    .dot(d * self.world.mass(p.species))
             })
             .sum()
     }
 
     /// Inverse mass of a body made of `members` (0 if any is immovable).
+    /// Inverse mass of particle `i`: its species'.
+    #[inline]
+    fn inv_mass_of(&self, i: usize) -> f64 {
+        self.world.inv_mass(self.parts[i].species)
+    }
+
     fn side_inv_mass(&self, members: &[u32]) -> f64 {
         let mut m = 0.0;
         for &k in members {
-            let inv = self.parts[k as usize].inv_mass;
+            let inv = self.inv_mass_of(k as usize);
             if inv == 0.0 {
                 return 0.0;
             }
@@ -775,7 +847,7 @@ impl Responder {
     /// group's total mass (0 if a member is immovable), or its own.
     fn body_inv_mass(&self, i: u32, partner: u32) -> f64 {
         match self.body_group(i, partner) {
-            NONE => self.parts[i as usize].inv_mass,
+            NONE => self.inv_mass_of(i as usize),
             g => self.side_inv_mass(&self.groups[g as usize].members),
         }
     }
@@ -1007,8 +1079,9 @@ impl Responder {
             return;
         };
         let x = p.traj.at(t);
-        let v = physics::random_impulse_velocity(p.traj.v, ri.alpha, ri.kt, p.mass, xi);
-        let dp = (v - p.traj.v) * p.mass;
+        let mass = self.world.mass(p.species);
+        let v = physics::random_impulse_velocity(p.traj.v, ri.alpha, ri.kt, mass, xi);
+        let dp = (v - p.traj.v) * mass;
         // A loaded member passes its kick to the whole group.
         if self.group_of[id as usize] != NONE {
             self.kick_body(id, NONE, dp, t);
@@ -1071,7 +1144,7 @@ impl Responder {
             },
         );
         if let Some(x) = spot {
-            let v = if kt > 0.0 && self.parts[i].inv_mass > 0.0 {
+            let v = if kt > 0.0 && self.inv_mass_of(i) > 0.0 {
                 let mut vr = keyed_rng(
                     self.world.seed,
                     DrawKind::Velocity,
@@ -1079,7 +1152,7 @@ impl Responder {
                     NONE as u64,
                     counter,
                 );
-                standard_normal3(&mut vr) * (kt * self.parts[i].inv_mass).sqrt()
+                standard_normal3(&mut vr) * (kt * self.inv_mass_of(i)).sqrt()
             } else {
                 DVec3::ZERO
             };
@@ -1208,5 +1281,45 @@ impl Atomic<Msg> for Responder {
             }
         }
         self.actions = actions;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Memory per particle is a stated limit (docs/tps.md "Known limits"): the responder's
+    /// record keeps mass to the species and an empty tether list to one word.
+    #[test]
+    fn particle_record_stays_small() {
+        assert_eq!(std::mem::size_of::<Links>(), 8);
+        assert!(
+            std::mem::size_of::<Particle>() <= 96,
+            "{}",
+            std::mem::size_of::<Particle>()
+        );
+    }
+
+    #[test]
+    fn links_empty_form_is_unique() {
+        let link = Link {
+            tether: Tether {
+                other: TetherEnd::Anchor(DVec3::ZERO),
+                length: 1.0,
+            },
+            serial: 1,
+            dynamic: false,
+            breaks_at: None,
+        };
+        let mut l = Links::default();
+        l.push(link);
+        assert_eq!(l.len(), 1);
+        assert_eq!(l.remove(0), link);
+        assert!(l.is_empty());
+        assert_eq!(l, Links::default());
+        assert_eq!(Links::from(Vec::new()), Links::default());
+        let bytes = postcard::to_stdvec(&Links::from(vec![link, link])).unwrap();
+        let back: Links = postcard::from_bytes(&bytes).unwrap();
+        assert_eq!(back.len(), 2);
     }
 }

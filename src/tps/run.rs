@@ -121,11 +121,11 @@ impl Window {
         transitions: u64,
         physics_events: u64,
     ) -> Window {
-        let (energy, momentum, momentum_scale) = kinetics(parts);
+        let (energy, momentum, momentum_scale) = kinetics(world, parts);
         let positions = parts
             .iter()
             .map(|p| {
-                if p.present && p.inv_mass > 0.0 {
+                if p.present && world.inv_mass(p.species) > 0.0 {
                     unwrapped_position(world, p, t)
                 } else {
                     DVec3::NAN
@@ -167,9 +167,9 @@ pub(crate) fn window_stats(w: &Window, end: WindowEnd<'_>, provenance: Provenanc
     let t = end.t;
     let s = end.tally;
     let events = end.physics_events - w.physics_events;
-    let (energy, momentum, _) = kinetics(end.parts);
+    let (energy, momentum, _) = kinetics(end.world, end.parts);
     let mobile: Vec<usize> = (0..end.parts.len())
-        .filter(|&i| end.parts[i].present && end.parts[i].inv_mass > 0.0)
+        .filter(|&i| end.parts[i].present && end.world.inv_mass(end.parts[i].species) > 0.0)
         .collect();
     let n_mobile = mobile.len() as f64;
     let kinetic_temperature = if n_mobile > 0.0 {
@@ -522,15 +522,16 @@ impl TpsRun {
 }
 
 /// Kinetic energy, momentum and Σ m|v| (the scale momentum drift is relative to).
-fn kinetics(parts: &[Particle]) -> (f64, DVec3, f64) {
+fn kinetics(world: &World, parts: &[Particle]) -> (f64, DVec3, f64) {
     let mut e = 0.0;
     let mut p = DVec3::ZERO;
     let mut scale = 0.0;
     for q in parts {
-        if q.present && q.inv_mass > 0.0 {
-            e += 0.5 * q.mass * q.traj.v.length_squared();
-            p += q.mass * q.traj.v;
-            scale += q.mass * q.traj.v.length();
+        if q.present && world.inv_mass(q.species) > 0.0 {
+            let mass = world.mass(q.species);
+            e += 0.5 * mass * q.traj.v.length_squared();
+            p += mass * q.traj.v;
+            scale += mass * q.traj.v.length();
         }
     }
     (e, p, scale)

@@ -1004,7 +1004,7 @@ impl SectorRun {
         let v_rms = {
             let (mut s, mut n) = (0.0, 0usize);
             for p in &state.particles {
-                if p.present && p.inv_mass > 0.0 {
+                if p.present && world.inv_mass(p.species) > 0.0 {
                     s += p.traj.v.length_squared();
                     n += 1;
                 }

@@ -95,13 +95,6 @@ impl TpsState {
             if !p.traj.t0.is_finite() {
                 return Err(format!("particle {i}: trajectory time is not finite"));
             }
-            if !(p.mass.is_finite() && p.mass >= 0.0 && p.inv_mass.is_finite() && p.inv_mass >= 0.0)
-            {
-                return Err(format!(
-                    "particle {i}: mass {} or inverse mass {} is not a finite non-negative number",
-                    p.mass, p.inv_mass
-                ));
-            }
             for l in &p.links {
                 if !(l.tether.length.is_finite() && l.tether.length > 0.0) {
                     return Err(format!("particle {i}: tether length {}", l.tether.length));

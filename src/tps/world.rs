@@ -261,6 +261,9 @@ pub struct World {
     pub seed: u64,
     /// The largest interaction distance between two centres (blocking, tethers, binding).
     pub reach: f64,
+    /// Per species, 1/m (0 for an immovable species), computed once so that the hot
+    /// paths do not divide; particles carry only their species.
+    inv_masses: Vec<f64>,
 }
 
 impl World {
@@ -298,7 +301,9 @@ impl World {
             }
             Space::Sphere { center, radius } => vec![Wall::SphereInside { center, radius }],
         };
+        let inv_masses = species.iter().map(Species::inv_mass).collect();
         let mut w = World {
+            inv_masses,
             species,
             space,
             walls,
@@ -314,6 +319,18 @@ impl World {
         };
         w.update_reach(0.0);
         w
+    }
+
+    /// Mass of a particle of species `s` (`f64::INFINITY` if immovable).
+    #[inline]
+    pub fn mass(&self, s: u16) -> f64 {
+        self.species[s as usize].mass
+    }
+
+    /// Inverse mass of a particle of species `s` (0 if immovable).
+    #[inline]
+    pub fn inv_mass(&self, s: u16) -> f64 {
+        self.inv_masses[s as usize]
     }
 
     #[inline]

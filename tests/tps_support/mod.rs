@@ -96,11 +96,13 @@ pub fn kinetics(run: &TpsRun) -> (f64, DVec3, f64) {
     let mut e = 0.0;
     let mut p = DVec3::ZERO;
     let mut s = 0.0;
+    let w = run.responder().world();
     for q in run.responder().particles() {
-        if q.present && q.inv_mass > 0.0 {
-            e += 0.5 * q.mass * q.traj.v.length_squared();
-            p += q.mass * q.traj.v;
-            s += q.mass * q.traj.v.length();
+        if q.present && w.inv_mass(q.species) > 0.0 {
+            let m = w.mass(q.species);
+            e += 0.5 * m * q.traj.v.length_squared();
+            p += m * q.traj.v;
+            s += m * q.traj.v.length();
         }
     }
     (e, p, s)
@@ -149,7 +151,9 @@ pub fn geometry(run: &TpsRun, t: Time) -> Geometry {
             continue;
         }
         for j in i + 1..parts.len() {
-            if !parts[j].present || (parts[i].inv_mass == 0.0 && parts[j].inv_mass == 0.0) {
+            if !parts[j].present
+                || (w.inv_mass(parts[i].species) == 0.0 && w.inv_mass(parts[j].species) == 0.0)
+            {
                 continue;
             }
             let d = w.pair(parts[i].species, parts[j].species).blocking;
