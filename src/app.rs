@@ -522,7 +522,9 @@ pub fn bench_gas(
     if engine_name == "both" {
         return bench_both(&scene, events, sector);
     }
-    let rss0 = peak_rss();
+    // What is resident before the models exist: the scene, not the parse's high-water mark
+    // (a 10^6-particle scene's text and TOML tree peak far above what stays).
+    let rss0 = resident_rss();
     let (mut run, label) = AnyTpsRun::new(&scene.system, engine_name, threads, false)?;
     // Melt and equilibrate a little before timing.
     run.run_events(scene.system.n() as u64, |_, _| {})?;
@@ -652,8 +654,18 @@ pub fn bench_pnt(
 
 /// Peak resident set size of this process (Linux), if known.
 pub fn peak_rss() -> Option<u64> {
+    proc_status_bytes("VmHWM:")
+}
+
+/// Resident set size of this process now (Linux), if known.
+pub fn resident_rss() -> Option<u64> {
+    proc_status_bytes("VmRSS:")
+}
+
+/// A `kB` field of `/proc/self/status`, in bytes.
+fn proc_status_bytes(field: &str) -> Option<u64> {
     let s = std::fs::read_to_string("/proc/self/status").ok()?;
-    let line = s.lines().find(|l| l.starts_with("VmHWM:"))?;
+    let line = s.lines().find(|l| l.starts_with(field))?;
     let kb: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
     Some(kb * 1024)
 }
