@@ -322,13 +322,7 @@ impl BdPnt {
     fn set_affinity_off(&mut self, id: u32) {
         let p = &mut self.parts[id as usize];
         p.affinity = false;
-        let serials: Vec<u64> = p
-            .links
-            .iter()
-            .filter(|l| l.dynamic)
-            .map(|l| l.serial)
-            .collect();
-        for s in serials {
+        for s in crate::tps::responder::broken_by_affinity_loss(&p.links) {
             self.detach(id, s);
         }
     }
@@ -694,26 +688,10 @@ pub fn bd_pnt_scene_with(
     edits: &[(&str, &str)],
 ) -> Result<Pnt, String> {
     let file = "the default PNT scene";
-    let mut doc: toml::Value =
-        toml::from_str(crate::pnt::DEFAULT_SCENE).map_err(|e| format!("{file}: {e}"))?;
-    let set =
-        |doc: &mut toml::Value, k: &str, v: String| crate::pnt::sweep::set_key(doc, file, k, &v);
-    let (start, interval, count) = plan.action_potentials;
-    set(&mut doc, "seed", seed.to_string())?;
-    set(&mut doc, "pnt.until", format!("{:?}", plan.until))?;
-    set(
-        &mut doc,
-        "pnt.action_potentials.start",
-        format!("{start:?}"),
-    )?;
-    set(
-        &mut doc,
-        "pnt.action_potentials.interval",
-        format!("{interval:?}"),
-    )?;
-    set(&mut doc, "pnt.action_potentials.count", count.to_string())?;
+    let mut doc =
+        super::default_pnt_document(file, seed, plan.until, Some(plan.action_potentials))?;
     for (k, v) in edits {
-        set(&mut doc, k, v.to_string())?;
+        crate::pnt::sweep::set_key(&mut doc, file, k, v)?;
     }
     if let Some(toml::Value::Table(t)) = doc.get_mut("pnt") {
         t.remove("snapshots");

@@ -163,26 +163,8 @@ impl PntLoadingSetup {
     /// The scene text: the default scene edited, with a `[loading]` table unless `None`.
     pub fn scene(&self, restitution_time: Option<f64>) -> Result<String, String> {
         let file = "pnt-default.toml";
-        let mut doc: toml::Value =
-            toml::from_str(crate::pnt::DEFAULT_SCENE).map_err(|e| format!("{file}: {e}"))?;
-        let set = |doc: &mut toml::Value, key: &str, value: String| {
-            crate::pnt::sweep::set_key(doc, file, key, &value)
-        };
-        set(&mut doc, "seed", self.seed.to_string())?;
-        set(&mut doc, "pnt.until", format!("{:?}", self.until))?;
-        if let Some((start, interval, count)) = self.action_potentials {
-            set(
-                &mut doc,
-                "pnt.action_potentials.start",
-                format!("{start:?}"),
-            )?;
-            set(
-                &mut doc,
-                "pnt.action_potentials.interval",
-                format!("{interval:?}"),
-            )?;
-            set(&mut doc, "pnt.action_potentials.count", count.to_string())?;
-        }
+        let mut doc =
+            super::default_pnt_document(file, self.seed, self.until, self.action_potentials)?;
         if let (Some(tau), toml::Value::Table(t)) = (restitution_time, &mut doc) {
             let mut loading = toml::map::Map::new();
             loading.insert("restitution_time".into(), toml::Value::Float(tau));

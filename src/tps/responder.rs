@@ -164,6 +164,16 @@ pub struct Particle {
     pub links: Links,
 }
 
+/// The serials of the tethers a particle loses with its affinity: those a binding rule made
+/// (static tethers never break). Every model of a terminal applies this one rule.
+pub fn broken_by_affinity_loss(links: &[Link]) -> Vec<u64> {
+    links
+        .iter()
+        .filter(|l| l.dynamic)
+        .map(|l| l.serial)
+        .collect()
+}
+
 /// The responder's own counters of the statistics window. Physics counts and diagnostics
 /// (collisions, virial, overlap, tether excess) are not here: they are reduced from the
 /// physics records in canonical order ([`super::observe::PhysicsTally`]), for every engine.
@@ -1174,13 +1184,7 @@ impl Responder {
         }
         p.affinity = on;
         if !on {
-            let serials: Vec<u64> = p
-                .links
-                .iter()
-                .filter(|l| l.dynamic)
-                .map(|l| l.serial)
-                .collect();
-            for s in serials {
+            for s in broken_by_affinity_loss(&p.links) {
                 self.detach(id, s);
             }
         }

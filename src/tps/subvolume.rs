@@ -171,7 +171,7 @@ pub struct Subvolume {
     touched: Vec<u32>,
     species_of: Arc<Vec<u16>>,
     /// Blocking needs nothing but the nearest image and a fixed contact distance: the
-    /// neighbour scan's short path (see [`Self::scan`]).
+    /// neighbour scan's short path ([`Self::plain_blocking_event`]).
     plain_blocking: bool,
     /// Events processed since the slots were last put in cell order.
     since_sort: u64,
@@ -530,89 +530,33 @@ impl Subvolume {
                 q = self.links[q as usize].next;
             }
         }
-        if self.plain_blocking {
-            // The short path: `pair_event_at` for blocking with one image, no growth and no
-            // ownership test, its receding test taken before the pair's rule is read. The
-            // same operations on the same values: the same bits.
-            for &q in candidates.iter() {
-                let om = self.meta[q as usize];
-                if om.id == mm.id || (mm.immovable && om.immovable) {
-                    continue;
-                }
-                let other = &self.hot[q as usize];
-                let (tr, x_me, lag) = if other.t0 <= me.t0 {
-                    (me.t0, me_x0, me_lag)
-                } else {
-                    (other.t0, me.at(other.t0), now.since(other.t0))
-                };
-                let x_other = other.at(tr);
-                let ((a, am), (b, bm), raw) = if mm.id < om.id {
-                    ((me, mm), (other, om), x_other - x_me)
-                } else {
-                    ((other, om), (me, mm), x_me - x_other)
-                };
-                let dv = b.v - a.v;
-                let dx = self.images.separation_in_image(raw, raw + dv * lag);
-                if dx.dot(dv) >= 0.0 {
-                    continue;
-                }
-                let d = w.pair(am.species, bm.species).blocking;
-                if let Some(dt) = physics::predict_blocking(dx, dv, d) {
-                    consider(Entry {
-                        time: tr.plus(dt).max(now),
-                        kind: EventKind::Collision as u8,
-                        i: am.id,
-                        j: bm.id,
-                        aux: 0,
-                        ci: am.counter,
-                        cj: bm.counter,
-                    });
-                }
+        for &q in candidates.iter() {
+            let om = self.meta[q as usize];
+            if om.id == mm.id || (mm.immovable && om.immovable) {
+                continue;
             }
-        } else {
-            for &q in candidates.iter() {
-                let om = self.meta[q as usize];
-                if om.id == mm.id || (mm.immovable && om.immovable) {
-                    continue;
-                }
-                let other = &self.hot[q as usize];
-                // The later start (either if equal: equal times are equal bits).
-                let (tr, x_me, lag) = if other.t0 <= me.t0 {
-                    (me.t0, me_x0, me_lag)
-                } else {
-                    (other.t0, me.at(other.t0), now.since(other.t0))
-                };
-                let x_other = other.at(tr);
-                let e = if mm.id < om.id {
-                    let d = w.pair(mm.species, om.species).blocking;
-                    let x = (x_me, x_other);
-                    self.pair_event_at(
-                        (me, mm),
-                        (other, om),
-                        x,
-                        tr,
-                        lag,
-                        d,
-                        EventKind::Collision,
-                        now,
-                    )
-                } else {
-                    let d = w.pair(om.species, mm.species).blocking;
-                    let x = (x_other, x_me);
-                    self.pair_event_at(
-                        (other, om),
-                        (me, mm),
-                        x,
-                        tr,
-                        lag,
-                        d,
-                        EventKind::Collision,
-                        now,
-                    )
-                };
-                if let Some(e) = e {
-                    consider(e);
-                }
+            let other = &self.hot[q as usize];
+            // The later start (either if equal: equal times are equal bits).
+            let (tr, x_me, lag) = if other.t0 <= me.t0 {
+                (me.t0, me_x0, me_lag)
+            } else {
+                (other.t0, me.at(other.t0), now.since(other.t0))
+            };
+            let x_other = other.at(tr);
+            // The pair in id order.
+            let (a, b, x) = if mm.id < om.id {
+                ((me, mm), (other, om), (x_me, x_other))
+            } else {
+                ((other, om), (me, mm), (x_other, x_me))
+            };
+            let e = if self.plain_blocking {
+                self.plain_blocking_event(a, b, x.1 - x.0, tr, lag, now)
+            } else {
+                let d = w.pair(a.1.species, b.1.species).blocking;
+                self.pair_event_at(a, b, x, tr, lag, d, EventKind::Collision, now)
+            };
+            if let Some(e) = e {
+                consider(e);
             }
         }
         // Tethers.
@@ -705,6 +649,38 @@ impl Subvolume {
         let tr = a.0.t0.max(b.0.t0);
         let x = (a.0.at(tr), b.0.at(tr));
         self.pair_event_at(a, b, x, tr, now.since(tr), d, kind, now)
+    }
+
+    /// [`Self::pair_event_at`] for blocking where [`Self::plain_blocking`] holds (one image,
+    /// no growth, no ownership test), with `raw` = xb − xa at `tr`: the same operations on
+    /// the same values, so the same bits, but the receding test comes before the pair's
+    /// rule is read, and most candidates stop there.
+    #[inline(always)]
+    fn plain_blocking_event(
+        &self,
+        (a, am): (&Hot, Meta),
+        (b, bm): (&Hot, Meta),
+        raw: DVec3,
+        tr: Time,
+        lag: f64,
+        now: Time,
+    ) -> Option<Entry> {
+        let dv = b.v - a.v;
+        let dx = self.images.separation_in_image(raw, raw + dv * lag);
+        if dx.dot(dv) >= 0.0 {
+            return None;
+        }
+        let d = self.world.pair(am.species, bm.species).blocking;
+        let dt = physics::predict_blocking(dx, dv, d)?;
+        Some(Entry {
+            time: tr.plus(dt).max(now),
+            kind: EventKind::Collision as u8,
+            i: am.id,
+            j: bm.id,
+            aux: 0,
+            ci: am.counter,
+            cj: bm.counter,
+        })
     }
 
     /// [`Self::pair_event`] with the pair's positions `(xa, xb)` at `tr`, the later start,
