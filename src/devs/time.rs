@@ -200,7 +200,9 @@ impl Time {
     pub fn from_le_bytes(b: [u8; 16]) -> Option<Time> {
         let epoch = i64::from_le_bytes(b[..8].try_into().ok()?);
         let offset = f64::from_bits(u64::from_le_bytes(b[8..].try_into().ok()?));
-        let valid = (0.0..1.0).contains(&offset) && (epoch == i64::MAX) <= (offset == 0.0);
+        let valid = (0.0..1.0).contains(&offset)
+            && offset.is_sign_positive()
+            && (epoch == i64::MAX) <= (offset == 0.0);
         valid.then_some(Time { epoch, offset })
     }
 }
@@ -210,9 +212,10 @@ impl Eq for Time {}
 impl Ord for Time {
     #[inline]
     fn cmp(&self, other: &Self) -> Ordering {
-        self.epoch
-            .cmp(&other.epoch)
-            .then_with(|| self.offset.total_cmp(&other.offset))
+        // Every constructor keeps the offset in [0, 1) (never -0), where the order of the
+        // bits is `total_cmp`'s order without its sign fix-up: this compare runs on every
+        // candidate pair and every queue step.
+        (self.epoch, self.offset.to_bits()).cmp(&(other.epoch, other.offset.to_bits()))
     }
 }
 
@@ -346,6 +349,29 @@ mod tests {
         let mut bad = t.to_le_bytes();
         bad[8..].copy_from_slice(&2.0f64.to_bits().to_le_bytes());
         assert_eq!(Time::from_le_bytes(bad), None);
+        // A negative zero offset is not a normalised time (the order reads the offset's bits).
+        bad[8..].copy_from_slice(&(-0.0f64).to_bits().to_le_bytes());
+        assert_eq!(Time::from_le_bytes(bad), None);
+    }
+
+    #[test]
+    fn order_is_epoch_then_offset() {
+        let ts = [
+            Time::ZERO,
+            Time::new(5e-324).unwrap(),
+            Time::new(0.25).unwrap(),
+            Time::new(0.999_999_999_999_999_9).unwrap(),
+            Time::new(1.0).unwrap(),
+            Time::new(1.5).unwrap(),
+            Time::new(1e9).unwrap().plus(1e-6),
+            Time::INFINITY,
+        ];
+        for (i, a) in ts.iter().enumerate() {
+            for (j, b) in ts.iter().enumerate() {
+                assert_eq!(a.cmp(b), i.cmp(&j), "{a:?} vs {b:?}");
+                assert_eq!(a.cmp(b), a.as_f64().total_cmp(&b.as_f64()).then(i.cmp(&j)));
+            }
+        }
     }
 
     #[test]

@@ -543,15 +543,15 @@ impl Subvolume {
                 (other.t0, me.at(other.t0), now.since(other.t0))
             };
             let x_other = other.at(tr);
-            // The pair in id order.
-            let (a, b, x) = if mm.id < om.id {
-                ((me, mm), (other, om), (x_me, x_other))
-            } else {
-                ((other, om), (me, mm), (x_other, x_me))
-            };
             let e = if self.plain_blocking {
-                self.plain_blocking_event(a, b, x.1 - x.0, tr, lag, now)
+                self.plain_blocking_event((me, mm), (other, om), x_other - x_me, tr, lag, now)
             } else {
+                // The pair in id order.
+                let (a, b, x) = if mm.id < om.id {
+                    ((me, mm), (other, om), (x_me, x_other))
+                } else {
+                    ((other, om), (me, mm), (x_other, x_me))
+                };
                 let d = w.pair(a.1.species, b.1.species).blocking;
                 self.pair_event_at(a, b, x, tr, lag, d, EventKind::Collision, now)
             };
@@ -652,24 +652,29 @@ impl Subvolume {
     }
 
     /// [`Self::pair_event_at`] for blocking where [`Self::plain_blocking`] holds (one image,
-    /// no growth, no ownership test), with `raw` = xb − xa at `tr`: the same operations on
-    /// the same values, so the same bits, but the receding test comes before the pair's
-    /// rule is read, and most candidates stop there.
+    /// no growth, no ownership test), for the pair (owner `m`, candidate `o`) with
+    /// `raw` = xo − xm at `tr`. The pair is taken in the owner's order, not in id order:
+    /// swapping the pair negates Δx and Δv exactly (IEEE subtraction and rounding to the
+    /// nearest image are symmetric), and the receding test and the blocking law read only
+    /// products of the two, so the bits are those of the id-ordered pair; only the entry's
+    /// fields are put in id order. The receding test comes before the pair's rule is read,
+    /// and most candidates stop there.
     #[inline(always)]
     fn plain_blocking_event(
         &self,
-        (a, am): (&Hot, Meta),
-        (b, bm): (&Hot, Meta),
+        (m, mm): (&Hot, Meta),
+        (o, om): (&Hot, Meta),
         raw: DVec3,
         tr: Time,
         lag: f64,
         now: Time,
     ) -> Option<Entry> {
-        let dv = b.v - a.v;
+        let dv = o.v - m.v;
         let dx = self.images.separation_in_image(raw, raw + dv * lag);
         if dx.dot(dv) >= 0.0 {
             return None;
         }
+        let (am, bm) = if mm.id < om.id { (mm, om) } else { (om, mm) };
         let d = self.world.pair(am.species, bm.species).blocking;
         let dt = physics::predict_blocking(dx, dv, d)?;
         Some(Entry {
