@@ -178,6 +178,12 @@ impl Time {
     /// `self - earlier` as a duration; `+inf` if `self` is infinite and `earlier` is not.
     #[inline]
     pub fn since(self, earlier: Time) -> f64 {
+        if self.epoch == earlier.epoch {
+            // The bits of the general form below: offsets are never -0, so their difference
+            // is not -0 and 0.0 + it is itself (two infinities give 0 either way). The
+            // neighbour scan takes this branch for nearly every candidate.
+            return self.offset - earlier.offset;
+        }
         if self.is_infinite() {
             return if earlier.is_infinite() {
                 0.0

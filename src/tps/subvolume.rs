@@ -546,14 +546,7 @@ impl Subvolume {
             let e = if self.plain_blocking {
                 self.plain_blocking_event((me, mm), (other, om), x_other - x_me, tr, lag, now)
             } else {
-                // The pair in id order.
-                let (a, b, x) = if mm.id < om.id {
-                    ((me, mm), (other, om), (x_me, x_other))
-                } else {
-                    ((other, om), (me, mm), (x_other, x_me))
-                };
-                let d = w.pair(a.1.species, b.1.species).blocking;
-                self.pair_event_at(a, b, x, tr, lag, d, EventKind::Collision, now)
+                self.general_blocking_event((me, mm), (other, om), (x_me, x_other), tr, lag, now)
             };
             if let Some(e) = e {
                 consider(e);
@@ -686,6 +679,29 @@ impl Subvolume {
             ci: am.counter,
             cj: bm.counter,
         })
+    }
+
+    /// Blocking of the pair (owner `m`, candidate `o`) with their positions at `tr` where
+    /// [`Self::plain_blocking`] does not hold: [`Self::pair_event_at`] on the pair in id
+    /// order. Kept out of line, so that the neighbour scan's loop holds only the short
+    /// path's values in registers.
+    #[inline(never)]
+    fn general_blocking_event(
+        &self,
+        m: (&Hot, Meta),
+        o: (&Hot, Meta),
+        (xm, xo): (DVec3, DVec3),
+        tr: Time,
+        lag: f64,
+        now: Time,
+    ) -> Option<Entry> {
+        let (a, b, x) = if m.1.id < o.1.id {
+            (m, o, (xm, xo))
+        } else {
+            (o, m, (xo, xm))
+        };
+        let d = self.world.pair(a.1.species, b.1.species).blocking;
+        self.pair_event_at(a, b, x, tr, lag, d, EventKind::Collision, now)
     }
 
     /// [`Self::pair_event`] with the pair's positions `(xa, xb)` at `tr`, the later start,
