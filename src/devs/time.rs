@@ -29,10 +29,35 @@ pub fn floor(x: f64) -> f64 {
 }
 
 /// An instant of simulated time. `Time::INFINITY` is later than every finite instant.
+///
+/// Deserialising checks what every constructor keeps (see [`Time::from_raw_parts`]): the
+/// order compares the offset's bits, which is the order of times only for offsets in
+/// `[0, 1)`.
 #[derive(Clone, Copy, PartialEq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(try_from = "RawTime")]
 pub struct Time {
     epoch: i64,
     offset: f64,
+}
+
+/// A time's two fields as stored, before they are checked.
+#[derive(serde::Deserialize)]
+struct RawTime {
+    epoch: i64,
+    offset: f64,
+}
+
+impl TryFrom<RawTime> for Time {
+    type Error = String;
+
+    fn try_from(r: RawTime) -> Result<Time, String> {
+        Time::from_raw_parts(r.epoch, r.offset).ok_or_else(|| {
+            format!(
+                "epoch {} with offset {:e} is not a time (the offset must lie in [0, 1), and be 0 at infinity)",
+                r.epoch, r.offset
+            )
+        })
+    }
 }
 
 /// Why a number cannot be a time.
@@ -206,6 +231,13 @@ impl Time {
     pub fn from_le_bytes(b: [u8; 16]) -> Option<Time> {
         let epoch = i64::from_le_bytes(b[..8].try_into().ok()?);
         let offset = f64::from_bits(u64::from_le_bytes(b[8..].try_into().ok()?));
+        Time::from_raw_parts(epoch, offset)
+    }
+
+    /// The time with exactly these fields, if they are ones a constructor makes: an offset
+    /// in `[0, 1)` that is not -0, and 0 at infinity. Stored times (checkpoints, resumed
+    /// runs) come back through here, so a damaged file cannot break the order.
+    pub fn from_raw_parts(epoch: i64, offset: f64) -> Option<Time> {
         let valid = (0.0..1.0).contains(&offset)
             && offset.is_sign_positive()
             && (epoch == i64::MAX) <= (offset == 0.0);
@@ -358,6 +390,24 @@ mod tests {
         // A negative zero offset is not a normalised time (the order reads the offset's bits).
         bad[8..].copy_from_slice(&(-0.0f64).to_bits().to_le_bytes());
         assert_eq!(Time::from_le_bytes(bad), None);
+    }
+
+    #[test]
+    fn deserialising_keeps_times_normalised() {
+        let t = Time::new(12345.678).unwrap();
+        let text = serde_json::to_string(&t).unwrap();
+        assert_eq!(serde_json::from_str::<Time>(&text).unwrap(), t);
+        let inf = serde_json::to_string(&Time::INFINITY).unwrap();
+        assert!(serde_json::from_str::<Time>(&inf).unwrap().is_infinite());
+        for bad in [
+            r#"{"epoch":3,"offset":1.5}"#,
+            r#"{"epoch":3,"offset":-0.25}"#,
+            r#"{"epoch":3,"offset":-0.0}"#,
+            r#"{"epoch":9223372036854775807,"offset":0.5}"#,
+        ] {
+            let err = serde_json::from_str::<Time>(bad).unwrap_err().to_string();
+            assert!(err.contains("is not a time"), "{bad}: {err}");
+        }
     }
 
     #[test]
