@@ -407,6 +407,12 @@ pub fn wrap_position(x: DVec3, box_len: DVec3, periodic: [bool; 3]) -> (DVec3, [
             continue;
         }
         let l = box_len[k];
+        // Inside the box the general steps give back (x, 0) bit for bit (x - 0·l = x, and
+        // x/l rounding up to 1 is undone exactly: x - l is exact there, and so is its sum
+        // with l); zero takes them because they turn -0 into +0.
+        if x[k] > 0.0 && x[k] < l {
+            continue;
+        }
         let s = crate::devs::time::floor(x[k] / l);
         let mut y = x[k] - s * l;
         let mut s = s as i32;
