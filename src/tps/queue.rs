@@ -8,6 +8,11 @@
 //! few slots whatever the size, where a heap walks its depth with a cache miss per level:
 //! that walk was a fifth of a run of 10^5 particles. The bucket width follows the keys
 //! (rebuilt when buckets get crowded or runs of them empty).
+//!
+//! [`SlotQueue`] holds no keys: it reads them from its owner's store through a key function
+//! (slot -> key), because the physics queue's keys are the times of the slots' filed events,
+//! and a second copy would cost 16 bytes a particle. [`KeyedQueue`] is the same queue with
+//! a key store of its own, for keys nothing else holds.
 
 use crate::devs::Time;
 
@@ -17,22 +22,25 @@ const ABSENT: u32 = u32::MAX;
 /// Fewest buckets.
 const MIN_BUCKETS: usize = 16;
 
-/// A slot's key and its neighbours in its bucket's list.
+/// A slot's neighbours in its bucket's list.
 #[derive(Clone, Copy, Debug)]
 struct Node {
-    key: Time,
     next: u32,
     prev: u32,
 }
 
 const EMPTY: Node = Node {
-    key: Time::INFINITY,
     next: ABSENT,
     prev: ABSENT,
 };
 
-/// Keys `(time, slot)` per slot with the least at hand. Ties in time are ordered by slot,
-/// so the order is a function of the keys alone (not of the buckets).
+/// Slots ordered by keys `(time, slot)` that the caller stores, with the least at hand.
+/// Ties in time are ordered by slot, so the order is a function of the keys alone (not of
+/// the buckets).
+///
+/// Every operation that compares takes the key function, which must give every slot's
+/// current key (`INFINITY`: not queued); a key changes only through [`SlotQueue::set`],
+/// which is told the slot's previous key.
 #[derive(Clone, Debug)]
 pub struct SlotQueue {
     nodes: Vec<Node>,
@@ -78,12 +86,6 @@ impl SlotQueue {
         self.min
     }
 
-    /// Slot `k`'s key (`INFINITY` if it has none).
-    #[inline]
-    pub fn key(&self, k: u32) -> Time {
-        self.nodes.get(k as usize).map_or(Time::INFINITY, |n| n.key)
-    }
-
     /// The bucket number of a time: monotone in the time (an f64 sum rounds monotonically).
     #[inline]
     fn number(&self, t: Time) -> i64 {
@@ -95,20 +97,20 @@ impl SlotQueue {
         (number as u64 & (self.heads.len() as u64 - 1)) as usize
     }
 
-    /// Sets slot `k`'s key; `INFINITY` takes the slot out.
-    pub fn set(&mut self, k: u32, t: Time) {
+    /// Slot `k`'s key has changed from `old` to `key(k)` (`INFINITY` takes the slot out).
+    pub fn set(&mut self, k: u32, old: Time, key: impl Fn(u32) -> Time) {
+        let t = key(k);
         if self.nodes.len() <= k as usize {
             self.nodes.resize(k as usize + 1, EMPTY);
         }
-        if !self.nodes[k as usize].key.is_infinite() {
-            self.unlink(k);
+        if !old.is_infinite() {
+            self.unlink(k, old);
         }
         if !t.is_infinite() {
-            self.nodes[k as usize].key = t;
-            self.link(k);
+            self.link(k, t);
         }
         match self.min {
-            Some((_, m)) if m == k => self.search(),
+            Some((_, m)) if m == k => self.search(&key),
             Some(m) if !t.is_infinite() && (t, k) < m => self.min = Some((t, k)),
             None if !t.is_infinite() => self.min = Some((t, k)),
             _ => {}
@@ -116,7 +118,7 @@ impl SlotQueue {
         if self.len > 2 * self.heads.len()
             || (self.heads.len() > MIN_BUCKETS && 4 * self.len < self.heads.len())
         {
-            self.rebuild(None);
+            self.rebuild(None, &key);
         } else if self.searches >= 1024 && self.searches as usize >= self.len {
             // Crowded buckets: narrower ones; long runs of empty ones: wider ones.
             let looked = self.looked as f64 / self.searches as f64;
@@ -125,21 +127,24 @@ impl SlotQueue {
             // one instant crowd a bucket at any width).
             let scale = self.min.map_or(1.0, |m| m.0.as_f64().abs() + 1.0);
             if looked > 6.0 && passed < 2.0 && self.rate * 2.0 * scale < 1e15 {
-                self.rebuild(Some(self.rate * 2.0));
+                self.rebuild(Some(self.rate * 2.0), &key);
             } else if passed > 6.0 && looked < 3.0 {
-                self.rebuild(Some(self.rate * 0.5));
+                self.rebuild(Some(self.rate * 0.5), &key);
             } else {
                 (self.looked, self.passed, self.searches) = (0, 0, 0);
             }
         }
     }
 
-    fn link(&mut self, k: u32) {
-        let number = self.number(self.nodes[k as usize].key);
+    /// Puts slot `k`, of key `t`, at the head of its bucket's list.
+    fn link(&mut self, k: u32, t: Time) {
+        let number = self.number(t);
         let b = self.bucket(number);
         let head = self.heads[b];
-        self.nodes[k as usize].next = head;
-        self.nodes[k as usize].prev = ABSENT;
+        self.nodes[k as usize] = Node {
+            next: head,
+            prev: ABSENT,
+        };
         if head != ABSENT {
             self.nodes[head as usize].prev = k;
         }
@@ -150,12 +155,13 @@ impl SlotQueue {
         }
     }
 
-    fn unlink(&mut self, k: u32) {
-        let Node { key, next, prev } = self.nodes[k as usize];
+    /// Takes slot `k`, filed under key `t`, out of its bucket's list.
+    fn unlink(&mut self, k: u32, t: Time) {
+        let Node { next, prev } = self.nodes[k as usize];
         if prev != ABSENT {
             self.nodes[prev as usize].next = next;
         } else {
-            let b = self.bucket(self.number(key));
+            let b = self.bucket(self.number(t));
             self.heads[b] = next;
         }
         if next != ABSENT {
@@ -166,7 +172,7 @@ impl SlotQueue {
     }
 
     /// Finds the least key from bucket `cur` on.
-    fn search(&mut self) {
+    fn search(&mut self, key: &impl Fn(u32) -> Time) {
         self.min = None;
         if self.len == 0 {
             self.cur = i64::MAX;
@@ -177,12 +183,12 @@ impl SlotQueue {
             let mut best: Option<(Time, u32)> = None;
             let mut s = self.heads[self.bucket(self.cur)];
             while s != ABSENT {
-                let n = self.nodes[s as usize];
+                let t = key(s);
                 self.looked += 1;
-                if self.number(n.key) == self.cur && best.map_or(true, |b| (n.key, s) < b) {
-                    best = Some((n.key, s));
+                if self.number(t) == self.cur && best.map_or(true, |b| (t, s) < b) {
+                    best = Some((t, s));
                 }
-                s = n.next;
+                s = self.nodes[s as usize].next;
             }
             if best.is_some() {
                 self.min = best;
@@ -197,11 +203,11 @@ impl SlotQueue {
         for &head in &self.heads {
             let mut s = head;
             while s != ABSENT {
-                let n = self.nodes[s as usize];
-                if best.map_or(true, |b| (n.key, s) < b) {
-                    best = Some((n.key, s));
+                let t = key(s);
+                if best.map_or(true, |b| (t, s) < b) {
+                    best = Some((t, s));
                 }
-                s = n.next;
+                s = self.nodes[s as usize].next;
             }
         }
         self.min = best;
@@ -210,19 +216,18 @@ impl SlotQueue {
 
     /// Puts every key into a fresh set of buckets, of width `1 / rate` if given, else of a
     /// width estimated from the keys (about two keys a bucket near the front).
-    fn rebuild(&mut self, rate: Option<f64>) {
-        // In place (no list of the keys beside the nodes: a copy would set the run's peak
-        // memory).
-        let finite = || self.nodes.iter().filter(|n| !n.key.is_infinite());
+    fn rebuild(&mut self, rate: Option<f64>, key: &impl Fn(u32) -> Time) {
+        let finite = || {
+            (0..self.nodes.len() as u32)
+                .map(key)
+                .filter(|t| !t.is_infinite())
+        };
         let count = finite().count();
         self.rate = match rate {
             Some(r) => r,
             None => {
-                let least = finite()
-                    .map(|n| n.key.as_f64())
-                    .fold(f64::INFINITY, f64::min);
-                let mean =
-                    finite().map(|n| n.key.as_f64() - least).sum::<f64>() / count.max(1) as f64;
+                let least = finite().map(|t| t.as_f64()).fold(f64::INFINITY, f64::min);
+                let mean = finite().map(|t| t.as_f64() - least).sum::<f64>() / count.max(1) as f64;
                 // Keys spread over about twice their mean distance from the least.
                 let width = 4.0 * mean / count.max(1) as f64;
                 if width > 0.0 && width.is_finite() {
@@ -240,42 +245,22 @@ impl SlotQueue {
         self.heads.resize(buckets, ABSENT);
         self.len = 0;
         self.cur = i64::MAX;
-        for k in 0..self.nodes.len() {
-            if !self.nodes[k].key.is_infinite() {
-                self.link(k as u32);
+        for k in 0..self.nodes.len() as u32 {
+            let t = key(k);
+            if !t.is_infinite() {
+                self.link(k, t);
             }
         }
         (self.looked, self.passed, self.searches) = (0, 0, 0);
-        self.search();
+        self.search(key);
     }
 
-    /// Renames every slot through `map` (old slot -> new slot, a permutation of the
-    /// slots), keeping the keys.
-    pub fn relabel(&mut self, map: &[u32]) {
-        debug_assert!(self.nodes[map.len().min(self.nodes.len())..]
-            .iter()
-            .all(|n| n.key.is_infinite()));
-        self.nodes.resize(map.len(), EMPTY);
-        // Keys follow the map cycle by cycle; links are rebuilt.
-        let mut done = vec![false; map.len()];
-        for start in 0..map.len() {
-            if done[start] {
-                continue;
-            }
-            let mut carry = self.nodes[start].key;
-            let mut i = start;
-            loop {
-                done[i] = true;
-                let j = map[i] as usize;
-                std::mem::swap(&mut carry, &mut self.nodes[j].key);
-                i = j;
-                if i == start {
-                    break;
-                }
-            }
-        }
+    /// The caller has renumbered its `n` slots (keys and all): files them afresh.
+    pub fn renumbered(&mut self, n: usize, key: impl Fn(u32) -> Time) {
+        self.nodes.clear();
+        self.nodes.resize(n, EMPTY);
         let rate = self.rate;
-        self.rebuild(Some(rate));
+        self.rebuild(Some(rate), &key);
     }
 
     pub fn len(&self) -> usize {
@@ -287,6 +272,80 @@ impl SlotQueue {
     }
 }
 
+/// A [`SlotQueue`] with its own store of keys.
+#[derive(Clone, Debug, Default)]
+pub struct KeyedQueue {
+    keys: Vec<Time>,
+    queue: SlotQueue,
+}
+
+impl KeyedQueue {
+    pub fn with_capacity(n: usize) -> KeyedQueue {
+        KeyedQueue {
+            keys: Vec::with_capacity(n),
+            queue: SlotQueue::with_capacity(n),
+        }
+    }
+
+    /// The earliest key and its slot.
+    #[inline]
+    pub fn peek(&self) -> Option<(Time, u32)> {
+        self.queue.peek()
+    }
+
+    /// Slot `k`'s key (`INFINITY` if it has none).
+    #[inline]
+    pub fn key(&self, k: u32) -> Time {
+        self.keys.get(k as usize).copied().unwrap_or(Time::INFINITY)
+    }
+
+    /// Sets slot `k`'s key; `INFINITY` takes the slot out.
+    pub fn set(&mut self, k: u32, t: Time) {
+        if self.keys.len() <= k as usize {
+            self.keys.resize(k as usize + 1, Time::INFINITY);
+        }
+        let old = std::mem::replace(&mut self.keys[k as usize], t);
+        let keys = &self.keys;
+        self.queue.set(k, old, |s| keys[s as usize]);
+    }
+
+    /// Renames every slot through `map` (old slot -> new slot, a permutation of the
+    /// slots), keeping the keys.
+    pub fn relabel(&mut self, map: &[u32]) {
+        debug_assert!(self.keys[map.len().min(self.keys.len())..]
+            .iter()
+            .all(|t| t.is_infinite()));
+        self.keys.resize(map.len(), Time::INFINITY);
+        // Keys follow the map cycle by cycle.
+        let mut done = vec![false; map.len()];
+        for start in 0..map.len() {
+            if done[start] {
+                continue;
+            }
+            let mut carry = self.keys[start];
+            let mut i = start;
+            loop {
+                done[i] = true;
+                let j = map[i] as usize;
+                std::mem::swap(&mut carry, &mut self.keys[j]);
+                i = j;
+                if i == start {
+                    break;
+                }
+            }
+        }
+        let keys = &self.keys;
+        self.queue.renumbered(map.len(), |s| keys[s as usize]);
+    }
+
+    pub fn len(&self) -> usize {
+        self.queue.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.queue.is_empty()
+    }
+}
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -298,7 +357,7 @@ mod tests {
 
     #[test]
     fn keys_change_in_place_and_pop_in_order() {
-        let mut q = SlotQueue::default();
+        let mut q = KeyedQueue::default();
         let keys = [5.0, 1.0, 4.0, 1.0, 9.0, 2.0, 6.0];
         for (k, &x) in keys.iter().enumerate() {
             q.set(k as u32, t(x));
@@ -321,7 +380,7 @@ mod tests {
 
     #[test]
     fn relabel_keeps_keys() {
-        let mut q = SlotQueue::default();
+        let mut q = KeyedQueue::default();
         q.set(0, t(3.0));
         q.set(1, t(1.0));
         q.set(2, t(2.0));
@@ -336,7 +395,7 @@ mod tests {
     /// large times and relabelling: the least key is always the set's first.
     #[test]
     fn agrees_with_an_ordered_set() {
-        let mut q = SlotQueue::default();
+        let mut q = KeyedQueue::default();
         let mut keys: Vec<Time> = Vec::new();
         let mut set: BTreeSet<(Time, u32)> = BTreeSet::new();
         let mut state = 0x9e37_79b9_7f4a_7c15u64;

@@ -28,7 +28,7 @@ use super::grid::CellGrid;
 use super::images::Images;
 use super::msg::{Collision, EventKind, Msg, Response, Tether, TetherEnd, NONE};
 use super::physics;
-use super::queue::SlotQueue;
+use super::queue::{KeyedQueue, SlotQueue};
 use super::world::World;
 use crate::devs::{Atomic, Bag, Outbox, Time};
 
@@ -47,15 +47,71 @@ struct Entry {
     cj: u32,
 }
 
-const NO_ENTRY: Entry = Entry {
+/// A slot's earliest event as the slot files it: an [`Entry`] less its owner's id and
+/// counter, which are the slot's own (a slot's entries are cleared when its particle leaves
+/// or its counter moves on), so 32 bytes, not 40.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+struct Filed {
+    time: Time,
+    /// The other particle (`NONE` for a wall or an anchor) and its counter.
+    other: u32,
+    other_c: u32,
+    /// `aux << 3 | kind << 1 | owner_is_j`.
+    tag: u32,
+}
+
+const NO_FILED: Filed = Filed {
     time: Time::INFINITY,
-    kind: 0,
-    i: NONE,
-    j: NONE,
-    aux: 0,
-    ci: 0,
-    cj: 0,
+    other: NONE,
+    other_c: 0,
+    tag: 0,
 };
+
+/// Largest `aux` a filed event can carry (a wall's or a tether's index).
+const MAX_AUX: u32 = u32::MAX >> 3;
+
+impl Filed {
+    /// `e`, an entry of the particle `owner` with counter `owner_c`.
+    #[inline]
+    fn of(e: &Entry, owner: u32, owner_c: u32) -> Filed {
+        let owner_is_j = e.j == owner && e.j != NONE;
+        debug_assert!(
+            if owner_is_j {
+                e.cj == owner_c
+            } else {
+                e.i == owner && e.ci == owner_c
+            },
+            "an entry filed with a slot not its particle's"
+        );
+        debug_assert!(e.aux <= MAX_AUX && e.kind < 4);
+        let (other, other_c) = if owner_is_j { (e.i, e.ci) } else { (e.j, e.cj) };
+        Filed {
+            time: e.time,
+            other,
+            other_c,
+            tag: e.aux << 3 | (e.kind as u32) << 1 | owner_is_j as u32,
+        }
+    }
+
+    /// The entry again, given its owner's id and counter.
+    #[inline]
+    fn entry(&self, owner: u32, owner_c: u32) -> Entry {
+        let (i, ci, j, cj) = if self.tag & 1 == 1 {
+            (self.other, self.other_c, owner, owner_c)
+        } else {
+            (owner, owner_c, self.other, self.other_c)
+        };
+        Entry {
+            time: self.time,
+            kind: (self.tag >> 1 & 3) as u8,
+            i,
+            j,
+            aux: self.tag >> 3,
+            ci,
+            cj,
+        }
+    }
+}
 
 /// A slot's trajectory: what the neighbour scan reads of every candidate, one cache line
 /// each.
@@ -150,12 +206,12 @@ pub struct Subvolume {
     cold: Vec<Cold>,
     links: Vec<CellLink>,
     /// Each slot's earliest predicted event; further events at the same time in `ties`.
-    first: Vec<Entry>,
+    first: Vec<Filed>,
     ties: HashMap<u32, Vec<Entry>>,
-    /// Slots by the time of `first`.
+    /// Slots by the time of `first` (the queue reads the times there).
     physics: SlotQueue,
     /// Slots by the time of their next cell crossing.
-    crossings: SlotQueue,
+    crossings: KeyedQueue,
     /// Tethers per slot; empty while the subvolume has never seen one.
     tethers: Vec<Vec<Tether>>,
     local: Vec<u32>,
@@ -221,7 +277,7 @@ impl Subvolume {
             first: Vec::with_capacity(n),
             ties: HashMap::new(),
             physics: SlotQueue::with_capacity(n),
-            crossings: SlotQueue::with_capacity(n),
+            crossings: KeyedQueue::with_capacity(n),
             tethers: Vec::new(),
             local: vec![NONE; n_particles],
             free: Vec::new(),
@@ -329,7 +385,7 @@ impl Subvolume {
                 self.meta.push(meta);
                 self.cold.push(cold);
                 self.links.push(UNLINKED);
-                self.first.push(NO_ENTRY);
+                self.first.push(NO_FILED);
                 if !self.tethers.is_empty() {
                     self.tethers.push(Vec::new());
                 }
@@ -433,11 +489,32 @@ impl Subvolume {
     }
 
     fn clear_events(&mut self, k: u32) {
-        self.first[k as usize] = NO_ENTRY;
+        self.set_first(k, NO_FILED);
         if !self.ties.is_empty() {
             self.ties.remove(&k);
         }
-        self.physics.set(k, Time::INFINITY);
+    }
+
+    /// Slot `k`'s earliest event becomes `f`, and the physics queue learns its time.
+    #[inline]
+    fn set_first(&mut self, k: u32, f: Filed) {
+        let old = std::mem::replace(&mut self.first[k as usize], f).time;
+        let first = &self.first;
+        self.physics.set(k, old, |s| first[s as usize].time);
+    }
+
+    /// Slot `k`'s entry `e` as the slot files it.
+    #[inline]
+    fn filed(&self, k: u32, e: &Entry) -> Filed {
+        let m = &self.meta[k as usize];
+        Filed::of(e, m.id, m.counter)
+    }
+
+    /// Slot `k`'s earliest event as an entry.
+    #[inline]
+    fn first_entry(&self, k: u32) -> Entry {
+        let m = &self.meta[k as usize];
+        self.first[k as usize].entry(m.id, m.counter)
     }
 
     /// Files `found` (events all at one time) as slot `k`'s: they replace its entries if
@@ -452,17 +529,16 @@ impl Subvolume {
             return;
         }
         if e0.time < cur {
-            self.first[k as usize] = e0;
             if !self.ties.is_empty() {
                 self.ties.remove(&k);
             }
             if found.len() > 1 {
                 self.ties.insert(k, found[1..].to_vec());
             }
-            self.physics.set(k, e0.time);
+            self.set_first(k, self.filed(k, &e0));
             return;
         }
-        let first = self.first[k as usize];
+        let first = self.first_entry(k);
         for &e in found {
             if e == first {
                 continue;
@@ -801,7 +877,7 @@ impl Subvolume {
                 rest = list;
             }
         }
-        let first = self.first[k as usize];
+        let first = self.first_entry(k);
         if rest.is_empty() {
             if self.current(id, &first) {
                 return true;
@@ -819,7 +895,7 @@ impl Subvolume {
             return false;
         }
         // Same time: the key stays.
-        self.first[k as usize] = rest[0];
+        self.first[k as usize] = self.filed(k, &rest[0]);
         if rest.len() > 1 {
             self.ties.insert(k, rest.split_off(1));
         }
@@ -829,14 +905,13 @@ impl Subvolume {
     /// Moves slot `k`'s entries (all current, after `prune`) into `emit`.
     fn hand_out(&mut self, k: u32) {
         let id = self.meta[k as usize].id;
-        self.emit.push((self.first[k as usize], id));
+        self.emit.push((self.first_entry(k), id));
         if !self.ties.is_empty() {
             if let Some(list) = self.ties.remove(&k) {
                 self.emit.extend(list.into_iter().map(|e| (e, id)));
             }
         }
-        self.first[k as usize] = NO_ENTRY;
-        self.physics.set(k, Time::INFINITY);
+        self.set_first(k, NO_FILED);
     }
 
     /// Restores the invariant that the earliest slot's entries stand, then collects every
@@ -1010,7 +1085,8 @@ impl Subvolume {
                 self.grid.set_head(self.grid.index(c.cell), k as u32);
             }
         }
-        self.physics.relabel(&map);
+        let first = &self.first;
+        self.physics.renumbered(n, |s| first[s as usize].time);
         self.crossings.relabel(&map);
         for l in self.local.iter_mut() {
             if *l != NONE {
