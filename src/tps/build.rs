@@ -198,28 +198,36 @@ impl System {
         responder: Responder,
         ri: Option<RandomImpulseGenerator>,
     ) -> Result<Coupled<Msg>, String> {
-        let initial: Vec<(Response, Vec<Tether>)> = responder
-            .particles()
-            .iter()
-            .enumerate()
-            .map(|(i, p)| {
-                (
-                    Response {
-                        id: i as u32,
-                        traj: p.traj,
-                        counter: p.tick,
-                        present: p.present,
-                    },
-                    p.links.iter().map(|l| l.tether).collect(),
-                )
-            })
-            .collect();
+        let initial = responder.particles().iter().enumerate().map(|(i, p)| {
+            (
+                Response {
+                    id: i as u32,
+                    traj: p.traj,
+                    counter: p.tick,
+                    present: p.present,
+                },
+                p.links.iter().map(|l| l.tether).collect::<Vec<Tether>>(),
+            )
+        });
         let species_of = Arc::new(self.particles.iter().map(|p| p.species).collect::<Vec<_>>());
         let lattice = Lattice::new(&world, dims)?;
-        let mut tracker = Tracker::new(world.clone(), lattice.clone(), initial);
-        let members = tracker.initial_members();
         let mut detector = Coupled::new("detector");
         detector.input("response").output("collision");
+        if lattice.count() == 1 {
+            // The one subvolume reads the particles straight from the responder: a list of
+            // them beside its own records would set the run's peak memory (104 bytes a
+            // particle).
+            let present = responder.particles().iter().map(|p| p.present).collect();
+            detector.add_atomic("tracker", Tracker::whole(world.clone(), lattice, present));
+            detector.eic("response", "tracker", "response");
+            let sub = Subvolume::new(world.clone(), Region::Whole, species_of, initial);
+            detector.add_atomic("sub0", sub);
+            detector.ic("tracker", "sub0", "sub0", "in");
+            detector.eoc("sub0", "collision", "collision");
+            return Ok(self.couple(name, detector, responder, ri));
+        }
+        let mut tracker = Tracker::new(world.clone(), lattice.clone(), initial.collect());
+        let members = tracker.initial_members();
         detector.add_atomic("tracker", tracker);
         detector.eic("response", "tracker", "response");
         for (k, m) in members.into_iter().enumerate() {
@@ -242,7 +250,17 @@ impl System {
             detector.ic("tracker", &sub, &sub, "in");
             detector.eoc(&sub, "collision", "collision");
         }
+        Ok(self.couple(name, detector, responder, ri))
+    }
 
+    /// The TPS coupled model around `detector`.
+    fn couple(
+        &self,
+        name: &str,
+        detector: Coupled<Msg>,
+        responder: Responder,
+        ri: Option<RandomImpulseGenerator>,
+    ) -> Coupled<Msg> {
         let mut tps = Coupled::new(name);
         tps.input(tps_port::IN_IMPULSE)
             .input(tps_port::IN_TRANSITION)
@@ -270,6 +288,6 @@ impl System {
         for (k, o) in tps_port::OUTPUTS.iter().enumerate() {
             tps.eoc("responder", port::NAMES[k + 1], o);
         }
-        Ok(tps)
+        tps
     }
 }

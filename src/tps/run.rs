@@ -168,10 +168,12 @@ pub(crate) fn window_stats(w: &Window, end: WindowEnd<'_>, provenance: Provenanc
     let s = end.tally;
     let events = end.physics_events - w.physics_events;
     let (energy, momentum, _) = kinetics(end.world, end.parts);
-    let mobile: Vec<usize> = (0..end.parts.len())
-        .filter(|&i| end.parts[i].present && end.world.inv_mass(end.parts[i].species) > 0.0)
-        .collect();
-    let n_mobile = mobile.len() as f64;
+    // Walked twice rather than listed: a list would set the run's peak memory.
+    let mobile = || {
+        (0..end.parts.len())
+            .filter(|&i| end.parts[i].present && end.world.inv_mass(end.parts[i].species) > 0.0)
+    };
+    let n_mobile = mobile().count() as f64;
     let kinetic_temperature = if n_mobile > 0.0 {
         2.0 * energy / (3.0 * n_mobile)
     } else {
@@ -180,7 +182,7 @@ pub(crate) fn window_stats(w: &Window, end: WindowEnd<'_>, provenance: Provenanc
     let sim_time = t.since(w.t);
     let mut msd = 0.0;
     let mut msd_n = 0usize;
-    for &i in &mobile {
+    for i in mobile() {
         if let Some(&x0) = w.positions.get(i).filter(|x| !x.is_nan()) {
             msd += (unwrapped_position(end.world, &end.parts[i], t) - x0).length_squared();
             msd_n += 1;
@@ -486,6 +488,9 @@ impl TpsRun {
         let physics_events = self.physics_events();
         self.responder_mut().reset_stats();
         self.trace.begin_window();
+        // The old window's positions go before the new ones come: both at once would set
+        // the run's peak memory (24 bytes a particle).
+        self.window.positions = Vec::new();
         let r = self.responder();
         self.window = Window::start(r.world(), r.particles(), t, transitions, physics_events);
     }

@@ -240,8 +240,9 @@ impl Subvolume {
         world: Arc<World>,
         region: Region,
         species_of: Arc<Vec<u16>>,
-        members: Vec<(Response, Vec<Tether>)>,
+        members: impl IntoIterator<Item = (Response, Vec<Tether>), IntoIter: ExactSizeIterator>,
     ) -> Subvolume {
+        let members = members.into_iter();
         let n_particles = species_of.len();
         let min_cell = world.reach * (1.0 + 1e-9) + 1e-12 * world.space.box_len().max_element();
         let grid = match region {

@@ -167,19 +167,7 @@ impl Tracker {
         lattice: Lattice,
         initial: Vec<(Response, Vec<Tether>)>,
     ) -> Tracker {
-        let grid = lattice.grid();
-        let mut t = Tracker {
-            world,
-            lattice,
-            grid,
-            tracks: Vec::new(),
-            present: Vec::new(),
-            initial: Vec::new(),
-            fel: BinaryHeap::new(),
-            out: Outgoing::default(),
-            scratch: Vec::new(),
-            crossings: 0,
-        };
+        let mut t = Tracker::empty(world, lattice);
         if t.single() {
             t.present = initial.iter().map(|(r, _)| r.present).collect();
             t.initial = initial.into_iter().filter(|(r, _)| r.present).collect();
@@ -207,6 +195,32 @@ impl Tracker {
             }
         }
         t
+    }
+
+    /// The tracker of a detector of one subvolume, which builds that subvolume's members
+    /// itself: it needs only who is `present`.
+    pub fn whole(world: Arc<World>, lattice: Lattice, present: Vec<bool>) -> Tracker {
+        assert_eq!(lattice.count(), 1, "a lattice of one subvolume");
+        Tracker {
+            present,
+            ..Tracker::empty(world, lattice)
+        }
+    }
+
+    fn empty(world: Arc<World>, lattice: Lattice) -> Tracker {
+        let grid = lattice.grid();
+        Tracker {
+            world,
+            lattice,
+            grid,
+            tracks: Vec::new(),
+            present: Vec::new(),
+            initial: Vec::new(),
+            fel: BinaryHeap::new(),
+            out: Outgoing::default(),
+            scratch: Vec::new(),
+            crossings: 0,
+        }
     }
 
     /// Initial members of every subvolume, for building them (taken once).
