@@ -149,8 +149,10 @@ const FREE: Meta = Meta {
 /// The rest of a slot.
 #[derive(Clone, Copy, Debug)]
 struct Cold {
-    /// The local-frame position at the trajectory's start.
-    local0: DVec3,
+    /// The periodic image the slot was filed through: its local-frame start point is the
+    /// trajectory's start point moved by this many box lengths ([`Subvolume::local0`]).
+    /// Stored instead of the point itself (12 bytes, not 24).
+    image: [i32; 3],
     /// Unwrapped cell coordinates; the trajectory's local start point lies in this cell.
     cell: [i32; 3],
     /// The filed cell crossing: axis * 2 + (direction > 0).
@@ -369,7 +371,7 @@ impl Subvolume {
             immovable: sp.mass.is_infinite(),
         };
         let cold = Cold {
-            local0: DVec3::ZERO,
+            image: [0; 3],
             cell: [0; 3],
             crossing: 0,
         };
@@ -405,10 +407,36 @@ impl Subvolume {
         let h = self.hot[k as usize];
         let p = self.to_local(h.at(now));
         let c = self.grid.coords(p);
+        let start = p - h.v * now.since(h.t0);
+        let unshifted = h.x0 - self.origin();
+        let (len, periodic) = (self.world.space.box_len(), self.world.space.periodic());
         let s = &mut self.cold[k as usize];
-        s.local0 = p - h.v * now.since(h.t0);
+        s.image = std::array::from_fn(|a| {
+            if periodic[a] {
+                ((start[a] - unshifted[a]) / len[a]).round() as i32
+            } else {
+                0
+            }
+        });
         s.cell = c;
         self.link(k);
+    }
+
+    /// The world position of the local frame's origin.
+    #[inline]
+    fn origin(&self) -> DVec3 {
+        match self.region {
+            Region::Whole => self.world.space.lo(),
+            Region::Cube { center, outer, .. } => center - DVec3::splat(outer),
+        }
+    }
+
+    /// Slot `k`'s local-frame position at its trajectory's start: a function of the slot's
+    /// trajectory and image alone, so the same bits whenever it is asked for.
+    #[inline]
+    fn local0(&self, k: u32) -> DVec3 {
+        let image = self.cold[k as usize].image.map(f64::from);
+        self.hot[k as usize].x0 + DVec3::from(image) * self.world.space.box_len() - self.origin()
     }
 
     /// Puts slot `k` at the head of the list of the cell its `cell` coordinates name.
@@ -701,7 +729,7 @@ impl Subvolume {
     fn predict_crossing(&mut self, k: u32, now: Time) {
         let h = &self.hot[k as usize];
         let c = &self.cold[k as usize];
-        match self.grid.exit(c.cell, c.local0, h.v) {
+        match self.grid.exit(c.cell, self.local0(k), h.v) {
             Some((dt, axis, dir)) => {
                 let time = h.t0.plus(dt).max(now);
                 self.cold[k as usize].crossing = (axis as u8) * 2 + (dir > 0) as u8;
