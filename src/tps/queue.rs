@@ -309,33 +309,16 @@ impl KeyedQueue {
         self.queue.set(k, old, |s| keys[s as usize]);
     }
 
-    /// Renames every slot through `map` (old slot -> new slot, a permutation of the
-    /// slots), keeping the keys.
-    pub fn relabel(&mut self, map: &[u32]) {
-        debug_assert!(self.keys[map.len().min(self.keys.len())..]
+    /// Renumbers the slots so that new slot `k` is old slot `order[k]`, keeping the keys
+    /// ([`permute`]'s order).
+    pub fn reorder(&mut self, order: &mut [u32]) {
+        debug_assert!(self.keys[order.len().min(self.keys.len())..]
             .iter()
             .all(|t| t.is_infinite()));
-        self.keys.resize(map.len(), Time::INFINITY);
-        // Keys follow the map cycle by cycle.
-        let mut done = vec![false; map.len()];
-        for start in 0..map.len() {
-            if done[start] {
-                continue;
-            }
-            let mut carry = self.keys[start];
-            let mut i = start;
-            loop {
-                done[i] = true;
-                let j = map[i] as usize;
-                std::mem::swap(&mut carry, &mut self.keys[j]);
-                i = j;
-                if i == start {
-                    break;
-                }
-            }
-        }
+        self.keys.resize(order.len(), Time::INFINITY);
+        permute(&mut self.keys, order);
         let keys = &self.keys;
-        self.queue.renumbered(map.len(), |s| keys[s as usize]);
+        self.queue.renumbered(order.len(), |s| keys[s as usize]);
     }
 
     pub fn len(&self) -> usize {
@@ -346,6 +329,56 @@ impl KeyedQueue {
         self.queue.is_empty()
     }
 }
+/// The high bit of a slot number: marks an entry of `order` done while it is walked.
+pub const MARK: u32 = 1 << 31;
+
+/// Reorders `v` in place so that `v[new]` is what `v[order[new]]` was, cycle by cycle,
+/// marking the entries of `order` (numbers below [`MARK`]) as it goes instead of keeping a
+/// list of the done ones; `order` is unchanged after.
+pub fn permute<T>(v: &mut [T], order: &mut [u32]) {
+    debug_assert_eq!(v.len(), order.len());
+    for start in 0..v.len() {
+        if order[start] & MARK != 0 {
+            continue;
+        }
+        let mut i = start;
+        loop {
+            let j = order[i] as usize;
+            order[i] |= MARK;
+            if j == start {
+                break;
+            }
+            v.swap(i, j);
+            i = j;
+        }
+    }
+    for o in order.iter_mut() {
+        *o &= !MARK;
+    }
+}
+
+/// Turns the permutation `order` (new -> old) into its inverse (old -> new), in place.
+pub fn invert(order: &mut [u32]) {
+    for start in 0..order.len() {
+        if order[start] & MARK != 0 {
+            continue;
+        }
+        // Along the cycle start -> order[start] -> ...: each entry becomes its predecessor.
+        let mut prev = start as u32;
+        let mut j = order[start];
+        while j as usize != start {
+            let next = order[j as usize];
+            order[j as usize] = prev | MARK;
+            prev = j;
+            j = next;
+        }
+        order[start] = prev | MARK;
+    }
+    for o in order.iter_mut() {
+        *o &= !MARK;
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -379,12 +412,36 @@ mod tests {
     }
 
     #[test]
-    fn relabel_keeps_keys() {
+    fn permute_and_invert_in_place_match_a_copy() {
+        for order in [
+            vec![0u32, 1, 2, 3, 4, 5],
+            vec![5, 4, 3, 2, 1, 0],
+            vec![1, 2, 3, 4, 5, 0],
+            vec![3, 0, 4, 1, 5, 2],
+            vec![2, 0, 1, 5, 3, 4],
+        ] {
+            let old: Vec<u32> = (0..6).map(|k| 10 * k).collect();
+            let want: Vec<u32> = order.iter().map(|&o| old[o as usize]).collect();
+            let mut v = old.clone();
+            let mut o = order.clone();
+            permute(&mut v, &mut o);
+            assert_eq!(v, want, "order {order:?}");
+            assert_eq!(o, order);
+            invert(&mut o);
+            for (new, &old) in order.iter().enumerate() {
+                assert_eq!(o[old as usize], new as u32, "order {order:?}");
+            }
+        }
+    }
+
+    #[test]
+    fn reorder_keeps_keys() {
         let mut q = KeyedQueue::default();
         q.set(0, t(3.0));
         q.set(1, t(1.0));
         q.set(2, t(2.0));
-        q.relabel(&[2, 0, 1]);
+        // New slot 2 is old slot 0, and so on (old -> new: 0 -> 2, 1 -> 0, 2 -> 1).
+        q.reorder(&mut [1, 2, 0]);
         assert_eq!(q.key(2), t(3.0));
         assert_eq!(q.key(0), t(1.0));
         assert_eq!(q.key(1), t(2.0));
@@ -453,7 +510,9 @@ mod tests {
                         .filter(|(_, tm)| !tm.is_infinite())
                         .map(|(k, &tm)| (tm, k as u32))
                         .collect();
-                    q.relabel(&map);
+                    let mut order = map.clone();
+                    invert(&mut order);
+                    q.reorder(&mut order);
                     assert_eq!(q.peek(), set.first().copied(), "relabel at {step}");
                 }
             }

@@ -28,7 +28,7 @@ use super::grid::CellGrid;
 use super::images::Images;
 use super::msg::{Collision, EventKind, Msg, Response, Tether, TetherEnd, NONE};
 use super::physics;
-use super::queue::{KeyedQueue, SlotQueue};
+use super::queue::{invert, permute, KeyedQueue, SlotQueue, MARK};
 use super::world::World;
 use crate::devs::{Atomic, Bag, Outbox, Time};
 
@@ -159,20 +159,17 @@ struct Cold {
     crossing: u8,
 }
 
-/// A slot's place in its cell's list: the next and previous slots of the same cell. Kept
+/// A slot's place in its cell's list: the next slot of the same cell (one way: taking a
+/// slot out walks its cell's list, about one slot long, and saves 4 bytes a slot). Kept
 /// apart from the particle records so that a neighbour scan can walk every candidate
 /// list first (a small array that stays in cache) and then read the candidates'
 /// records with independent loads, instead of one dependent cache miss after another.
 #[derive(Clone, Copy, Debug)]
 struct CellLink {
     next: u32,
-    prev: u32,
 }
 
-const UNLINKED: CellLink = CellLink {
-    next: NONE,
-    prev: NONE,
-};
+const UNLINKED: CellLink = CellLink { next: NONE };
 
 /// How this subvolume maps world positions into its grid, and what it owns.
 #[derive(Clone, Copy, Debug)]
@@ -443,27 +440,22 @@ impl Subvolume {
     fn link(&mut self, k: u32) {
         let cell = self.grid.index(self.cold[k as usize].cell);
         let head = self.grid.head(cell);
-        self.links[k as usize] = CellLink {
-            next: head,
-            prev: NONE,
-        };
-        if head != NONE {
-            self.links[head as usize].prev = k;
-        }
+        self.links[k as usize] = CellLink { next: head };
         self.grid.set_head(cell, k);
     }
 
     fn unfile(&mut self, k: u32) {
-        let CellLink { next, prev } = self.links[k as usize];
-        if prev != NONE {
-            self.links[prev as usize].next = next;
-        } else {
-            let cell = self.grid.index(self.cold[k as usize].cell);
+        let cell = self.grid.index(self.cold[k as usize].cell);
+        let next = self.links[k as usize].next;
+        let mut q = self.grid.head(cell);
+        if q == k {
             self.grid.set_head(cell, next);
+            return;
         }
-        if next != NONE {
-            self.links[next as usize].prev = prev;
+        while self.links[q as usize].next != k {
+            q = self.links[q as usize].next;
         }
+        self.links[q as usize].next = next;
     }
 
     fn update(&mut self, r: Response, now: Time) {
@@ -1066,6 +1058,7 @@ impl Subvolume {
     fn sort_slots(&mut self) {
         self.since_sort = 0;
         let n = self.hot.len();
+        assert!(n < MARK as usize, "too many slots");
         let mut order: Vec<u32> = (0..n as u32).collect();
         let key = |k: u32| -> usize {
             if self.meta[k as usize].id == NONE {
@@ -1074,76 +1067,53 @@ impl Subvolume {
                 self.grid.index(self.cold[k as usize].cell)
             }
         };
-        order.sort_by_key(|&k| (key(k), k));
-        // map[old] = new
-        let mut map = vec![0u32; n];
-        for (new, &old) in order.iter().enumerate() {
-            map[old as usize] = new as u32;
-        }
-        // In place, one array at a time: renumbering needs no second copy of the slots,
-        // which would otherwise set the run's peak memory.
-        let mut done = Vec::new();
-        permute(&mut self.hot, &order, &mut done);
-        permute(&mut self.meta, &order, &mut done);
-        permute(&mut self.cold, &order, &mut done);
-        permute(&mut self.links, &order, &mut done);
-        permute(&mut self.first, &order, &mut done);
+        // Unstable (no buffer) is the same order: the keys are distinct.
+        order.sort_unstable_by_key(|&k| (key(k), k));
+        // In place, one array at a time, with nothing beside the slots but `order`: a copy
+        // of the slots, or lists the size of `order`, would set the run's peak memory.
+        permute(&mut self.hot, &mut order);
+        permute(&mut self.meta, &mut order);
+        permute(&mut self.cold, &mut order);
+        permute(&mut self.links, &mut order);
+        permute(&mut self.first, &mut order);
         if !self.tethers.is_empty() {
-            permute(&mut self.tethers, &order, &mut done);
+            permute(&mut self.tethers, &mut order);
         }
-        drop(done);
+        self.crossings.reorder(&mut order);
+        let mut map = order;
+        invert(&mut map);
         let relink = |x: u32| if x == NONE { NONE } else { map[x as usize] };
         for l in &mut self.links {
             l.next = relink(l.next);
-            l.prev = relink(l.prev);
         }
         self.ties = std::mem::take(&mut self.ties)
             .into_iter()
             .map(|(k, v)| (map[k as usize], v))
             .collect();
-        // Cell heads from the slots themselves (a list's head has no predecessor): the cost
+        // Cell heads renamed through the slots of their cells (marked once renamed): the cost
         // follows the particles, not the grid, which can hold far more cells than slots.
-        for (k, ((m, c), l)) in self
-            .meta
-            .iter()
-            .zip(&self.cold)
-            .zip(&self.links)
-            .enumerate()
-        {
-            if m.id != NONE && l.prev == NONE {
-                self.grid.set_head(self.grid.index(c.cell), k as u32);
+        for pass in 0..2 {
+            for k in 0..n {
+                if self.meta[k].id == NONE {
+                    continue;
+                }
+                let cell = self.grid.index(self.cold[k].cell);
+                let head = self.grid.head(cell);
+                if pass == 1 {
+                    self.grid.set_head(cell, head & !MARK);
+                } else if head & MARK == 0 {
+                    self.grid.set_head(cell, map[head as usize] | MARK);
+                }
             }
         }
         let first = &self.first;
         self.physics.renumbered(n, |s| first[s as usize].time);
-        self.crossings.relabel(&map);
         for l in self.local.iter_mut() {
             if *l != NONE {
                 *l = map[*l as usize];
             }
         }
         self.free = (n - self.free.len()..n).map(|k| k as u32).rev().collect();
-    }
-}
-
-/// Reorders `v` in place so that `v[new]` is what `v[order[new]]` was, cycle by cycle.
-fn permute<T>(v: &mut [T], order: &[u32], done: &mut Vec<bool>) {
-    done.clear();
-    done.resize(v.len(), false);
-    for start in 0..v.len() {
-        if done[start] {
-            continue;
-        }
-        let mut i = start;
-        loop {
-            done[i] = true;
-            let j = order[i] as usize;
-            if j == start {
-                break;
-            }
-            v.swap(i, j);
-            i = j;
-        }
     }
 }
 
@@ -1285,28 +1255,5 @@ fn kind_of(k: u8) -> EventKind {
         0 => EventKind::Collision,
         1 => EventKind::TetherCollision,
         _ => EventKind::WallCollision,
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::permute;
-
-    #[test]
-    fn permute_in_place_matches_a_copy() {
-        let mut done = Vec::new();
-        for order in [
-            vec![0u32, 1, 2, 3, 4, 5],
-            vec![5, 4, 3, 2, 1, 0],
-            vec![1, 2, 3, 4, 5, 0],
-            vec![3, 0, 4, 1, 5, 2],
-            vec![2, 0, 1, 5, 3, 4],
-        ] {
-            let old: Vec<u32> = (0..6).map(|k| 10 * k).collect();
-            let want: Vec<u32> = order.iter().map(|&o| old[o as usize]).collect();
-            let mut v = old.clone();
-            permute(&mut v, &order, &mut done);
-            assert_eq!(v, want, "order {order:?}");
-        }
     }
 }
