@@ -3,7 +3,7 @@
 //! events, and it schedules only the collisions whose contact point lies in its cube.
 //!
 //! Events are kept per particle slot: each slot holds its earliest predicted events (all
-//! of them at that one time) and its next cell crossing, and two indexed heaps order the
+//! of them at that one time) and its next cell crossing, and two calendar queues order the
 //! slots by those times. Entries carry the event counters of the particles they involve;
 //! one whose partner has moved on is dropped when it comes due, and if it was the slot's
 //! last the particle predicts again. All valid events at the earliest time go out
