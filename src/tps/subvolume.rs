@@ -3,7 +3,7 @@
 //! events, and it schedules only the collisions whose contact point lies in its cube.
 //!
 //! Events are kept per particle slot: each slot holds its earliest predicted events (all
-//! of them at that one time) and its next cell crossing, and two indexed heaps order the
+//! of them at that one time) and its next cell crossing, and two calendar queues order the
 //! slots by those times. Entries carry the event counters of the particles they involve;
 //! one whose partner has moved on is dropped when it comes due, and if it was the slot's
 //! last the particle predicts again. All valid events at the earliest time go out
@@ -28,7 +28,7 @@ use super::grid::CellGrid;
 use super::images::Images;
 use super::msg::{Collision, EventKind, Msg, Response, Tether, TetherEnd, NONE};
 use super::physics;
-use super::queue::SlotQueue;
+use super::queue::{invert, permute, KeyedQueue, SlotQueue, MARK};
 use super::world::World;
 use crate::devs::{Atomic, Bag, Outbox, Time};
 
@@ -47,15 +47,71 @@ struct Entry {
     cj: u32,
 }
 
-const NO_ENTRY: Entry = Entry {
+/// A slot's earliest event as the slot files it: an [`Entry`] less its owner's id and
+/// counter, which are the slot's own (a slot's entries are cleared when its particle leaves
+/// or its counter moves on), so 32 bytes, not 40.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+struct Filed {
+    time: Time,
+    /// The other particle (`NONE` for a wall or an anchor) and its counter.
+    other: u32,
+    other_c: u32,
+    /// `aux << 3 | kind << 1 | owner_is_j`.
+    tag: u32,
+}
+
+const NO_FILED: Filed = Filed {
     time: Time::INFINITY,
-    kind: 0,
-    i: NONE,
-    j: NONE,
-    aux: 0,
-    ci: 0,
-    cj: 0,
+    other: NONE,
+    other_c: 0,
+    tag: 0,
 };
+
+/// Largest `aux` a filed event can carry (a wall's or a tether's index).
+const MAX_AUX: u32 = u32::MAX >> 3;
+
+impl Filed {
+    /// `e`, an entry of the particle `owner` with counter `owner_c`.
+    #[inline]
+    fn of(e: &Entry, owner: u32, owner_c: u32) -> Filed {
+        let owner_is_j = e.j == owner && e.j != NONE;
+        debug_assert!(
+            if owner_is_j {
+                e.cj == owner_c
+            } else {
+                e.i == owner && e.ci == owner_c
+            },
+            "an entry filed with a slot not its particle's"
+        );
+        debug_assert!(e.aux <= MAX_AUX && e.kind < 4);
+        let (other, other_c) = if owner_is_j { (e.i, e.ci) } else { (e.j, e.cj) };
+        Filed {
+            time: e.time,
+            other,
+            other_c,
+            tag: e.aux << 3 | (e.kind as u32) << 1 | owner_is_j as u32,
+        }
+    }
+
+    /// The entry again, given its owner's id and counter.
+    #[inline]
+    fn entry(&self, owner: u32, owner_c: u32) -> Entry {
+        let (i, ci, j, cj) = if self.tag & 1 == 1 {
+            (self.other, self.other_c, owner, owner_c)
+        } else {
+            (owner, owner_c, self.other, self.other_c)
+        };
+        Entry {
+            time: self.time,
+            kind: (self.tag >> 1 & 3) as u8,
+            i,
+            j,
+            aux: self.tag >> 3,
+            ci,
+            cj,
+        }
+    }
+}
 
 /// A slot's trajectory: what the neighbour scan reads of every candidate, one cache line
 /// each.
@@ -93,28 +149,27 @@ const FREE: Meta = Meta {
 /// The rest of a slot.
 #[derive(Clone, Copy, Debug)]
 struct Cold {
-    /// The local-frame position at the trajectory's start.
-    local0: DVec3,
+    /// The periodic image the slot was filed through: its local-frame start point is the
+    /// trajectory's start point moved by this many box lengths ([`Subvolume::local0`]).
+    /// Stored instead of the point itself (12 bytes, not 24).
+    image: [i32; 3],
     /// Unwrapped cell coordinates; the trajectory's local start point lies in this cell.
     cell: [i32; 3],
     /// The filed cell crossing: axis * 2 + (direction > 0).
     crossing: u8,
 }
 
-/// A slot's place in its cell's list: the next and previous slots of the same cell. Kept
+/// A slot's place in its cell's list: the next slot of the same cell (one way: taking a
+/// slot out walks its cell's list, about one slot long, and saves 4 bytes a slot). Kept
 /// apart from the particle records so that a neighbour scan can walk every candidate
 /// list first (a small array that stays in cache) and then read the candidates'
 /// records with independent loads, instead of one dependent cache miss after another.
 #[derive(Clone, Copy, Debug)]
 struct CellLink {
     next: u32,
-    prev: u32,
 }
 
-const UNLINKED: CellLink = CellLink {
-    next: NONE,
-    prev: NONE,
-};
+const UNLINKED: CellLink = CellLink { next: NONE };
 
 /// How this subvolume maps world positions into its grid, and what it owns.
 #[derive(Clone, Copy, Debug)]
@@ -150,12 +205,12 @@ pub struct Subvolume {
     cold: Vec<Cold>,
     links: Vec<CellLink>,
     /// Each slot's earliest predicted event; further events at the same time in `ties`.
-    first: Vec<Entry>,
+    first: Vec<Filed>,
     ties: HashMap<u32, Vec<Entry>>,
-    /// Slots by the time of `first`.
+    /// Slots by the time of `first` (the queue reads the times there).
     physics: SlotQueue,
     /// Slots by the time of their next cell crossing.
-    crossings: SlotQueue,
+    crossings: KeyedQueue,
     /// Tethers per slot; empty while the subvolume has never seen one.
     tethers: Vec<Vec<Tether>>,
     local: Vec<u32>,
@@ -184,8 +239,9 @@ impl Subvolume {
         world: Arc<World>,
         region: Region,
         species_of: Arc<Vec<u16>>,
-        members: Vec<(Response, Vec<Tether>)>,
+        members: impl IntoIterator<Item = (Response, Vec<Tether>), IntoIter: ExactSizeIterator>,
     ) -> Subvolume {
+        let members = members.into_iter();
         let n_particles = species_of.len();
         let min_cell = world.reach * (1.0 + 1e-9) + 1e-12 * world.space.box_len().max_element();
         let grid = match region {
@@ -221,7 +277,7 @@ impl Subvolume {
             first: Vec::with_capacity(n),
             ties: HashMap::new(),
             physics: SlotQueue::with_capacity(n),
-            crossings: SlotQueue::with_capacity(n),
+            crossings: KeyedQueue::with_capacity(n),
             tethers: Vec::new(),
             local: vec![NONE; n_particles],
             free: Vec::new(),
@@ -312,7 +368,7 @@ impl Subvolume {
             immovable: sp.mass.is_infinite(),
         };
         let cold = Cold {
-            local0: DVec3::ZERO,
+            image: [0; 3],
             cell: [0; 3],
             crossing: 0,
         };
@@ -329,7 +385,7 @@ impl Subvolume {
                 self.meta.push(meta);
                 self.cold.push(cold);
                 self.links.push(UNLINKED);
-                self.first.push(NO_ENTRY);
+                self.first.push(NO_FILED);
                 if !self.tethers.is_empty() {
                     self.tethers.push(Vec::new());
                 }
@@ -348,37 +404,58 @@ impl Subvolume {
         let h = self.hot[k as usize];
         let p = self.to_local(h.at(now));
         let c = self.grid.coords(p);
+        let start = p - h.v * now.since(h.t0);
+        let unshifted = h.x0 - self.origin();
+        let (len, periodic) = (self.world.space.box_len(), self.world.space.periodic());
         let s = &mut self.cold[k as usize];
-        s.local0 = p - h.v * now.since(h.t0);
+        s.image = std::array::from_fn(|a| {
+            if periodic[a] {
+                ((start[a] - unshifted[a]) / len[a]).round() as i32
+            } else {
+                0
+            }
+        });
         s.cell = c;
         self.link(k);
+    }
+
+    /// The world position of the local frame's origin.
+    #[inline]
+    fn origin(&self) -> DVec3 {
+        match self.region {
+            Region::Whole => self.world.space.lo(),
+            Region::Cube { center, outer, .. } => center - DVec3::splat(outer),
+        }
+    }
+
+    /// Slot `k`'s local-frame position at its trajectory's start: a function of the slot's
+    /// trajectory and image alone, so the same bits whenever it is asked for.
+    #[inline]
+    fn local0(&self, k: u32) -> DVec3 {
+        let image = self.cold[k as usize].image.map(f64::from);
+        self.hot[k as usize].x0 + DVec3::from(image) * self.world.space.box_len() - self.origin()
     }
 
     /// Puts slot `k` at the head of the list of the cell its `cell` coordinates name.
     fn link(&mut self, k: u32) {
         let cell = self.grid.index(self.cold[k as usize].cell);
         let head = self.grid.head(cell);
-        self.links[k as usize] = CellLink {
-            next: head,
-            prev: NONE,
-        };
-        if head != NONE {
-            self.links[head as usize].prev = k;
-        }
+        self.links[k as usize] = CellLink { next: head };
         self.grid.set_head(cell, k);
     }
 
     fn unfile(&mut self, k: u32) {
-        let CellLink { next, prev } = self.links[k as usize];
-        if prev != NONE {
-            self.links[prev as usize].next = next;
-        } else {
-            let cell = self.grid.index(self.cold[k as usize].cell);
+        let cell = self.grid.index(self.cold[k as usize].cell);
+        let next = self.links[k as usize].next;
+        let mut q = self.grid.head(cell);
+        if q == k {
             self.grid.set_head(cell, next);
+            return;
         }
-        if next != NONE {
-            self.links[next as usize].prev = prev;
+        while self.links[q as usize].next != k {
+            q = self.links[q as usize].next;
         }
+        self.links[q as usize].next = next;
     }
 
     fn update(&mut self, r: Response, now: Time) {
@@ -433,11 +510,32 @@ impl Subvolume {
     }
 
     fn clear_events(&mut self, k: u32) {
-        self.first[k as usize] = NO_ENTRY;
+        self.set_first(k, NO_FILED);
         if !self.ties.is_empty() {
             self.ties.remove(&k);
         }
-        self.physics.set(k, Time::INFINITY);
+    }
+
+    /// Slot `k`'s earliest event becomes `f`, and the physics queue learns its time.
+    #[inline]
+    fn set_first(&mut self, k: u32, f: Filed) {
+        let old = std::mem::replace(&mut self.first[k as usize], f).time;
+        let first = &self.first;
+        self.physics.set(k, old, |s| first[s as usize].time);
+    }
+
+    /// Slot `k`'s entry `e` as the slot files it.
+    #[inline]
+    fn filed(&self, k: u32, e: &Entry) -> Filed {
+        let m = &self.meta[k as usize];
+        Filed::of(e, m.id, m.counter)
+    }
+
+    /// Slot `k`'s earliest event as an entry.
+    #[inline]
+    fn first_entry(&self, k: u32) -> Entry {
+        let m = &self.meta[k as usize];
+        self.first[k as usize].entry(m.id, m.counter)
     }
 
     /// Files `found` (events all at one time) as slot `k`'s: they replace its entries if
@@ -452,17 +550,16 @@ impl Subvolume {
             return;
         }
         if e0.time < cur {
-            self.first[k as usize] = e0;
             if !self.ties.is_empty() {
                 self.ties.remove(&k);
             }
             if found.len() > 1 {
                 self.ties.insert(k, found[1..].to_vec());
             }
-            self.physics.set(k, e0.time);
+            self.set_first(k, self.filed(k, &e0));
             return;
         }
-        let first = self.first[k as usize];
+        let first = self.first_entry(k);
         for &e in found {
             if e == first {
                 continue;
@@ -617,7 +714,7 @@ impl Subvolume {
     fn predict_crossing(&mut self, k: u32, now: Time) {
         let h = &self.hot[k as usize];
         let c = &self.cold[k as usize];
-        match self.grid.exit(c.cell, c.local0, h.v) {
+        match self.grid.exit(c.cell, self.local0(k), h.v) {
             Some((dt, axis, dir)) => {
                 let time = h.t0.plus(dt).max(now);
                 self.cold[k as usize].crossing = (axis as u8) * 2 + (dir > 0) as u8;
@@ -822,7 +919,7 @@ impl Subvolume {
                 rest = list;
             }
         }
-        let first = self.first[k as usize];
+        let first = self.first_entry(k);
         if rest.is_empty() {
             if self.current(id, &first) {
                 return true;
@@ -840,7 +937,7 @@ impl Subvolume {
             return false;
         }
         // Same time: the key stays.
-        self.first[k as usize] = rest[0];
+        self.first[k as usize] = self.filed(k, &rest[0]);
         if rest.len() > 1 {
             self.ties.insert(k, rest.split_off(1));
         }
@@ -850,14 +947,13 @@ impl Subvolume {
     /// Moves slot `k`'s entries (all current, after `prune`) into `emit`.
     fn hand_out(&mut self, k: u32) {
         let id = self.meta[k as usize].id;
-        self.emit.push((self.first[k as usize], id));
+        self.emit.push((self.first_entry(k), id));
         if !self.ties.is_empty() {
             if let Some(list) = self.ties.remove(&k) {
                 self.emit.extend(list.into_iter().map(|e| (e, id)));
             }
         }
-        self.first[k as usize] = NO_ENTRY;
-        self.physics.set(k, Time::INFINITY);
+        self.set_first(k, NO_FILED);
     }
 
     /// Restores the invariant that the earliest slot's entries stand, then collects every
@@ -983,6 +1079,7 @@ impl Subvolume {
     fn sort_slots(&mut self) {
         self.since_sort = 0;
         let n = self.hot.len();
+        assert!(n < MARK as usize, "too many slots");
         let mut order: Vec<u32> = (0..n as u32).collect();
         let key = |k: u32| -> usize {
             if self.meta[k as usize].id == NONE {
@@ -991,75 +1088,53 @@ impl Subvolume {
                 self.grid.index(self.cold[k as usize].cell)
             }
         };
-        order.sort_by_key(|&k| (key(k), k));
-        // map[old] = new
-        let mut map = vec![0u32; n];
-        for (new, &old) in order.iter().enumerate() {
-            map[old as usize] = new as u32;
-        }
-        // In place, one array at a time: renumbering needs no second copy of the slots,
-        // which would otherwise set the run's peak memory.
-        let mut done = Vec::new();
-        permute(&mut self.hot, &order, &mut done);
-        permute(&mut self.meta, &order, &mut done);
-        permute(&mut self.cold, &order, &mut done);
-        permute(&mut self.links, &order, &mut done);
-        permute(&mut self.first, &order, &mut done);
+        // Unstable (no buffer) is the same order: the keys are distinct.
+        order.sort_unstable_by_key(|&k| (key(k), k));
+        // In place, one array at a time, with nothing beside the slots but `order`: a copy
+        // of the slots, or lists the size of `order`, would set the run's peak memory.
+        permute(&mut self.hot, &mut order);
+        permute(&mut self.meta, &mut order);
+        permute(&mut self.cold, &mut order);
+        permute(&mut self.links, &mut order);
+        permute(&mut self.first, &mut order);
         if !self.tethers.is_empty() {
-            permute(&mut self.tethers, &order, &mut done);
+            permute(&mut self.tethers, &mut order);
         }
-        drop(done);
+        self.crossings.reorder(&mut order);
+        let mut map = order;
+        invert(&mut map);
         let relink = |x: u32| if x == NONE { NONE } else { map[x as usize] };
         for l in &mut self.links {
             l.next = relink(l.next);
-            l.prev = relink(l.prev);
         }
         self.ties = std::mem::take(&mut self.ties)
             .into_iter()
             .map(|(k, v)| (map[k as usize], v))
             .collect();
-        // Cell heads from the slots themselves (a list's head has no predecessor): the cost
+        // Cell heads renamed through the slots of their cells (marked once renamed): the cost
         // follows the particles, not the grid, which can hold far more cells than slots.
-        for (k, ((m, c), l)) in self
-            .meta
-            .iter()
-            .zip(&self.cold)
-            .zip(&self.links)
-            .enumerate()
-        {
-            if m.id != NONE && l.prev == NONE {
-                self.grid.set_head(self.grid.index(c.cell), k as u32);
+        for pass in 0..2 {
+            for k in 0..n {
+                if self.meta[k].id == NONE {
+                    continue;
+                }
+                let cell = self.grid.index(self.cold[k].cell);
+                let head = self.grid.head(cell);
+                if pass == 1 {
+                    self.grid.set_head(cell, head & !MARK);
+                } else if head & MARK == 0 {
+                    self.grid.set_head(cell, map[head as usize] | MARK);
+                }
             }
         }
-        self.physics.relabel(&map);
-        self.crossings.relabel(&map);
+        let first = &self.first;
+        self.physics.renumbered(n, |s| first[s as usize].time);
         for l in self.local.iter_mut() {
             if *l != NONE {
                 *l = map[*l as usize];
             }
         }
         self.free = (n - self.free.len()..n).map(|k| k as u32).rev().collect();
-    }
-}
-
-/// Reorders `v` in place so that `v[new]` is what `v[order[new]]` was, cycle by cycle.
-fn permute<T>(v: &mut [T], order: &[u32], done: &mut Vec<bool>) {
-    done.clear();
-    done.resize(v.len(), false);
-    for start in 0..v.len() {
-        if done[start] {
-            continue;
-        }
-        let mut i = start;
-        loop {
-            done[i] = true;
-            let j = order[i] as usize;
-            if j == start {
-                break;
-            }
-            v.swap(i, j);
-            i = j;
-        }
     }
 }
 
@@ -1201,28 +1276,5 @@ fn kind_of(k: u8) -> EventKind {
         0 => EventKind::Collision,
         1 => EventKind::TetherCollision,
         _ => EventKind::WallCollision,
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::permute;
-
-    #[test]
-    fn permute_in_place_matches_a_copy() {
-        let mut done = Vec::new();
-        for order in [
-            vec![0u32, 1, 2, 3, 4, 5],
-            vec![5, 4, 3, 2, 1, 0],
-            vec![1, 2, 3, 4, 5, 0],
-            vec![3, 0, 4, 1, 5, 2],
-            vec![2, 0, 1, 5, 3, 4],
-        ] {
-            let old: Vec<u32> = (0..6).map(|k| 10 * k).collect();
-            let want: Vec<u32> = order.iter().map(|&o| old[o as usize]).collect();
-            let mut v = old.clone();
-            permute(&mut v, &order, &mut done);
-            assert_eq!(v, want, "order {order:?}");
-        }
     }
 }
