@@ -186,6 +186,38 @@ impl<M: 'static> FlatModel<M> {
         })
     }
 
+    /// [`Self::try_fork`] into `dst`, reusing its models where `copy` can write over them
+    /// in place (see [`crate::devs::Simulator::try_fork_into`]).
+    pub(crate) fn try_fork_into(
+        &self,
+        dst: &mut FlatModel<M>,
+        copy: &mut dyn FnMut(&dyn Atomic<M>, &mut dyn Atomic<M>) -> bool,
+    ) -> Result<(), DevsError> {
+        dst.models.truncate(self.models.len());
+        for (i, (m, name)) in self.models.iter().zip(&self.names).enumerate() {
+            if dst.models.get_mut(i).is_some_and(|d| copy(&**m, &mut **d)) {
+                continue;
+            }
+            let fork = m.fork().ok_or_else(|| DevsError::NotForkable {
+                model: name.clone(),
+            })?;
+            match dst.models.get_mut(i) {
+                Some(d) => *d = fork,
+                None => dst.models.push(fork),
+            }
+        }
+        dst.names.clone_from(&self.names);
+        dst.input_names.clone_from(&self.input_names);
+        dst.output_names.clone_from(&self.output_names);
+        dst.port_start.clone_from(&self.port_start);
+        dst.routes.clone_from(&self.routes);
+        dst.dests.clone_from(&self.dests);
+        dst.root_inputs.clone_from(&self.root_inputs);
+        dst.root_outputs.clone_from(&self.root_outputs);
+        dst.root_input_routes.clone_from(&self.root_input_routes);
+        Ok(())
+    }
+
     pub fn len(&self) -> usize {
         self.models.len()
     }

@@ -251,6 +251,52 @@ impl<M: Message> Simulator<M> {
         })
     }
 
+    /// [`Self::try_fork`] into `dst`, an earlier fork or build of a model set of the same
+    /// shape, reusing its buffers: each model that `copy` can write over its counterpart in
+    /// place (it returns false where it cannot) is copied so, any other is forked afresh.
+    /// `dst` ends exactly as `self.try_fork()` would be, without most of the allocations
+    /// (a fork per window is the sector engine's insurance against a failed window).
+    pub fn try_fork_into(
+        &self,
+        dst: &mut Self,
+        copy: &mut dyn FnMut(&dyn Atomic<M>, &mut dyn Atomic<M>) -> bool,
+    ) -> Result<(), DevsError> {
+        if self.exec.is_some() || dst.exec.is_some() {
+            *dst = self.try_fork()?;
+            return Ok(());
+        }
+        self.flat.try_fork_into(&mut dst.flat, copy)?;
+        dst.tl.clone_from(&self.tl);
+        dst.tn.clone_from(&self.tn);
+        dst.schedule.clone_from(&self.schedule);
+        dst.bags.clone_from(&self.bags);
+        dst.imminent.clone_from(&self.imminent);
+        dst.again.clone_from(&self.again);
+        dst.merge_scratch.clear();
+        dst.receiver_bits.clone_from(&self.receiver_bits);
+        dst.receivers.clone_from(&self.receivers);
+        dst.work.clone_from(&self.work);
+        dst.next_times.clone_from(&self.next_times);
+        dst.outboxes.truncate(self.outboxes.len());
+        for o in &mut dst.outboxes {
+            o.drain();
+        }
+        dst.outboxes
+            .resize_with(self.outboxes.len(), Outbox::default);
+        dst.digests.clone_from(&self.digests);
+        dst.root_out.clone_from(&self.root_out);
+        dst.injected.clone_from(&self.injected);
+        dst.injected_seq = self.injected_seq;
+        dst.now = self.now;
+        dst.stepped = self.stepped;
+        dst.micro = self.micro;
+        dst.at_instant = self.at_instant;
+        dst.livelock_bound = self.livelock_bound;
+        dst.stats = self.stats;
+        dst.trace.clone_from(&self.trace);
+        Ok(())
+    }
+
     /// Starts recording the kernel trace (hash only, or records too).
     pub fn enable_trace(&mut self, keep_records: bool) {
         self.trace = Some(if keep_records {

@@ -244,7 +244,6 @@ impl Action {
     }
 }
 
-#[derive(Clone)]
 pub struct Responder {
     world: Arc<World>,
     parts: Vec<Particle>,
@@ -1325,5 +1324,62 @@ mod tests {
         let bytes = postcard::to_stdvec(&Links::from(vec![link, link])).unwrap();
         let back: Links = postcard::from_bytes(&bytes).unwrap();
         assert_eq!(back.len(), 2);
+    }
+}
+
+/// Field by field, so that `clone_from` writes into the destination's buffers: the sector
+/// engine copies a whole responder into last window's spare at every window's start.
+impl Clone for Responder {
+    fn clone(&self) -> Self {
+        Responder {
+            world: Arc::clone(&self.world),
+            parts: self.parts.clone(),
+            out: self.out.clone(),
+            breaks: self.breaks.clone(),
+            next_serial: self.next_serial,
+            groups: self.groups.clone(),
+            group_of: self.group_of.clone(),
+            inserted_total: self.inserted_total,
+            free_groups: self.free_groups.clone(),
+            restitutions: self.restitutions.clone(),
+            stats: self.stats,
+            actions: self.actions.clone(),
+            pending_virial: self.pending_virial,
+            last_collision: self.last_collision.clone(),
+        }
+    }
+
+    fn clone_from(&mut self, src: &Self) {
+        // Destructured, so that a new field cannot be left out.
+        let Responder {
+            world,
+            parts,
+            out,
+            breaks,
+            next_serial,
+            groups,
+            group_of,
+            inserted_total,
+            free_groups,
+            restitutions,
+            stats,
+            actions,
+            pending_virial,
+            last_collision,
+        } = self;
+        world.clone_from(&src.world);
+        parts.clone_from(&src.parts);
+        out.clone_from(&src.out);
+        breaks.clone_from(&src.breaks);
+        *next_serial = src.next_serial;
+        groups.clone_from(&src.groups);
+        group_of.clone_from(&src.group_of);
+        *inserted_total = src.inserted_total;
+        free_groups.clone_from(&src.free_groups);
+        restitutions.clone_from(&src.restitutions);
+        *stats = src.stats;
+        actions.clone_from(&src.actions);
+        *pending_virial = src.pending_virial;
+        last_collision.clone_from(&src.last_collision);
     }
 }

@@ -35,10 +35,13 @@ use super::build::System;
 use super::msg::{Msg, PhysicsRecord, Trajectory, NONE};
 use super::observe::PhysicsTrace;
 use super::responder::Responder;
+use super::ri::RandomImpulseGenerator;
+use super::subvolume::Subvolume;
+use super::tracker::Tracker;
 use super::run::{window_stats, Provenance, RunStats, Window, WindowEnd, TPS_LIVELOCK_BOUND};
 use super::state::TpsState;
 use super::world::World;
-use crate::devs::{DevsError, Engine, Observer, PortId, Simulator, Time};
+use crate::devs::{Atomic, DevsError, Engine, Observer, PortId, Simulator, Time};
 
 mod bonds;
 pub mod upper;
@@ -270,6 +273,9 @@ struct SectorSim {
     spare: Option<Box<SectorSim>>,
     /// A fork waiting to be re-run to this boundary, where a failed window committed up to.
     catch_up: Option<Time>,
+    /// A spent model set (a failed or re-run window's models) whose buffers the next fork
+    /// writes into.
+    reuse: Option<Box<SectorSim>>,
 }
 
 impl SectorSim {
@@ -295,6 +301,7 @@ impl SectorSim {
             touched: Vec::new(),
             spare: None,
             catch_up: None,
+            reuse: None,
         })
     }
 
@@ -317,7 +324,30 @@ impl SectorSim {
             touched: self.touched.clone(),
             spare: None,
             catch_up: None,
+            reuse: None,
         })
+    }
+
+    /// [`Self::fork`] into `dst`, a spent model set, reusing its buffers (no allocation and
+    /// no page faults where the sizes fit): the same models as a fresh fork.
+    fn fork_into(&self, dst: &mut SectorSim) -> Result<(), String> {
+        self.sim
+            .try_fork_into(&mut dst.sim, &mut copy_model)
+            .map_err(|e| e.to_string())?;
+        dst.responder = self.responder;
+        dst.ri = self.ri;
+        dst.rec.responder = self.rec.responder;
+        dst.rec.records.clone_from(&self.rec.records);
+        dst.rec.updates.clone_from(&self.rec.updates);
+        dst.rec.links.clone_from(&self.rec.links);
+        dst.synced.clone_from(&self.synced);
+        dst.synced_at = self.synced_at;
+        dst.counted = self.counted;
+        dst.touched.clone_from(&self.touched);
+        dst.spare = None;
+        dst.catch_up = None;
+        dst.reuse = None;
+        Ok(())
     }
 
     /// A fork taken at a failed window's start, re-run to `b`, the boundary the window
@@ -483,6 +513,28 @@ impl SectorSim {
     fn export(&self, t: Time) -> TpsState {
         super::state::export(&self.sim, self.responder, self.ri, t)
     }
+}
+
+/// Copies a TPS model over its counterpart of the same type in place (`Clone::clone_from`,
+/// which the big models implement field by field to keep their buffers); false for a pair
+/// it does not know, which the kernel then forks afresh.
+fn copy_model(src: &dyn Atomic<Msg>, dst: &mut dyn Atomic<Msg>) -> bool {
+    fn copy<T: Clone + 'static>(src: &dyn Atomic<Msg>, dst: &mut dyn Atomic<Msg>) -> bool {
+        match (
+            src.as_any().downcast_ref::<T>(),
+            dst.as_any_mut().downcast_mut::<T>(),
+        ) {
+            (Some(s), Some(d)) => {
+                d.clone_from(s);
+                true
+            }
+            _ => false,
+        }
+    }
+    copy::<Subvolume>(src, dst)
+        || copy::<Responder>(src, dst)
+        || copy::<Tracker>(src, dst)
+        || copy::<RandomImpulseGenerator>(src, dst)
 }
 
 /// Earliest time at which the displacement of a particle that started the window at
@@ -775,9 +827,13 @@ impl SectorTask {
         let t_w = state.t;
         // Models the coordinator handed back only to be freed go here, on this thread.
         let clock = std::time::Instant::now();
+        // Spent models the coordinator handed back (last window's unused fork, or failed or
+        // re-run models) are kept for the next fork to write into.
         let mut live = self.live.take();
+        let mut reuse = None;
         if let Some(sim) = &mut live {
-            drop(sim.spare.take());
+            reuse = sim.spare.take().or(sim.reuse.take());
+            sim.reuse = None;
         }
         let mut forked = clock.elapsed().as_secs_f64();
         // A fork of the last (failed) window's models first catches up to its commit.
@@ -799,8 +855,15 @@ impl SectorTask {
         // where the fork was taken: synchronised already.
         let kept = match live {
             Some(sim) if matches!(round.replay, Some(Replay::Forks)) => Some(sim),
-            Some(mut sim) if sim.holds(&plan.mask) => sim.sync_to(state)?.then_some(sim),
-            _ => None,
+            Some(mut sim) => {
+                if sim.holds(&plan.mask) && sim.sync_to(state)? {
+                    Some(sim)
+                } else {
+                    reuse = reuse.or(Some(Box::new(sim)));
+                    None
+                }
+            }
+            None => None,
         };
         let (mut sim, rebuilt, synced) = match kept {
             Some(sim) => {
@@ -812,11 +875,16 @@ impl SectorTask {
         let built = clock.elapsed().as_secs_f64();
         // The fork stands before the window's scheduled inputs: whoever re-runs it gives
         // it those before the boundary it runs to.
+        let clock = std::time::Instant::now();
         if round.fork {
-            let clock = std::time::Instant::now();
-            sim.spare = sim.fork().ok().map(Box::new);
-            forked += clock.elapsed().as_secs_f64();
+            sim.spare = match reuse {
+                Some(mut dst) => sim.fork_into(&mut dst).ok().map(|()| dst),
+                None => sim.fork().ok().map(Box::new),
+            };
+        } else {
+            sim.reuse = reuse;
         }
+        forked += clock.elapsed().as_secs_f64();
         let clock = std::time::Instant::now();
         sim.touched = upper::inject_inputs(&mut sim.sim, &round.inputs, t_w, t_e)?;
         // Who is in these models: a re-run to t* must simulate exactly these.

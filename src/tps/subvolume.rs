@@ -139,7 +139,6 @@ pub struct SubvolumeStats {
     pub stale: u64,
 }
 
-#[derive(Clone)]
 pub struct Subvolume {
     world: Arc<World>,
     region: Region,
@@ -1203,5 +1202,95 @@ mod tests {
             permute(&mut v, &order, &mut done);
             assert_eq!(v, want, "order {order:?}");
         }
+    }
+}
+
+/// Field by field, so that `clone_from` writes into the destination's buffers: the sector
+/// engine copies a whole subvolume into last window's spare at every window's start.
+impl Clone for Subvolume {
+    fn clone(&self) -> Self {
+        Subvolume {
+            world: Arc::clone(&self.world),
+            region: self.region,
+            images: self.images,
+            grid: self.grid.clone(),
+            hot: self.hot.clone(),
+            meta: self.meta.clone(),
+            cold: self.cold.clone(),
+            links: self.links.clone(),
+            first: self.first.clone(),
+            ties: self.ties.clone(),
+            physics: self.physics.clone(),
+            crossings: self.crossings.clone(),
+            tethers: self.tethers.clone(),
+            local: self.local.clone(),
+            free: self.free.clone(),
+            emit: self.emit.clone(),
+            tn: self.tn,
+            handed: self.handed.clone(),
+            scratch: self.scratch.clone(),
+            candidates: self.candidates.clone(),
+            touched: self.touched.clone(),
+            species_of: Arc::clone(&self.species_of),
+            plain_blocking: self.plain_blocking,
+            since_sort: self.since_sort,
+            stats: self.stats,
+        }
+    }
+
+    fn clone_from(&mut self, src: &Self) {
+        // Destructured, so that a new field cannot be left out.
+        let Subvolume {
+            world,
+            region,
+            images,
+            grid,
+            hot,
+            meta,
+            cold,
+            links,
+            first,
+            ties,
+            physics,
+            crossings,
+            tethers,
+            local,
+            free,
+            emit,
+            tn,
+            handed,
+            scratch,
+            candidates,
+            touched,
+            species_of,
+            plain_blocking,
+            since_sort,
+            stats,
+        } = self;
+        world.clone_from(&src.world);
+        *region = src.region;
+        *images = src.images;
+        grid.clone_from(&src.grid);
+        hot.clone_from(&src.hot);
+        meta.clone_from(&src.meta);
+        cold.clone_from(&src.cold);
+        links.clone_from(&src.links);
+        first.clone_from(&src.first);
+        ties.clone_from(&src.ties);
+        physics.clone_from(&src.physics);
+        crossings.clone_from(&src.crossings);
+        tethers.clone_from(&src.tethers);
+        local.clone_from(&src.local);
+        free.clone_from(&src.free);
+        emit.clone_from(&src.emit);
+        *tn = src.tn;
+        handed.clone_from(&src.handed);
+        scratch.clone_from(&src.scratch);
+        candidates.clone_from(&src.candidates);
+        touched.clone_from(&src.touched);
+        species_of.clone_from(&src.species_of);
+        *plain_blocking = src.plain_blocking;
+        *since_sort = src.since_sort;
+        *stats = src.stats;
     }
 }
