@@ -4,7 +4,7 @@
 use std::collections::HashMap;
 
 use super::error::DevsError;
-use super::model::{Atomic, PortId};
+use super::model::{Atomic, CopyInPlace, PortId};
 
 /// A submodel of a coupled model.
 pub enum Component<M> {
@@ -191,7 +191,7 @@ impl<M: 'static> FlatModel<M> {
     pub(crate) fn try_fork_into(
         &self,
         dst: &mut FlatModel<M>,
-        copy: &mut dyn FnMut(&dyn Atomic<M>, &mut dyn Atomic<M>) -> bool,
+        copy: &mut CopyInPlace<M>,
     ) -> Result<(), DevsError> {
         dst.models.truncate(self.models.len());
         for (i, (m, name)) in self.models.iter().zip(&self.names).enumerate() {

@@ -19,6 +19,10 @@ impl<T: Any> AsAny for T {
     }
 }
 
+/// Writes a model over another of the same shape in place, reusing its buffers; false where
+/// it cannot (see [`crate::devs::Simulator::try_fork_into`]).
+pub type CopyInPlace<M> = dyn FnMut(&dyn Atomic<M>, &mut dyn Atomic<M>) -> bool;
+
 /// A port of one model, as the index of its name in the model's declared port list.
 pub type PortId = u16;
 

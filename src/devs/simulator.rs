@@ -13,7 +13,7 @@ use std::collections::BinaryHeap;
 
 use super::coupled::{Coupled, Dest, FlatModel};
 use super::error::DevsError;
-use super::model::{Atomic, Outbox, PortId, TransitionKind};
+use super::model::{Atomic, CopyInPlace, Outbox, PortId, TransitionKind};
 use super::parallel::ParallelExec;
 use super::schedule::Schedule;
 use super::time::Time;
@@ -259,7 +259,7 @@ impl<M: Message> Simulator<M> {
     pub fn try_fork_into(
         &self,
         dst: &mut Self,
-        copy: &mut dyn FnMut(&dyn Atomic<M>, &mut dyn Atomic<M>) -> bool,
+        copy: &mut CopyInPlace<M>,
     ) -> Result<(), DevsError> {
         if self.exec.is_some() || dst.exec.is_some() {
             *dst = self.try_fork()?;

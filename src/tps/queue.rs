@@ -287,6 +287,48 @@ impl SlotQueue {
     }
 }
 
+/// Field by field, so that `clone_from` reuses the destination's buffers (see
+/// `Subvolume`'s `clone_from`).
+impl Clone for SlotQueue {
+    fn clone(&self) -> Self {
+        SlotQueue {
+            nodes: self.nodes.clone(),
+            heads: self.heads.clone(),
+            rate: self.rate,
+            len: self.len,
+            cur: self.cur,
+            min: self.min,
+            looked: self.looked,
+            passed: self.passed,
+            searches: self.searches,
+        }
+    }
+
+    fn clone_from(&mut self, src: &Self) {
+        // Destructured, so that a new field cannot be left out.
+        let SlotQueue {
+            nodes,
+            heads,
+            rate,
+            len,
+            cur,
+            min,
+            looked,
+            passed,
+            searches,
+        } = self;
+        nodes.clone_from(&src.nodes);
+        heads.clone_from(&src.heads);
+        *rate = src.rate;
+        *len = src.len;
+        *cur = src.cur;
+        *min = src.min;
+        *looked = src.looked;
+        *passed = src.passed;
+        *searches = src.searches;
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -399,47 +441,5 @@ mod tests {
                 }
             }
         }
-    }
-}
-
-/// Field by field, so that `clone_from` reuses the destination's buffers (see
-/// `Subvolume`'s `clone_from`).
-impl Clone for SlotQueue {
-    fn clone(&self) -> Self {
-        SlotQueue {
-            nodes: self.nodes.clone(),
-            heads: self.heads.clone(),
-            rate: self.rate,
-            len: self.len,
-            cur: self.cur,
-            min: self.min,
-            looked: self.looked,
-            passed: self.passed,
-            searches: self.searches,
-        }
-    }
-
-    fn clone_from(&mut self, src: &Self) {
-        // Destructured, so that a new field cannot be left out.
-        let SlotQueue {
-            nodes,
-            heads,
-            rate,
-            len,
-            cur,
-            min,
-            looked,
-            passed,
-            searches,
-        } = self;
-        nodes.clone_from(&src.nodes);
-        heads.clone_from(&src.heads);
-        *rate = src.rate;
-        *len = src.len;
-        *cur = src.cur;
-        *min = src.min;
-        *looked = src.looked;
-        *passed = src.passed;
-        *searches = src.searches;
     }
 }

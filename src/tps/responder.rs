@@ -1287,46 +1287,6 @@ impl Atomic<Msg> for Responder {
     }
 }
 
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    /// Memory per particle is a stated limit (docs/tps.md "Known limits"): the responder's
-    /// record keeps mass to the species and an empty tether list to one word.
-    #[test]
-    fn particle_record_stays_small() {
-        assert_eq!(std::mem::size_of::<Links>(), 8);
-        assert!(
-            std::mem::size_of::<Particle>() <= 96,
-            "{}",
-            std::mem::size_of::<Particle>()
-        );
-    }
-
-    #[test]
-    fn links_empty_form_is_unique() {
-        let link = Link {
-            tether: Tether {
-                other: TetherEnd::Anchor(DVec3::ZERO),
-                length: 1.0,
-            },
-            serial: 1,
-            dynamic: false,
-            breaks_at: None,
-        };
-        let mut l = Links::default();
-        l.push(link);
-        assert_eq!(l.len(), 1);
-        assert_eq!(l.remove(0), link);
-        assert!(l.is_empty());
-        assert_eq!(l, Links::default());
-        assert_eq!(Links::from(Vec::new()), Links::default());
-        let bytes = postcard::to_stdvec(&Links::from(vec![link, link])).unwrap();
-        let back: Links = postcard::from_bytes(&bytes).unwrap();
-        assert_eq!(back.len(), 2);
-    }
-}
-
 /// Field by field, so that `clone_from` writes into the destination's buffers: the sector
 /// engine copies a whole responder into last window's spare at every window's start.
 impl Clone for Responder {
@@ -1381,5 +1341,45 @@ impl Clone for Responder {
         actions.clone_from(&src.actions);
         *pending_virial = src.pending_virial;
         last_collision.clone_from(&src.last_collision);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Memory per particle is a stated limit (docs/tps.md "Known limits"): the responder's
+    /// record keeps mass to the species and an empty tether list to one word.
+    #[test]
+    fn particle_record_stays_small() {
+        assert_eq!(std::mem::size_of::<Links>(), 8);
+        assert!(
+            std::mem::size_of::<Particle>() <= 96,
+            "{}",
+            std::mem::size_of::<Particle>()
+        );
+    }
+
+    #[test]
+    fn links_empty_form_is_unique() {
+        let link = Link {
+            tether: Tether {
+                other: TetherEnd::Anchor(DVec3::ZERO),
+                length: 1.0,
+            },
+            serial: 1,
+            dynamic: false,
+            breaks_at: None,
+        };
+        let mut l = Links::default();
+        l.push(link);
+        assert_eq!(l.len(), 1);
+        assert_eq!(l.remove(0), link);
+        assert!(l.is_empty());
+        assert_eq!(l, Links::default());
+        assert_eq!(Links::from(Vec::new()), Links::default());
+        let bytes = postcard::to_stdvec(&Links::from(vec![link, link])).unwrap();
+        let back: Links = postcard::from_bytes(&bytes).unwrap();
+        assert_eq!(back.len(), 2);
     }
 }

@@ -36,10 +36,10 @@ use super::msg::{Msg, PhysicsRecord, Trajectory, NONE};
 use super::observe::PhysicsTrace;
 use super::responder::Responder;
 use super::ri::RandomImpulseGenerator;
-use super::subvolume::Subvolume;
-use super::tracker::Tracker;
 use super::run::{window_stats, Provenance, RunStats, Window, WindowEnd, TPS_LIVELOCK_BOUND};
 use super::state::TpsState;
+use super::subvolume::Subvolume;
+use super::tracker::Tracker;
 use super::world::World;
 use crate::devs::{Atomic, DevsError, Engine, Observer, PortId, Simulator, Time};
 

@@ -1182,29 +1182,6 @@ fn kind_of(k: u8) -> EventKind {
     }
 }
 
-#[cfg(test)]
-mod tests {
-    use super::permute;
-
-    #[test]
-    fn permute_in_place_matches_a_copy() {
-        let mut done = Vec::new();
-        for order in [
-            vec![0u32, 1, 2, 3, 4, 5],
-            vec![5, 4, 3, 2, 1, 0],
-            vec![1, 2, 3, 4, 5, 0],
-            vec![3, 0, 4, 1, 5, 2],
-            vec![2, 0, 1, 5, 3, 4],
-        ] {
-            let old: Vec<u32> = (0..6).map(|k| 10 * k).collect();
-            let want: Vec<u32> = order.iter().map(|&o| old[o as usize]).collect();
-            let mut v = old.clone();
-            permute(&mut v, &order, &mut done);
-            assert_eq!(v, want, "order {order:?}");
-        }
-    }
-}
-
 /// Field by field, so that `clone_from` writes into the destination's buffers: the sector
 /// engine copies a whole subvolume into last window's spare at every window's start.
 impl Clone for Subvolume {
@@ -1292,5 +1269,28 @@ impl Clone for Subvolume {
         *plain_blocking = src.plain_blocking;
         *since_sort = src.since_sort;
         *stats = src.stats;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::permute;
+
+    #[test]
+    fn permute_in_place_matches_a_copy() {
+        let mut done = Vec::new();
+        for order in [
+            vec![0u32, 1, 2, 3, 4, 5],
+            vec![5, 4, 3, 2, 1, 0],
+            vec![1, 2, 3, 4, 5, 0],
+            vec![3, 0, 4, 1, 5, 2],
+            vec![2, 0, 1, 5, 3, 4],
+        ] {
+            let old: Vec<u32> = (0..6).map(|k| 10 * k).collect();
+            let want: Vec<u32> = order.iter().map(|&o| old[o as usize]).collect();
+            let mut v = old.clone();
+            permute(&mut v, &order, &mut done);
+            assert_eq!(v, want, "order {order:?}");
+        }
     }
 }
