@@ -113,6 +113,10 @@ pub struct SectorStats {
     /// CPU time the sectors' threads spent on windows (Linux; 0 elsewhere): on a shared
     /// machine the work the windows cost, apart from what other processes took.
     pub cpu_seconds_sectors: f64,
+    /// Of those, the CPU time spent running windows (snapshots included): divided by
+    /// `simulated_events`, the per-event cost to set against the sequential engine's.
+    #[serde(default)]
+    pub cpu_seconds_run: f64,
     /// Physics events simulated by all sectors (halo copies and discarded work included).
     pub simulated_events: u64,
     /// Sector model sets forked at a window's start (see [`SectorOptions::forks`]).
@@ -638,8 +642,9 @@ struct Speculation {
     links: bonds::LinkIndex,
     /// Halo copies re-synchronised at the window's start.
     synced: usize,
-    /// CPU seconds the sector's thread spent on the window.
+    /// CPU seconds the sector's thread spent on the window, and of them on running it.
     cpu: f64,
+    cpu_run: f64,
     /// Seconds spent building the models, and then running them (snapshots included).
     built: f64,
     ran: f64,
@@ -896,6 +901,7 @@ impl SectorTask {
             .collect();
         let built = built + clock.elapsed().as_secs_f64();
         let clock = std::time::Instant::now();
+        let cpu_run = thread_cpu_seconds();
         // Snapshots of the own particles at stage boundaries inside the window:
         // a window that fails later commits up to the last one before its t*
         // without running anything again.
@@ -933,6 +939,7 @@ impl SectorTask {
         }
         let t_end = stopped.unwrap_or(t_e);
         let ran = clock.elapsed().as_secs_f64();
+        let cpu_run = thread_cpu_seconds() - cpu_run;
         let log = sim.take_updates();
         let (by_particle, first) = index_updates(n, log);
         let links = bonds::LinkIndex::new(n, std::mem::take(&mut sim.rec.links));
@@ -949,6 +956,7 @@ impl SectorTask {
             resumed: resumed && !rebuilt,
             synced,
             cpu: 0.0,
+            cpu_run,
             present,
             snapshots,
             stopped,
@@ -1617,6 +1625,7 @@ impl SectorRun {
         self.stats.seconds_fork += specs.iter().map(|s| s.forked).sum::<f64>();
         self.stats.seconds_catch_up += specs.iter().map(|s| s.caught).sum::<f64>();
         self.stats.cpu_seconds_sectors += specs.iter().map(|s| s.cpu).sum::<f64>();
+        self.stats.cpu_seconds_run += specs.iter().map(|s| s.cpu_run).sum::<f64>();
         self.stats.forks += specs.iter().filter(|s| s.sim.spare.is_some()).count() as u64;
         self.stats.fork_resumes += specs.iter().any(|s| s.resumed) as u64;
         let busy = |s: &Speculation| s.built + s.ran + s.forked + s.caught;
