@@ -117,6 +117,9 @@ pub struct SectorStats {
     /// `simulated_events`, the per-event cost to set against the sequential engine's.
     #[serde(default)]
     pub cpu_seconds_run: f64,
+    /// Of those, the CPU time spent forking models at windows' starts.
+    #[serde(default)]
+    pub cpu_seconds_fork: f64,
     /// Physics events simulated by all sectors (halo copies and discarded work included).
     pub simulated_events: u64,
     /// Sector model sets forked at a window's start (see [`SectorOptions::forks`]).
@@ -645,6 +648,7 @@ struct Speculation {
     /// CPU seconds the sector's thread spent on the window, and of them on running it.
     cpu: f64,
     cpu_run: f64,
+    cpu_fork: f64,
     /// Seconds spent building the models, and then running them (snapshots included).
     built: f64,
     ran: f64,
@@ -802,6 +806,13 @@ impl devs_sync::Job for SectorJob {
     }
 }
 
+/// `TPS_SECTOR_FRESH_FORKS` set: forks are fresh deep copies instead of copies into the
+/// last window's spent models (the same models either way; only to measure the two).
+fn fresh_forks() -> bool {
+    static FRESH: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
+    *FRESH.get_or_init(|| std::env::var_os("TPS_SECTOR_FRESH_FORKS").is_some())
+}
+
 /// The calling thread's time on a CPU so far (Linux's schedstat; 0 where there is none):
 /// on a shared machine, what a sector's work cost whatever the other processes took.
 fn thread_cpu_seconds() -> f64 {
@@ -881,7 +892,11 @@ impl SectorTask {
         // The fork stands before the window's scheduled inputs: whoever re-runs it gives
         // it those before the boundary it runs to.
         let clock = std::time::Instant::now();
-        if round.fork {
+        let cpu_fork = thread_cpu_seconds();
+        if round.fork && fresh_forks() {
+            sim.spare = sim.fork().ok().map(Box::new);
+            drop(reuse.take());
+        } else if round.fork {
             sim.spare = match reuse {
                 Some(mut dst) => sim.fork_into(&mut dst).ok().map(|()| dst),
                 None => sim.fork().ok().map(Box::new),
@@ -890,6 +905,7 @@ impl SectorTask {
             sim.reuse = reuse;
         }
         forked += clock.elapsed().as_secs_f64();
+        let cpu_fork = thread_cpu_seconds() - cpu_fork;
         let clock = std::time::Instant::now();
         sim.touched = upper::inject_inputs(&mut sim.sim, &round.inputs, t_w, t_e)?;
         // Who is in these models: a re-run to t* must simulate exactly these.
@@ -957,6 +973,7 @@ impl SectorTask {
             synced,
             cpu: 0.0,
             cpu_run,
+            cpu_fork,
             present,
             snapshots,
             stopped,
@@ -1626,6 +1643,7 @@ impl SectorRun {
         self.stats.seconds_catch_up += specs.iter().map(|s| s.caught).sum::<f64>();
         self.stats.cpu_seconds_sectors += specs.iter().map(|s| s.cpu).sum::<f64>();
         self.stats.cpu_seconds_run += specs.iter().map(|s| s.cpu_run).sum::<f64>();
+        self.stats.cpu_seconds_fork += specs.iter().map(|s| s.cpu_fork).sum::<f64>();
         self.stats.forks += specs.iter().filter(|s| s.sim.spare.is_some()).count() as u64;
         self.stats.fork_resumes += specs.iter().any(|s| s.resumed) as u64;
         let busy = |s: &Speculation| s.built + s.ran + s.forked + s.caught;
