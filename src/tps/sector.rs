@@ -841,15 +841,18 @@ impl SectorTask {
         };
         let n = state.particles.len();
         let t_w = state.t;
-        // Models the coordinator handed back only to be freed go here, on this thread.
         let clock = std::time::Instant::now();
         // Spent models the coordinator handed back (last window's unused fork, or failed or
-        // re-run models) are kept for the next fork to write into.
+        // re-run models) are kept for the next fork to write into; one set, no more.
         let mut live = self.live.take();
-        let mut reuse = None;
+        let mut reuse: Option<Box<SectorSim>> = None;
         if let Some(sim) = &mut live {
             reuse = sim.spare.take().or(sim.reuse.take());
             sim.reuse = None;
+        }
+        if let Some(r) = &mut reuse {
+            r.spare = None;
+            r.reuse = None;
         }
         let mut forked = clock.elapsed().as_secs_f64();
         // A fork of the last (failed) window's models first catches up to its commit.
