@@ -41,7 +41,7 @@ const EMPTY: Node = Node {
 /// Every operation that compares takes the key function, which must give every slot's
 /// current key (`INFINITY`: not queued); a key changes only through [`SlotQueue::set`],
 /// which is told the slot's previous key.
-#[derive(Clone, Debug)]
+#[derive(Debug)]
 pub struct SlotQueue {
     nodes: Vec<Node>,
     heads: Vec<u32>,
@@ -273,7 +273,7 @@ impl SlotQueue {
 }
 
 /// A [`SlotQueue`] with its own store of keys.
-#[derive(Clone, Debug, Default)]
+#[derive(Debug, Default)]
 pub struct KeyedQueue {
     keys: Vec<Time>,
     queue: SlotQueue,
@@ -376,6 +376,63 @@ pub fn invert(order: &mut [u32]) {
     }
     for o in order.iter_mut() {
         *o &= !MARK;
+    }
+}
+
+/// Field by field, so that `clone_from` reuses the destination's buffers (see
+/// `Subvolume`'s `clone_from`).
+impl Clone for SlotQueue {
+    fn clone(&self) -> Self {
+        SlotQueue {
+            nodes: self.nodes.clone(),
+            heads: self.heads.clone(),
+            rate: self.rate,
+            len: self.len,
+            cur: self.cur,
+            min: self.min,
+            looked: self.looked,
+            passed: self.passed,
+            searches: self.searches,
+        }
+    }
+
+    fn clone_from(&mut self, src: &Self) {
+        // Destructured, so that a new field cannot be left out.
+        let SlotQueue {
+            nodes,
+            heads,
+            rate,
+            len,
+            cur,
+            min,
+            looked,
+            passed,
+            searches,
+        } = self;
+        nodes.clone_from(&src.nodes);
+        heads.clone_from(&src.heads);
+        *rate = src.rate;
+        *len = src.len;
+        *cur = src.cur;
+        *min = src.min;
+        *looked = src.looked;
+        *passed = src.passed;
+        *searches = src.searches;
+    }
+}
+
+impl Clone for KeyedQueue {
+    fn clone(&self) -> Self {
+        KeyedQueue {
+            keys: self.keys.clone(),
+            queue: self.queue.clone(),
+        }
+    }
+
+    fn clone_from(&mut self, src: &Self) {
+        let KeyedQueue { keys, queue } = self;
+        keys.clone_from(&src.keys);
+        queue.clone_from(&src.queue);
     }
 }
 

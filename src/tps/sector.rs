@@ -35,10 +35,13 @@ use super::build::System;
 use super::msg::{Msg, PhysicsRecord, Trajectory, NONE};
 use super::observe::PhysicsTrace;
 use super::responder::Responder;
+use super::ri::RandomImpulseGenerator;
 use super::run::{window_stats, Provenance, RunStats, Window, WindowEnd, TPS_LIVELOCK_BOUND};
 use super::state::TpsState;
+use super::subvolume::Subvolume;
+use super::tracker::Tracker;
 use super::world::World;
-use crate::devs::{DevsError, Engine, Observer, PortId, Simulator, Time};
+use crate::devs::{Atomic, DevsError, Engine, Observer, PortId, Simulator, Time};
 
 mod bonds;
 pub mod upper;
@@ -110,6 +113,13 @@ pub struct SectorStats {
     /// CPU time the sectors' threads spent on windows (Linux; 0 elsewhere): on a shared
     /// machine the work the windows cost, apart from what other processes took.
     pub cpu_seconds_sectors: f64,
+    /// Of those, the CPU time spent running windows (snapshots included): divided by
+    /// `simulated_events`, the per-event cost to set against the sequential engine's.
+    #[serde(default)]
+    pub cpu_seconds_run: f64,
+    /// Of those, the CPU time spent forking models at windows' starts.
+    #[serde(default)]
+    pub cpu_seconds_fork: f64,
     /// Physics events simulated by all sectors (halo copies and discarded work included).
     pub simulated_events: u64,
     /// Sector model sets forked at a window's start (see [`SectorOptions::forks`]).
@@ -270,6 +280,9 @@ struct SectorSim {
     spare: Option<Box<SectorSim>>,
     /// A fork waiting to be re-run to this boundary, where a failed window committed up to.
     catch_up: Option<Time>,
+    /// A spent model set (a failed or re-run window's models) whose buffers the next fork
+    /// writes into.
+    reuse: Option<Box<SectorSim>>,
 }
 
 impl SectorSim {
@@ -295,6 +308,7 @@ impl SectorSim {
             touched: Vec::new(),
             spare: None,
             catch_up: None,
+            reuse: None,
         })
     }
 
@@ -317,7 +331,30 @@ impl SectorSim {
             touched: self.touched.clone(),
             spare: None,
             catch_up: None,
+            reuse: None,
         })
+    }
+
+    /// [`Self::fork`] into `dst`, a spent model set, reusing its buffers (no allocation and
+    /// no page faults where the sizes fit): the same models as a fresh fork.
+    fn fork_into(&self, dst: &mut SectorSim) -> Result<(), String> {
+        self.sim
+            .try_fork_into(&mut dst.sim, &mut copy_model)
+            .map_err(|e| e.to_string())?;
+        dst.responder = self.responder;
+        dst.ri = self.ri;
+        dst.rec.responder = self.rec.responder;
+        dst.rec.records.clone_from(&self.rec.records);
+        dst.rec.updates.clone_from(&self.rec.updates);
+        dst.rec.links.clone_from(&self.rec.links);
+        dst.synced.clone_from(&self.synced);
+        dst.synced_at = self.synced_at;
+        dst.counted = self.counted;
+        dst.touched.clone_from(&self.touched);
+        dst.spare = None;
+        dst.catch_up = None;
+        dst.reuse = None;
+        Ok(())
     }
 
     /// A fork taken at a failed window's start, re-run to `b`, the boundary the window
@@ -485,6 +522,28 @@ impl SectorSim {
     }
 }
 
+/// Copies a TPS model over its counterpart of the same type in place (`Clone::clone_from`,
+/// which the big models implement field by field to keep their buffers); false for a pair
+/// it does not know, which the kernel then forks afresh.
+fn copy_model(src: &dyn Atomic<Msg>, dst: &mut dyn Atomic<Msg>) -> bool {
+    fn copy<T: Clone + 'static>(src: &dyn Atomic<Msg>, dst: &mut dyn Atomic<Msg>) -> bool {
+        match (
+            src.as_any().downcast_ref::<T>(),
+            dst.as_any_mut().downcast_mut::<T>(),
+        ) {
+            (Some(s), Some(d)) => {
+                d.clone_from(s);
+                true
+            }
+            _ => false,
+        }
+    }
+    copy::<Subvolume>(src, dst)
+        || copy::<Responder>(src, dst)
+        || copy::<Tracker>(src, dst)
+        || copy::<RandomImpulseGenerator>(src, dst)
+}
+
 /// Earliest time at which the displacement of a particle that started the window at
 /// `start` (boundary `t_w`) along `segments` (its trajectories in order, the first one in
 /// force at `t_w`, each with the time it took over) exceeds `allowance`, checked up to `t_e`.
@@ -586,8 +645,10 @@ struct Speculation {
     links: bonds::LinkIndex,
     /// Halo copies re-synchronised at the window's start.
     synced: usize,
-    /// CPU seconds the sector's thread spent on the window.
+    /// CPU seconds the sector's thread spent on the window, and of them on running it.
     cpu: f64,
+    cpu_run: f64,
+    cpu_fork: f64,
     /// Seconds spent building the models, and then running them (snapshots included).
     built: f64,
     ran: f64,
@@ -773,11 +834,18 @@ impl SectorTask {
         };
         let n = state.particles.len();
         let t_w = state.t;
-        // Models the coordinator handed back only to be freed go here, on this thread.
         let clock = std::time::Instant::now();
+        // Spent models the coordinator handed back (last window's unused fork, or failed or
+        // re-run models) are kept for the next fork to write into; one set, no more.
         let mut live = self.live.take();
+        let mut reuse: Option<Box<SectorSim>> = None;
         if let Some(sim) = &mut live {
-            drop(sim.spare.take());
+            reuse = sim.spare.take().or(sim.reuse.take());
+            sim.reuse = None;
+        }
+        if let Some(r) = &mut reuse {
+            r.spare = None;
+            r.reuse = None;
         }
         let mut forked = clock.elapsed().as_secs_f64();
         // A fork of the last (failed) window's models first catches up to its commit.
@@ -799,8 +867,15 @@ impl SectorTask {
         // where the fork was taken: synchronised already.
         let kept = match live {
             Some(sim) if matches!(round.replay, Some(Replay::Forks)) => Some(sim),
-            Some(mut sim) if sim.holds(&plan.mask) => sim.sync_to(state)?.then_some(sim),
-            _ => None,
+            Some(mut sim) => {
+                if sim.holds(&plan.mask) && sim.sync_to(state)? {
+                    Some(sim)
+                } else {
+                    reuse = reuse.or(Some(Box::new(sim)));
+                    None
+                }
+            }
+            None => None,
         };
         let (mut sim, rebuilt, synced) = match kept {
             Some(sim) => {
@@ -812,11 +887,18 @@ impl SectorTask {
         let built = clock.elapsed().as_secs_f64();
         // The fork stands before the window's scheduled inputs: whoever re-runs it gives
         // it those before the boundary it runs to.
+        let clock = std::time::Instant::now();
+        let cpu_fork = thread_cpu_seconds();
         if round.fork {
-            let clock = std::time::Instant::now();
-            sim.spare = sim.fork().ok().map(Box::new);
-            forked += clock.elapsed().as_secs_f64();
+            sim.spare = match reuse {
+                Some(mut dst) => sim.fork_into(&mut dst).ok().map(|()| dst),
+                None => sim.fork().ok().map(Box::new),
+            };
+        } else {
+            sim.reuse = reuse;
         }
+        forked += clock.elapsed().as_secs_f64();
+        let cpu_fork = thread_cpu_seconds() - cpu_fork;
         let clock = std::time::Instant::now();
         sim.touched = upper::inject_inputs(&mut sim.sim, &round.inputs, t_w, t_e)?;
         // Who is in these models: a re-run to t* must simulate exactly these.
@@ -828,6 +910,7 @@ impl SectorTask {
             .collect();
         let built = built + clock.elapsed().as_secs_f64();
         let clock = std::time::Instant::now();
+        let cpu_run = thread_cpu_seconds();
         // Snapshots of the own particles at stage boundaries inside the window:
         // a window that fails later commits up to the last one before its t*
         // without running anything again.
@@ -865,6 +948,7 @@ impl SectorTask {
         }
         let t_end = stopped.unwrap_or(t_e);
         let ran = clock.elapsed().as_secs_f64();
+        let cpu_run = thread_cpu_seconds() - cpu_run;
         let log = sim.take_updates();
         let (by_particle, first) = index_updates(n, log);
         let links = bonds::LinkIndex::new(n, std::mem::take(&mut sim.rec.links));
@@ -881,6 +965,8 @@ impl SectorTask {
             resumed: resumed && !rebuilt,
             synced,
             cpu: 0.0,
+            cpu_run,
+            cpu_fork,
             present,
             snapshots,
             stopped,
@@ -1549,6 +1635,8 @@ impl SectorRun {
         self.stats.seconds_fork += specs.iter().map(|s| s.forked).sum::<f64>();
         self.stats.seconds_catch_up += specs.iter().map(|s| s.caught).sum::<f64>();
         self.stats.cpu_seconds_sectors += specs.iter().map(|s| s.cpu).sum::<f64>();
+        self.stats.cpu_seconds_run += specs.iter().map(|s| s.cpu_run).sum::<f64>();
+        self.stats.cpu_seconds_fork += specs.iter().map(|s| s.cpu_fork).sum::<f64>();
         self.stats.forks += specs.iter().filter(|s| s.sim.spare.is_some()).count() as u64;
         self.stats.fork_resumes += specs.iter().any(|s| s.resumed) as u64;
         let busy = |s: &Speculation| s.built + s.ran + s.forked + s.caught;
