@@ -177,14 +177,24 @@ fn run_loaded(scene: Scene, text: &str, args: &RunArgs) -> AppResult<RunEnd> {
 /// The engine a PNT run on `name` uses: the kernel's, or (for `parallel`) the sector
 /// engine with the kernel's sequential engine for the whole-model instants.
 fn pnt_engine(name: &str, threads: Option<usize>) -> AppResult<(Engine, Option<SectorOptions>)> {
-    if name == "parallel" {
-        let sectors = SectorOptions {
+    pnt_engine_with(
+        name,
+        &SectorOptions {
             threads,
             ..SectorOptions::default()
-        };
-        return Ok((Engine::Sequential, Some(sectors)));
+        },
+    )
+}
+
+/// As [`pnt_engine`], with the sector engine's knobs as given (`sector.threads` included).
+fn pnt_engine_with(
+    name: &str,
+    sector: &SectorOptions,
+) -> AppResult<(Engine, Option<SectorOptions>)> {
+    if name == "parallel" {
+        return Ok((Engine::Sequential, Some(sector.clone())));
     }
-    Ok((engine(name, threads)?, None))
+    Ok((engine(name, sector.threads)?, None))
 }
 
 /// Writes a finished (or interrupted) PNT run's stats copy and prints its summary.
@@ -602,7 +612,7 @@ fn comparison(s: &RunStats, p: &RunStats) -> serde_json::Value {
 pub fn bench_pnt(
     scene: Option<&Path>,
     engine_name: &str,
-    threads: Option<usize>,
+    sector: &SectorOptions,
     until: Option<f64>,
 ) -> AppResult<String> {
     let scene = match scene {
@@ -623,13 +633,13 @@ pub fn bench_pnt(
             &PntRunOptions {
                 until,
                 engine_name: "parallel".into(),
-                sectors: pnt_engine("parallel", threads)?.1,
+                sectors: pnt_engine_with("parallel", sector)?.1,
                 ..PntRunOptions::default()
             },
         )?;
         return Ok(comparison(&seq.stats, &par.stats).to_string());
     }
-    let (engine, sectors) = pnt_engine(engine_name, threads)?;
+    let (engine, sectors) = pnt_engine_with(engine_name, sector)?;
     let res = run_pnt(
         &pnt,
         &PntRunOptions {

@@ -263,6 +263,8 @@ enum BenchCmd {
         /// Simulated time to run to (default: the scene's `pnt.until`).
         #[arg(long)]
         until: Option<f64>,
+        #[command(flatten)]
+        sector: SectorCli,
     },
 }
 
@@ -399,10 +401,11 @@ fn run(command: Option<Command>) -> Result<ExitCode, Box<dyn std::error::Error>>
             engine,
             threads,
             until,
+            sector,
         })) => {
             println!(
                 "{}",
-                app::bench_pnt(scene.as_deref(), &engine, threads, until)?
+                app::bench_pnt(scene.as_deref(), &engine, &sector.options(threads), until)?
             )
         }
         Some(Command::Accuracy(a)) => app::accuracy(&a.suite, &a.out, a.quick, a.quiet)?,

@@ -213,42 +213,40 @@ impl System {
         let lattice = Lattice::new(&world, dims)?;
         let mut detector = Coupled::new("detector");
         detector.input("response").output("collision");
-        if lattice.count() == 1 {
+        let (tracker, subvolumes) = if lattice.count() == 1 {
             // The one subvolume reads the particles straight from the responder: a list of
             // them beside its own records would set the run's peak memory (104 bytes a
             // particle).
             let present = responder.particles().iter().map(|p| p.present).collect();
-            detector.add_atomic("tracker", Tracker::whole(world.clone(), lattice, present));
-            detector.eic("response", "tracker", "response");
+            let tracker = Tracker::whole(world.clone(), lattice, present);
             let sub = Subvolume::new(world.clone(), Region::Whole, species_of, initial);
-            detector.add_atomic("sub0", sub);
-            detector.ic("tracker", "sub0", "sub0", "in");
-            detector.eoc("sub0", "collision", "collision");
-            return Ok(self.couple(name, detector, responder, ri));
-        }
-        let mut tracker = Tracker::new(world.clone(), lattice.clone(), initial.collect());
-        let members = tracker.initial_members();
+            (tracker, vec![sub])
+        } else {
+            let tracker = Tracker::new(world.clone(), lattice.clone(), initial.collect());
+            let subs = tracker
+                .initial_members()
+                .into_iter()
+                .enumerate()
+                .map(|(k, m)| {
+                    let (lo, hi) = lattice.owned(k);
+                    let region = Region::Cube {
+                        lo,
+                        hi,
+                        center: lattice.center(k),
+                        outer: lattice.outer,
+                    };
+                    Subvolume::new(world.clone(), region, species_of.clone(), m)
+                })
+                .collect();
+            (tracker, subs)
+        };
         detector.add_atomic("tracker", tracker);
         detector.eic("response", "tracker", "response");
-        for (k, m) in members.into_iter().enumerate() {
-            let region = if lattice.count() == 1 {
-                Region::Whole
-            } else {
-                let (lo, hi) = lattice.owned(k);
-                Region::Cube {
-                    lo,
-                    hi,
-                    center: lattice.center(k),
-                    outer: lattice.outer,
-                }
-            };
-            let sub = format!("sub{k}");
-            detector.add_atomic(
-                sub.clone(),
-                Subvolume::new(world.clone(), region, species_of.clone(), m),
-            );
-            detector.ic("tracker", &sub, &sub, "in");
-            detector.eoc(&sub, "collision", "collision");
+        for (k, sub) in subvolumes.into_iter().enumerate() {
+            let name = format!("sub{k}");
+            detector.add_atomic(name.clone(), sub);
+            detector.ic("tracker", &name, &name, "in");
+            detector.eoc(&name, "collision", "collision");
         }
         Ok(self.couple(name, detector, responder, ri))
     }

@@ -151,8 +151,6 @@ pub struct Tracker {
     tracks: Vec<Track>,
     /// Per particle, with one subvolume: whether it is in the system.
     present: Vec<bool>,
-    /// The initial members of the single subvolume, until the builder takes them.
-    initial: Vec<(Response, Vec<Tether>)>,
     fel: BinaryHeap<Reverse<(Time, u32, u32)>>,
     out: Outgoing<Msg>,
     scratch: Vec<u32>,
@@ -161,18 +159,15 @@ pub struct Tracker {
 }
 
 impl Tracker {
-    /// A tracker over `lattice` for the particles `initial` (trajectories and tethers).
+    /// A tracker over a `lattice` of several cubes for the particles `initial`
+    /// (trajectories and tethers); one subvolume has [`Tracker::whole`].
     pub fn new(
         world: Arc<World>,
         lattice: Lattice,
         initial: Vec<(Response, Vec<Tether>)>,
     ) -> Tracker {
         let mut t = Tracker::empty(world, lattice);
-        if t.single() {
-            t.present = initial.iter().map(|(r, _)| r.present).collect();
-            t.initial = initial.into_iter().filter(|(r, _)| r.present).collect();
-            return t;
-        }
+        assert!(!t.single(), "a lattice of one subvolume has Tracker::whole");
         t.tracks.reserve_exact(initial.len());
         for (response, tethers) in initial {
             t.tracks.push(Track {
@@ -215,7 +210,6 @@ impl Tracker {
             grid,
             tracks: Vec::new(),
             present: Vec::new(),
-            initial: Vec::new(),
             fel: BinaryHeap::new(),
             out: Outgoing::default(),
             scratch: Vec::new(),
@@ -223,11 +217,8 @@ impl Tracker {
         }
     }
 
-    /// Initial members of every subvolume, for building them (taken once).
-    pub fn initial_members(&mut self) -> Vec<Vec<(Response, Vec<Tether>)>> {
-        if self.single() {
-            return vec![std::mem::take(&mut self.initial)];
-        }
+    /// Initial members of every subvolume, for building them.
+    pub fn initial_members(&self) -> Vec<Vec<(Response, Vec<Tether>)>> {
         let mut m = vec![Vec::new(); self.lattice.count()];
         for tr in &self.tracks {
             for &k in &tr.members {
