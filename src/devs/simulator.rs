@@ -265,35 +265,63 @@ impl<M: Message> Simulator<M> {
             *dst = self.try_fork()?;
             return Ok(());
         }
-        self.flat.try_fork_into(&mut dst.flat, copy)?;
-        dst.tl.clone_from(&self.tl);
-        dst.tn.clone_from(&self.tn);
-        dst.schedule.clone_from(&self.schedule);
-        dst.bags.clone_from(&self.bags);
-        dst.imminent.clone_from(&self.imminent);
-        dst.again.clone_from(&self.again);
-        dst.merge_scratch.clear();
-        dst.receiver_bits.clone_from(&self.receiver_bits);
-        dst.receivers.clone_from(&self.receivers);
-        dst.work.clone_from(&self.work);
-        dst.next_times.clone_from(&self.next_times);
-        dst.outboxes.truncate(self.outboxes.len());
-        for o in &mut dst.outboxes {
+        // Destructured, so that a new field cannot be left out (it would keep what the
+        // destination held before).
+        let Simulator {
+            flat,
+            tl,
+            tn,
+            schedule,
+            bags,
+            imminent,
+            again,
+            merge_scratch,
+            receiver_bits,
+            receivers,
+            work,
+            next_times,
+            outboxes,
+            digests,
+            root_out,
+            injected,
+            injected_seq,
+            now,
+            stepped,
+            micro,
+            at_instant,
+            livelock_bound,
+            stats,
+            trace,
+            exec: _,
+        } = dst;
+        self.flat.try_fork_into(flat, copy)?;
+        tl.clone_from(&self.tl);
+        tn.clone_from(&self.tn);
+        schedule.clone_from(&self.schedule);
+        bags.clone_from(&self.bags);
+        imminent.clone_from(&self.imminent);
+        again.clone_from(&self.again);
+        merge_scratch.clear();
+        receiver_bits.clone_from(&self.receiver_bits);
+        receivers.clone_from(&self.receivers);
+        work.clone_from(&self.work);
+        next_times.clone_from(&self.next_times);
+        outboxes.truncate(self.outboxes.len());
+        for o in outboxes.iter_mut() {
             o.drain();
         }
-        dst.outboxes
-            .resize_with(self.outboxes.len(), Outbox::default);
-        dst.digests.clone_from(&self.digests);
-        dst.root_out.clone_from(&self.root_out);
-        dst.injected.clone_from(&self.injected);
-        dst.injected_seq = self.injected_seq;
-        dst.now = self.now;
-        dst.stepped = self.stepped;
-        dst.micro = self.micro;
-        dst.at_instant = self.at_instant;
-        dst.livelock_bound = self.livelock_bound;
-        dst.stats = self.stats;
-        dst.trace.clone_from(&self.trace);
+        outboxes.resize_with(self.outboxes.len(), Outbox::default);
+        digests.clone_from(&self.digests);
+        root_out.clone_from(&self.root_out);
+        injected.clone_from(&self.injected);
+        *injected_seq = self.injected_seq;
+        *now = self.now;
+        *stepped = self.stepped;
+        *micro = self.micro;
+        *at_instant = self.at_instant;
+        *livelock_bound = self.livelock_bound;
+        *stats = self.stats;
+        trace.clone_from(&self.trace);
         Ok(())
     }
 

@@ -329,6 +329,7 @@ impl KeyedQueue {
         self.queue.is_empty()
     }
 }
+
 /// The high bit of a slot number: marks an entry of `order` done while it is walked.
 pub const MARK: u32 = 1 << 31;
 
@@ -337,6 +338,10 @@ pub const MARK: u32 = 1 << 31;
 /// list of the done ones; `order` is unchanged after.
 pub fn permute<T>(v: &mut [T], order: &mut [u32]) {
     debug_assert_eq!(v.len(), order.len());
+    debug_assert!(
+        order.len() < MARK as usize,
+        "slot numbers must stay below MARK"
+    );
     for start in 0..v.len() {
         if order[start] & MARK != 0 {
             continue;
@@ -359,6 +364,10 @@ pub fn permute<T>(v: &mut [T], order: &mut [u32]) {
 
 /// Turns the permutation `order` (new -> old) into its inverse (old -> new), in place.
 pub fn invert(order: &mut [u32]) {
+    debug_assert!(
+        order.len() < MARK as usize,
+        "slot numbers must stay below MARK"
+    );
     for start in 0..order.len() {
         if order[start] & MARK != 0 {
             continue;
