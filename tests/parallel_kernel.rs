@@ -265,6 +265,11 @@ fn simulate(seed: u64, engine: Engine) -> Outcome {
         let port = rng.below(n_in as u64) as u16;
         sim.inject(at, port, rng.next()).unwrap();
     }
+    run_to_end(sim)
+}
+
+/// The trace records and model states of `sim` after it runs to t = 12.
+fn run_to_end(mut sim: Simulator<u64>) -> Outcome {
     let result = sim
         .run_until(Time::new(12.0).unwrap(), &mut NoObserver)
         .map_err(|e| e.to_string());
@@ -307,19 +312,7 @@ proptest! {
 /// The trace records and model states of `sim` after it runs to t = 12 with `late` injected.
 fn finish(mut sim: Simulator<u64>, late: (Time, u16, u64)) -> Outcome {
     sim.inject(late.0, late.1, late.2).unwrap();
-    let result = sim
-        .run_until(Time::new(12.0).unwrap(), &mut NoObserver)
-        .map_err(|e| e.to_string());
-    let trace = sim.trace().unwrap();
-    Outcome {
-        result,
-        records: trace.records().unwrap().to_vec(),
-        hash: trace.hash(),
-        stats: *sim.stats(),
-        states: (0..sim.flat().len())
-            .map(|i| sim.model::<RandAtom>(i).unwrap().clone())
-            .collect(),
-    }
+    run_to_end(sim)
 }
 
 proptest! {

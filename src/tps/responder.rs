@@ -164,6 +164,15 @@ pub struct Particle {
     pub links: Links,
 }
 
+impl Particle {
+    /// In the system and free to move (not of an immovable species): the particles whose
+    /// kinetic energy, momentum and displacement the statistics count.
+    #[inline]
+    pub fn is_mobile(&self, world: &World) -> bool {
+        self.present && world.inv_mass(self.species) > 0.0
+    }
+}
+
 /// The serials of the tethers a particle loses with its affinity: those a binding rule made
 /// (static tethers never break). Every model of a terminal applies this one rule.
 pub fn broken_by_affinity_loss(links: &[Link]) -> Vec<u64> {

@@ -125,7 +125,7 @@ impl Window {
         let positions = parts
             .iter()
             .map(|p| {
-                if p.present && world.inv_mass(p.species) > 0.0 {
+                if p.is_mobile(world) {
                     unwrapped_position(world, p, t)
                 } else {
                     DVec3::NAN
@@ -169,10 +169,7 @@ pub(crate) fn window_stats(w: &Window, end: WindowEnd<'_>, provenance: Provenanc
     let events = end.physics_events - w.physics_events;
     let (energy, momentum, _) = kinetics(end.world, end.parts);
     // Walked twice rather than listed: a list would set the run's peak memory.
-    let mobile = || {
-        (0..end.parts.len())
-            .filter(|&i| end.parts[i].present && end.world.inv_mass(end.parts[i].species) > 0.0)
-    };
+    let mobile = || (0..end.parts.len()).filter(|&i| end.parts[i].is_mobile(end.world));
     let n_mobile = mobile().count() as f64;
     let kinetic_temperature = if n_mobile > 0.0 {
         2.0 * energy / (3.0 * n_mobile)
@@ -532,7 +529,7 @@ fn kinetics(world: &World, parts: &[Particle]) -> (f64, DVec3, f64) {
     let mut p = DVec3::ZERO;
     let mut scale = 0.0;
     for q in parts {
-        if q.present && world.inv_mass(q.species) > 0.0 {
+        if q.is_mobile(world) {
             let mass = world.mass(q.species);
             e += 0.5 * mass * q.traj.v.length_squared();
             p += mass * q.traj.v;

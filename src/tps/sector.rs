@@ -1090,7 +1090,7 @@ impl SectorRun {
         let v_rms = {
             let (mut s, mut n) = (0.0, 0usize);
             for p in &state.particles {
-                if p.present && world.inv_mass(p.species) > 0.0 {
+                if p.is_mobile(world) {
                     s += p.traj.v.length_squared();
                     n += 1;
                 }
