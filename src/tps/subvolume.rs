@@ -227,6 +227,9 @@ pub struct Subvolume {
     /// Blocking needs nothing but the nearest image and a fixed contact distance: the
     /// neighbour scan's short path ([`Self::plain_blocking_event`]).
     plain_blocking: bool,
+    /// The blocking distance of every species pair, when they all share one: the short
+    /// path then needs no candidate's species before a collision is found.
+    uniform_blocking: Option<f64>,
     /// Events processed since the slots were last put in cell order.
     since_sort: u64,
     stats: SubvolumeStats,
@@ -263,8 +266,16 @@ impl Subvolume {
             && world.compression.is_none()
             && (0..3).all(|a| !grid.wrap[a] || grid.dims[a] >= 4)
             && images.only_nearest_within(span);
+        let d0 = world.pairs.first().map(|p| p.blocking);
+        let uniform_blocking = d0.filter(|d| {
+            world
+                .pairs
+                .iter()
+                .all(|p| p.blocking.to_bits() == d.to_bits())
+        });
         let mut s = Subvolume {
             plain_blocking,
+            uniform_blocking,
             images,
             world,
             region,
@@ -604,14 +615,16 @@ impl Subvolume {
         let w = &*self.world;
         let me = &self.hot[k as usize];
         let mm = self.meta[k as usize];
-        let mut consider = |e: Entry| match ties.first() {
-            Some(b) if e.time > b.time => {}
-            Some(b) if e.time == b.time => ties.push(e),
-            _ => {
-                ties.clear();
-                ties.push(e);
+        fn consider(ties: &mut Vec<Entry>, e: Entry) {
+            match ties.first() {
+                Some(b) if e.time > b.time => {}
+                Some(b) if e.time == b.time => ties.push(e),
+                _ => {
+                    ties.clear();
+                    ties.push(e);
+                }
             }
-        };
+        }
         // Blocking against every particle in the cells given (the 27 around, or the new
         // layer after a crossing).
         // Most candidates start before `me` (it has just moved): its position at its own
@@ -626,9 +639,18 @@ impl Subvolume {
                 q = self.links[q as usize].next;
             }
         }
+        // Every candidate's trajectory is touched before any is used: the loads are
+        // independent and few instructions apart, so their cache misses (one per candidate
+        // in a large system) are in flight together rather than one per loop turn.
+        let touched = candidates
+            .iter()
+            .fold(0i64, |acc, &q| acc ^ self.hot[q as usize].t0.epoch());
+        std::hint::black_box(touched);
         for &q in candidates.iter() {
-            let om = self.meta[q as usize];
-            if om.id == mm.id || (mm.immovable && om.immovable) {
+            // A particle has one slot here, so its own slot is the one to skip. The other's
+            // record is read only where it is needed: in a large system it is a cache miss
+            // of its own, and most candidates are receding.
+            if q == k || (mm.immovable && self.meta[q as usize].immovable) {
                 continue;
             }
             let other = &self.hot[q as usize];
@@ -640,12 +662,13 @@ impl Subvolume {
             };
             let x_other = other.at(tr);
             let e = if self.plain_blocking {
-                self.plain_blocking_event((me, mm), (other, om), x_other - x_me, tr, lag, now)
+                self.plain_blocking_event((me, mm), (other, q), x_other - x_me, tr, lag, now, ties)
             } else {
+                let om = self.meta[q as usize];
                 self.general_blocking_event((me, mm), (other, om), (x_me, x_other), tr, lag, now)
             };
             if let Some(e) = e {
-                consider(e);
+                consider(ties, e);
             }
         }
         // Tethers.
@@ -665,7 +688,7 @@ impl Subvolume {
                     if let Some(e) =
                         self.pair_event(a, b, t.length, EventKind::TetherCollision, now)
                     {
-                        consider(e);
+                        consider(ties, e);
                     }
                 }
                 TetherEnd::Anchor(p) => {
@@ -674,15 +697,18 @@ impl Subvolume {
                     if let Some(dt) = physics::predict_tethering(dx, -me.v, t.length) {
                         let time = me.t0.plus(dt).max(now);
                         if self.owns(x + me.v * dt) {
-                            consider(Entry {
-                                time,
-                                kind: EventKind::TetherCollision as u8,
-                                i: mm.id,
-                                j: NONE,
-                                aux: slot as u32,
-                                ci: mm.counter,
-                                cj: 0,
-                            });
+                            consider(
+                                ties,
+                                Entry {
+                                    time,
+                                    kind: EventKind::TetherCollision as u8,
+                                    i: mm.id,
+                                    j: NONE,
+                                    aux: slot as u32,
+                                    ci: mm.counter,
+                                    cj: 0,
+                                },
+                            );
                         }
                     }
                 }
@@ -694,15 +720,18 @@ impl Subvolume {
             for (wi, wall) in w.walls.iter().enumerate() {
                 if let Some(dt) = w.predict_wall(wall, me.x0, me.v, radius, me.t0) {
                     if self.owns(me.x0 + me.v * dt) {
-                        consider(Entry {
-                            time: me.t0.plus(dt).max(now),
-                            kind: EventKind::WallCollision as u8,
-                            i: mm.id,
-                            j: NONE,
-                            aux: wi as u32,
-                            ci: mm.counter,
-                            cj: 0,
-                        });
+                        consider(
+                            ties,
+                            Entry {
+                                time: me.t0.plus(dt).max(now),
+                                kind: EventKind::WallCollision as u8,
+                                i: mm.id,
+                                j: NONE,
+                                aux: wi as u32,
+                                ci: mm.counter,
+                                cj: 0,
+                            },
+                        );
                     }
                 }
             }
@@ -747,27 +776,43 @@ impl Subvolume {
     /// nearest image are symmetric), and the receding test and the blocking law read only
     /// products of the two, so the bits are those of the id-ordered pair; only the entry's
     /// fields are put in id order. The receding test comes before the pair's rule is read,
-    /// and most candidates stop there.
+    /// and most candidates stop there; the candidate's record (slot `q`) is read only for
+    /// the pair's rule, and not even then while every pair blocks at one distance; nor is it
+    /// read for an event later than the scan's earliest so far (`found`), which the scan
+    /// would drop.
+    #[allow(clippy::too_many_arguments)]
     #[inline(always)]
     fn plain_blocking_event(
         &self,
         (m, mm): (&Hot, Meta),
-        (o, om): (&Hot, Meta),
+        (o, q): (&Hot, u32),
         raw: DVec3,
         tr: Time,
         lag: f64,
         now: Time,
+        found: &[Entry],
     ) -> Option<Entry> {
         let dv = o.v - m.v;
         let dx = self.images.separation_in_image(raw, raw + dv * lag);
         if dx.dot(dv) >= 0.0 {
             return None;
         }
-        let (am, bm) = if mm.id < om.id { (mm, om) } else { (om, mm) };
-        let d = self.world.pair(am.species, bm.species).blocking;
+        let pair_of = |om: Meta| if mm.id < om.id { (mm, om) } else { (om, mm) };
+        let d = match self.uniform_blocking {
+            Some(d) => d,
+            None => {
+                let (am, bm) = pair_of(self.meta[q as usize]);
+                self.world.pair(am.species, bm.species).blocking
+            }
+        };
         let dt = physics::predict_blocking(dx, dv, d)?;
+        let time = tr.plus(dt).max(now);
+        if found.first().is_some_and(|b| time > b.time) {
+            return None;
+        }
+        let (am, bm) = pair_of(self.meta[q as usize]);
         Some(Entry {
-            time: tr.plus(dt).max(now),
+            time,
             kind: EventKind::Collision as u8,
             i: am.id,
             j: bm.id,
@@ -1306,6 +1351,7 @@ impl Clone for Subvolume {
             touched: self.touched.clone(),
             species_of: Arc::clone(&self.species_of),
             plain_blocking: self.plain_blocking,
+            uniform_blocking: self.uniform_blocking,
             since_sort: self.since_sort,
             stats: self.stats,
         }
@@ -1337,6 +1383,7 @@ impl Clone for Subvolume {
             touched,
             species_of,
             plain_blocking,
+            uniform_blocking,
             since_sort,
             stats,
         } = self;
@@ -1363,6 +1410,7 @@ impl Clone for Subvolume {
         touched.clone_from(&src.touched);
         species_of.clone_from(&src.species_of);
         *plain_blocking = src.plain_blocking;
+        *uniform_blocking = src.uniform_blocking;
         *since_sort = src.since_sort;
         *stats = src.stats;
     }
