@@ -10,11 +10,31 @@
 //! (rebuilt when buckets get crowded or runs of them empty).
 //!
 //! [`SlotQueue`] holds no keys: it reads them from its owner's store through a key function
-//! (slot -> key), because the physics queue's keys are the times of the slots' filed events,
+//! (slot -> key), because the detector's keys are the times of what the slots have filed,
 //! and a second copy would cost 16 bytes a particle. [`KeyedQueue`] is the same queue with
 //! a key store of its own, for keys nothing else holds.
+//!
+//! A key is a [`QueueKey`]: a time, which picks the bucket, and whatever else orders keys at
+//! one time (the detector's key says whether a slot's next due item is a physics event or
+//! a cell crossing, so that one queue orders both).
 
 use crate::devs::Time;
+
+/// What a queue orders slots by: a time (its bucket) first, then anything `Ord` adds at
+/// equal times. [`QueueKey::NONE`], the only key at infinite time, means "not queued".
+pub trait QueueKey: Copy + Ord + std::fmt::Debug {
+    const NONE: Self;
+    fn time(self) -> Time;
+}
+
+impl QueueKey for Time {
+    const NONE: Time = Time::INFINITY;
+
+    #[inline]
+    fn time(self) -> Time {
+        self
+    }
+}
 
 /// "No slot".
 const ABSENT: u32 = u32::MAX;
@@ -39,10 +59,10 @@ const EMPTY: Node = Node {
 /// the buckets).
 ///
 /// Every operation that compares takes the key function, which must give every slot's
-/// current key (`INFINITY`: not queued); a key changes only through [`SlotQueue::set`],
-/// which is told the slot's previous key.
+/// current key (one at infinite time: not queued); a key changes only through
+/// [`SlotQueue::set`], which is told the slot's previous key.
 #[derive(Debug)]
-pub struct SlotQueue {
+pub struct SlotQueue<K: QueueKey = Time> {
     nodes: Vec<Node>,
     heads: Vec<u32>,
     /// Buckets per unit time (the inverse width).
@@ -51,7 +71,7 @@ pub struct SlotQueue {
     /// No key lies in a bucket before this one (bucket numbers are not wrapped).
     cur: i64,
     /// The least key and its slot.
-    min: Option<(Time, u32)>,
+    min: Option<(K, u32)>,
     /// Work of the minimum searches since the last rebuild: slots looked at, empty buckets
     /// passed, searches.
     looked: u64,
@@ -59,14 +79,14 @@ pub struct SlotQueue {
     searches: u64,
 }
 
-impl Default for SlotQueue {
-    fn default() -> SlotQueue {
+impl<K: QueueKey> Default for SlotQueue<K> {
+    fn default() -> SlotQueue<K> {
         SlotQueue::with_capacity(0)
     }
 }
 
-impl SlotQueue {
-    pub fn with_capacity(n: usize) -> SlotQueue {
+impl<K: QueueKey> SlotQueue<K> {
+    pub fn with_capacity(n: usize) -> SlotQueue<K> {
         SlotQueue {
             nodes: Vec::with_capacity(n),
             heads: vec![ABSENT; MIN_BUCKETS],
@@ -82,7 +102,7 @@ impl SlotQueue {
 
     /// The earliest key and its slot.
     #[inline]
-    pub fn peek(&self) -> Option<(Time, u32)> {
+    pub fn peek(&self) -> Option<(K, u32)> {
         self.min
     }
 
@@ -97,22 +117,24 @@ impl SlotQueue {
         (number as u64 & (self.heads.len() as u64 - 1)) as usize
     }
 
-    /// Slot `k`'s key has changed from `old` to `key(k)` (`INFINITY` takes the slot out).
-    pub fn set(&mut self, k: u32, old: Time, key: impl Fn(u32) -> Time) {
+    /// Slot `k`'s key has changed from `old` to `key(k)` (a key at infinite time takes the
+    /// slot out).
+    pub fn set(&mut self, k: u32, old: K, key: impl Fn(u32) -> K) {
         let t = key(k);
+        let queued = !t.time().is_infinite();
         if self.nodes.len() <= k as usize {
             self.nodes.resize(k as usize + 1, EMPTY);
         }
-        if !old.is_infinite() {
-            self.unlink(k, old);
+        if !old.time().is_infinite() {
+            self.unlink(k, old.time());
         }
-        if !t.is_infinite() {
-            self.link(k, t);
+        if queued {
+            self.link(k, t.time());
         }
         match self.min {
             Some((_, m)) if m == k => self.search(&key),
-            Some(m) if !t.is_infinite() && (t, k) < m => self.min = Some((t, k)),
-            None if !t.is_infinite() => self.min = Some((t, k)),
+            Some(m) if queued && (t, k) < m => self.min = Some((t, k)),
+            None if queued => self.min = Some((t, k)),
             _ => {}
         }
         if self.len > 2 * self.heads.len()
@@ -125,7 +147,7 @@ impl SlotQueue {
             let passed = self.passed as f64 / self.searches as f64;
             // Narrower only while bucket numbers stay exact integers in an f64 (keys all at
             // one instant crowd a bucket at any width).
-            let scale = self.min.map_or(1.0, |m| m.0.as_f64().abs() + 1.0);
+            let scale = self.min.map_or(1.0, |m| m.0.time().as_f64().abs() + 1.0);
             if looked > 6.0 && passed < 2.0 && self.rate * 2.0 * scale < 1e15 {
                 self.rebuild(Some(self.rate * 2.0), &key);
             } else if passed > 6.0 && looked < 3.0 {
@@ -172,7 +194,7 @@ impl SlotQueue {
     }
 
     /// Finds the least key from bucket `cur` on.
-    fn search(&mut self, key: &impl Fn(u32) -> Time) {
+    fn search(&mut self, key: &impl Fn(u32) -> K) {
         self.min = None;
         if self.len == 0 {
             self.cur = i64::MAX;
@@ -180,12 +202,12 @@ impl SlotQueue {
         }
         self.searches += 1;
         for _ in 0..self.heads.len() {
-            let mut best: Option<(Time, u32)> = None;
+            let mut best: Option<(K, u32)> = None;
             let mut s = self.heads[self.bucket(self.cur)];
             while s != ABSENT {
                 let t = key(s);
                 self.looked += 1;
-                if self.number(t) == self.cur && best.map_or(true, |b| (t, s) < b) {
+                if self.number(t.time()) == self.cur && best.map_or(true, |b| (t, s) < b) {
                     best = Some((t, s));
                 }
                 s = self.nodes[s as usize].next;
@@ -199,7 +221,7 @@ impl SlotQueue {
         }
         // A whole round of buckets without the least key: it lies further on; find it
         // directly.
-        let mut best: Option<(Time, u32)> = None;
+        let mut best: Option<(K, u32)> = None;
         for &head in &self.heads {
             let mut s = head;
             while s != ABSENT {
@@ -211,15 +233,15 @@ impl SlotQueue {
             }
         }
         self.min = best;
-        self.cur = best.map_or(i64::MAX, |(t, _)| self.number(t));
+        self.cur = best.map_or(i64::MAX, |(t, _)| self.number(t.time()));
     }
 
     /// Puts every key into a fresh set of buckets, of width `1 / rate` if given, else of a
     /// width estimated from the keys (about two keys a bucket near the front).
-    fn rebuild(&mut self, rate: Option<f64>, key: &impl Fn(u32) -> Time) {
+    fn rebuild(&mut self, rate: Option<f64>, key: &impl Fn(u32) -> K) {
         let finite = || {
             (0..self.nodes.len() as u32)
-                .map(key)
+                .map(|k| key(k).time())
                 .filter(|t| !t.is_infinite())
         };
         let count = finite().count();
@@ -246,7 +268,7 @@ impl SlotQueue {
         self.len = 0;
         self.cur = i64::MAX;
         for k in 0..self.nodes.len() as u32 {
-            let t = key(k);
+            let t = key(k).time();
             if !t.is_infinite() {
                 self.link(k, t);
             }
@@ -256,7 +278,7 @@ impl SlotQueue {
     }
 
     /// The caller has renumbered its `n` slots (keys and all): files them afresh.
-    pub fn renumbered(&mut self, n: usize, key: impl Fn(u32) -> Time) {
+    pub fn renumbered(&mut self, n: usize, key: impl Fn(u32) -> K) {
         self.nodes.clear();
         self.nodes.resize(n, EMPTY);
         let rate = self.rate;
@@ -273,14 +295,20 @@ impl SlotQueue {
 }
 
 /// A [`SlotQueue`] with its own store of keys.
-#[derive(Debug, Default)]
-pub struct KeyedQueue {
-    keys: Vec<Time>,
-    queue: SlotQueue,
+#[derive(Debug)]
+pub struct KeyedQueue<K: QueueKey = Time> {
+    keys: Vec<K>,
+    queue: SlotQueue<K>,
 }
 
-impl KeyedQueue {
-    pub fn with_capacity(n: usize) -> KeyedQueue {
+impl<K: QueueKey> Default for KeyedQueue<K> {
+    fn default() -> KeyedQueue<K> {
+        KeyedQueue::with_capacity(0)
+    }
+}
+
+impl<K: QueueKey> KeyedQueue<K> {
+    pub fn with_capacity(n: usize) -> KeyedQueue<K> {
         KeyedQueue {
             keys: Vec::with_capacity(n),
             queue: SlotQueue::with_capacity(n),
@@ -289,20 +317,20 @@ impl KeyedQueue {
 
     /// The earliest key and its slot.
     #[inline]
-    pub fn peek(&self) -> Option<(Time, u32)> {
+    pub fn peek(&self) -> Option<(K, u32)> {
         self.queue.peek()
     }
 
-    /// Slot `k`'s key (`INFINITY` if it has none).
+    /// Slot `k`'s key ([`QueueKey::NONE`] if it has none).
     #[inline]
-    pub fn key(&self, k: u32) -> Time {
-        self.keys.get(k as usize).copied().unwrap_or(Time::INFINITY)
+    pub fn key(&self, k: u32) -> K {
+        self.keys.get(k as usize).copied().unwrap_or(K::NONE)
     }
 
-    /// Sets slot `k`'s key; `INFINITY` takes the slot out.
-    pub fn set(&mut self, k: u32, t: Time) {
+    /// Sets slot `k`'s key; one at infinite time takes the slot out.
+    pub fn set(&mut self, k: u32, t: K) {
         if self.keys.len() <= k as usize {
-            self.keys.resize(k as usize + 1, Time::INFINITY);
+            self.keys.resize(k as usize + 1, K::NONE);
         }
         let old = std::mem::replace(&mut self.keys[k as usize], t);
         let keys = &self.keys;
@@ -314,8 +342,8 @@ impl KeyedQueue {
     pub fn reorder(&mut self, order: &mut [u32]) {
         debug_assert!(self.keys[order.len().min(self.keys.len())..]
             .iter()
-            .all(|t| t.is_infinite()));
-        self.keys.resize(order.len(), Time::INFINITY);
+            .all(|t| t.time().is_infinite()));
+        self.keys.resize(order.len(), K::NONE);
         permute(&mut self.keys, order);
         let keys = &self.keys;
         self.queue.renumbered(order.len(), |s| keys[s as usize]);
@@ -390,7 +418,7 @@ pub fn invert(order: &mut [u32]) {
 
 /// Field by field, so that `clone_from` reuses the destination's buffers (see
 /// `Subvolume`'s `clone_from`).
-impl Clone for SlotQueue {
+impl<K: QueueKey> Clone for SlotQueue<K> {
     fn clone(&self) -> Self {
         SlotQueue {
             nodes: self.nodes.clone(),
@@ -430,7 +458,7 @@ impl Clone for SlotQueue {
     }
 }
 
-impl Clone for KeyedQueue {
+impl<K: QueueKey> Clone for KeyedQueue<K> {
     fn clone(&self) -> Self {
         KeyedQueue {
             keys: self.keys.clone(),

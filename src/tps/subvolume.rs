@@ -3,8 +3,8 @@
 //! events, and it schedules only the collisions whose contact point lies in its cube.
 //!
 //! Events are kept per particle slot: each slot holds its earliest predicted events (all
-//! of them at that one time) and its next cell crossing, and two calendar queues order the
-//! slots by those times. Entries carry the event counters of the particles they involve;
+//! of them at that one time) and its next cell crossing, and one calendar queue orders the
+//! slots by the earlier of the two (the event at a tie). Entries carry the event counters of the particles they involve;
 //! one whose partner has moved on is dropped when it comes due, and if it was the slot's
 //! last the particle predicts again. All valid events at the earliest time go out
 //! together, so the set emitted at one instant does not depend on how space was decomposed.
@@ -28,7 +28,7 @@ use super::grid::CellGrid;
 use super::images::Images;
 use super::msg::{Collision, EventKind, Msg, Response, Tether, TetherEnd, NONE};
 use super::physics;
-use super::queue::{invert, permute, KeyedQueue, SlotQueue, MARK};
+use super::queue::{invert, permute, QueueKey, SlotQueue, MARK};
 use super::world::World;
 use crate::devs::{Atomic, Bag, Outbox, Time};
 
@@ -113,6 +113,90 @@ impl Filed {
     }
 }
 
+/// What a slot has filed: its earliest event (a [`Filed`], flat, so that the crossing's face
+/// fills the padding) and its next cell crossing, in one record so that the queue reads a
+/// slot's key from one place: 48 bytes, the two times in the first 32.
+#[derive(Clone, Copy, Debug)]
+#[repr(C)]
+struct Filing {
+    time: Time,
+    /// The next cell crossing (`INFINITY`: none).
+    crossing: Time,
+    other: u32,
+    other_c: u32,
+    tag: u32,
+    /// The crossing's face: axis * 2 + (direction > 0).
+    exit: u8,
+}
+
+const NO_FILING: Filing = Filing {
+    time: Time::INFINITY,
+    crossing: Time::INFINITY,
+    other: NONE,
+    other_c: 0,
+    tag: 0,
+    exit: 0,
+};
+
+impl Filing {
+    #[inline]
+    fn first(&self) -> Filed {
+        Filed {
+            time: self.time,
+            other: self.other,
+            other_c: self.other_c,
+            tag: self.tag,
+        }
+    }
+
+    #[inline]
+    fn set_first(&mut self, f: Filed) {
+        self.time = f.time;
+        self.other = f.other;
+        self.other_c = f.other_c;
+        self.tag = f.tag;
+    }
+
+    /// The slot's key in the detector's queue.
+    #[inline]
+    fn due(&self) -> Due {
+        if self.time <= self.crossing {
+            Due {
+                time: self.time,
+                crossing: false,
+            }
+        } else {
+            Due {
+                time: self.crossing,
+                crossing: true,
+            }
+        }
+    }
+}
+
+/// What a slot has due next and when: its earliest event, or its cell crossing if that is
+/// strictly earlier. Ordered by time, then events before crossings, so the queue's least
+/// key is an event exactly when the least event time is at or before the least crossing
+/// time: a crossing goes first only if strictly earlier than every filed event (as
+/// [`Subvolume::cross_cells`] requires), and events at one time come in slot order.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord)]
+struct Due {
+    time: Time,
+    crossing: bool,
+}
+
+impl QueueKey for Due {
+    const NONE: Due = Due {
+        time: Time::INFINITY,
+        crossing: false,
+    };
+
+    #[inline]
+    fn time(self) -> Time {
+        self.time
+    }
+}
+
 /// A slot's trajectory: what the neighbour scan reads of every candidate, one cache line
 /// each.
 #[derive(Clone, Copy, Debug)]
@@ -155,8 +239,6 @@ struct Cold {
     image: [i32; 3],
     /// Unwrapped cell coordinates; the trajectory's local start point lies in this cell.
     cell: [i32; 3],
-    /// The filed cell crossing: axis * 2 + (direction > 0).
-    crossing: u8,
 }
 
 /// A slot's place in its cell's list: the next slot of the same cell (one way: taking a
@@ -203,13 +285,12 @@ pub struct Subvolume {
     meta: Vec<Meta>,
     cold: Vec<Cold>,
     links: Vec<CellLink>,
-    /// Each slot's earliest predicted event; further events at the same time in `ties`.
-    first: Vec<Filed>,
+    /// Each slot's earliest predicted event (further events at the same time in `ties`)
+    /// and its next cell crossing.
+    filing: Vec<Filing>,
     ties: HashMap<u32, Vec<Entry>>,
-    /// Slots by the time of `first` (the queue reads the times there).
-    physics: SlotQueue,
-    /// Slots by the time of their next cell crossing.
-    crossings: KeyedQueue,
+    /// Slots by what they have due (the queue reads the keys from `filing`).
+    queue: SlotQueue<Due>,
     /// Tethers per slot; empty while the subvolume has never seen one.
     tethers: Vec<Vec<Tether>>,
     local: Vec<u32>,
@@ -273,10 +354,9 @@ impl Subvolume {
             meta: Vec::with_capacity(n),
             cold: Vec::with_capacity(n),
             links: Vec::with_capacity(n),
-            first: Vec::with_capacity(n),
+            filing: Vec::with_capacity(n),
             ties: HashMap::new(),
-            physics: SlotQueue::with_capacity(n),
-            crossings: KeyedQueue::with_capacity(n),
+            queue: SlotQueue::with_capacity(n),
             tethers: Vec::new(),
             local: vec![NONE; n_particles],
             free: Vec::new(),
@@ -369,7 +449,6 @@ impl Subvolume {
         let cold = Cold {
             image: [0; 3],
             cell: [0; 3],
-            crossing: 0,
         };
         let k = match self.free.pop() {
             Some(k) => {
@@ -384,7 +463,7 @@ impl Subvolume {
                 self.meta.push(meta);
                 self.cold.push(cold);
                 self.links.push(UNLINKED);
-                self.first.push(NO_FILED);
+                self.filing.push(NO_FILING);
                 if !self.tethers.is_empty() {
                     self.tethers.push(Vec::new());
                 }
@@ -488,7 +567,7 @@ impl Subvolume {
         }
         self.unfile(k);
         self.clear_events(k);
-        self.crossings.set(k, Time::INFINITY);
+        self.set_crossing(k, Time::INFINITY, 0);
         self.meta[k as usize] = FREE;
         if let Some(t) = self.tethers.get_mut(k as usize) {
             t.clear();
@@ -515,12 +594,32 @@ impl Subvolume {
         }
     }
 
-    /// Slot `k`'s earliest event becomes `f`, and the physics queue learns its time.
+    /// Slot `k`'s earliest event becomes `f`.
     #[inline]
     fn set_first(&mut self, k: u32, f: Filed) {
-        let old = std::mem::replace(&mut self.first[k as usize], f).time;
-        let first = &self.first;
-        self.physics.set(k, old, |s| first[s as usize].time);
+        self.refile(k, |r| r.set_first(f));
+    }
+
+    /// Slot `k`'s next cell crossing becomes the one at `time` through face `exit`.
+    #[inline]
+    fn set_crossing(&mut self, k: u32, time: Time, exit: u8) {
+        self.refile(k, |r| {
+            r.crossing = time;
+            r.exit = exit;
+        });
+    }
+
+    /// Changes slot `k`'s filing; the queue learns of it only if the slot's key moved (most
+    /// changes are to the later of the two times).
+    #[inline]
+    fn refile(&mut self, k: u32, change: impl FnOnce(&mut Filing)) {
+        let r = &mut self.filing[k as usize];
+        let old = r.due();
+        change(r);
+        if r.due() != old {
+            let filing = &self.filing;
+            self.queue.set(k, old, |s| filing[s as usize].due());
+        }
     }
 
     /// Slot `k`'s entry `e` as the slot files it.
@@ -534,7 +633,7 @@ impl Subvolume {
     #[inline]
     fn first_entry(&self, k: u32) -> Entry {
         let m = &self.meta[k as usize];
-        self.first[k as usize].entry(m.id, m.counter)
+        self.filing[k as usize].first().entry(m.id, m.counter)
     }
 
     /// Files `found` (events all at one time) as slot `k`'s: they replace its entries if
@@ -544,7 +643,7 @@ impl Subvolume {
         let Some(&e0) = found.first() else {
             return;
         };
-        let cur = self.first[k as usize].time;
+        let cur = self.filing[k as usize].time;
         if e0.time > cur {
             return;
         }
@@ -716,10 +815,9 @@ impl Subvolume {
         match self.grid.exit(c.cell, self.local0(k), h.v) {
             Some((dt, axis, dir)) => {
                 let time = h.t0.plus(dt).max(now);
-                self.cold[k as usize].crossing = (axis as u8) * 2 + (dir > 0) as u8;
-                self.crossings.set(k, time);
+                self.set_crossing(k, time, (axis as u8) * 2 + (dir > 0) as u8);
             }
-            None => self.crossings.set(k, Time::INFINITY),
+            None => self.set_crossing(k, Time::INFINITY, 0),
         }
     }
 
@@ -936,7 +1034,8 @@ impl Subvolume {
             return false;
         }
         // Same time: the key stays.
-        self.first[k as usize] = self.filed(k, &rest[0]);
+        let f = self.filed(k, &rest[0]);
+        self.filing[k as usize].set_first(f);
         if rest.len() > 1 {
             self.ties.insert(k, rest.split_off(1));
         }
@@ -957,27 +1056,28 @@ impl Subvolume {
 
     /// Restores the invariant that the earliest slot's entries stand, then collects every
     /// valid physics event at the earliest time into `emit` (crossings due then stay filed).
+    /// A crossing strictly earlier than every filed event goes first, and the events behind
+    /// it are checked when they come due.
     fn settle(&mut self, now: Time) {
         loop {
             self.unemit();
-            let tp = loop {
-                let Some((t, k)) = self.physics.peek() else {
-                    break Time::INFINITY;
+            let next = loop {
+                let Some((due, k)) = self.queue.peek() else {
+                    break Due::NONE;
                 };
-                if self.prune(k) {
-                    break t;
+                if due.crossing || self.prune(k) {
+                    break due;
                 }
                 self.predict(k, now);
             };
-            let tc = self.crossings.peek().map_or(Time::INFINITY, |c| c.0);
-            let t = tp.min(tc);
+            let t = next.time;
             self.tn = t;
-            if tp != t || t.is_infinite() {
+            if next.crossing || t.is_infinite() {
                 return;
             }
             let mut restart = false;
-            while let Some((tk, k)) = self.physics.peek() {
-                if tk != t {
+            while let Some((due, k)) = self.queue.peek() {
+                if due.crossing || due.time != t {
                     break;
                 }
                 if self.prune(k) {
@@ -985,7 +1085,7 @@ impl Subvolume {
                 } else {
                     self.predict(k, now);
                     // A repaired prediction can come earlier than t: start over.
-                    if self.physics.peek().is_some_and(|p| p.0 < t) {
+                    if self.queue.peek().is_some_and(|p| p.0.time < t) {
                         restart = true;
                         break;
                     }
@@ -1010,14 +1110,15 @@ impl Subvolume {
         self.emit.clear();
     }
 
-    /// Executes the cell crossings due at `t`.
+    /// Executes the cell crossings due at `t`: each while it is strictly earlier than every
+    /// filed event ([`Due`]'s order).
     fn cross_cells(&mut self, t: Time) {
-        while let Some((tc, k)) = self.crossings.peek() {
-            if tc > t || self.physics.peek().is_some_and(|p| p.0 <= tc) {
+        while let Some((due, k)) = self.queue.peek() {
+            if !due.crossing || due.time > t {
                 break;
             }
             self.stats.cell_crossings += 1;
-            let aux = self.cold[k as usize].crossing;
+            let aux = self.filing[k as usize].exit;
             self.unfile(k);
             let axis = (aux / 2) as usize;
             let dir = if aux % 2 == 1 { 1 } else { -1 };
@@ -1095,11 +1196,10 @@ impl Subvolume {
         permute(&mut self.meta, &mut order);
         permute(&mut self.cold, &mut order);
         permute(&mut self.links, &mut order);
-        permute(&mut self.first, &mut order);
+        permute(&mut self.filing, &mut order);
         if !self.tethers.is_empty() {
             permute(&mut self.tethers, &mut order);
         }
-        self.crossings.reorder(&mut order);
         let mut map = order;
         invert(&mut map);
         let relink = |x: u32| if x == NONE { NONE } else { map[x as usize] };
@@ -1126,8 +1226,8 @@ impl Subvolume {
                 }
             }
         }
-        let first = &self.first;
-        self.physics.renumbered(n, |s| first[s as usize].time);
+        let filing = &self.filing;
+        self.queue.renumbered(n, |s| filing[s as usize].due());
         for l in self.local.iter_mut() {
             if *l != NONE {
                 *l = map[*l as usize];
@@ -1291,10 +1391,9 @@ impl Clone for Subvolume {
             meta: self.meta.clone(),
             cold: self.cold.clone(),
             links: self.links.clone(),
-            first: self.first.clone(),
+            filing: self.filing.clone(),
             ties: self.ties.clone(),
-            physics: self.physics.clone(),
-            crossings: self.crossings.clone(),
+            queue: self.queue.clone(),
             tethers: self.tethers.clone(),
             local: self.local.clone(),
             free: self.free.clone(),
@@ -1322,10 +1421,9 @@ impl Clone for Subvolume {
             meta,
             cold,
             links,
-            first,
+            filing,
             ties,
-            physics,
-            crossings,
+            queue,
             tethers,
             local,
             free,
@@ -1348,10 +1446,9 @@ impl Clone for Subvolume {
         meta.clone_from(&src.meta);
         cold.clone_from(&src.cold);
         links.clone_from(&src.links);
-        first.clone_from(&src.first);
+        filing.clone_from(&src.filing);
         ties.clone_from(&src.ties);
-        physics.clone_from(&src.physics);
-        crossings.clone_from(&src.crossings);
+        queue.clone_from(&src.queue);
         tethers.clone_from(&src.tethers);
         local.clone_from(&src.local);
         free.clone_from(&src.free);
