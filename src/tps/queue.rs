@@ -542,6 +542,101 @@ mod tests {
         assert_eq!(q.peek(), Some((t(1.0), 0)));
     }
 
+    /// A key with a second part (as the detector's: event or crossing).
+    #[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord)]
+    struct Tagged(Time, bool);
+
+    impl QueueKey for Tagged {
+        const NONE: Tagged = Tagged(Time::INFINITY, false);
+
+        fn time(self) -> Time {
+            self.0
+        }
+    }
+
+    /// Keys at one time order by their second part before their slot, and a change of the
+    /// second part alone moves the slot.
+    #[test]
+    fn ties_in_time_order_by_the_key_then_the_slot() {
+        let mut q: KeyedQueue<Tagged> = KeyedQueue::default();
+        q.set(0, Tagged(t(1.0), true));
+        q.set(1, Tagged(t(1.0), false));
+        q.set(2, Tagged(t(1.0), true));
+        q.set(3, Tagged(t(1.0), false));
+        assert_eq!(q.peek(), Some((Tagged(t(1.0), false), 1)));
+        q.set(1, Tagged(t(1.0), true));
+        assert_eq!(q.peek(), Some((Tagged(t(1.0), false), 3)));
+        q.set(3, Tagged(t(1.0), true));
+        assert_eq!(q.peek(), Some((Tagged(t(1.0), true), 0)));
+        q.set(2, Tagged(t(0.5), true));
+        assert_eq!(q.peek(), Some((Tagged(t(0.5), true), 2)));
+        q.set(2, Tagged::NONE);
+        q.set(0, Tagged::NONE);
+        assert_eq!(q.len(), 2);
+        assert_eq!(q.peek(), Some((Tagged(t(1.0), true), 1)));
+    }
+
+    /// A two-part key against an ordered set, with most keys tied in time (a few distinct
+    /// times, each crowding a bucket) and relabelling.
+    #[test]
+    fn a_two_part_key_agrees_with_an_ordered_set() {
+        let mut q: KeyedQueue<Tagged> = KeyedQueue::default();
+        let mut keys: Vec<Tagged> = Vec::new();
+        let mut set: BTreeSet<(Tagged, u32)> = BTreeSet::new();
+        let mut state = 0x2545_f491_4f6c_dd1du64;
+        let mut rnd = move || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            (state >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let mut now = 0.0;
+        for step in 0..60_000u32 {
+            let k = (rnd() * 500.0) as u32;
+            if keys.len() <= k as usize {
+                keys.resize(k as usize + 1, Tagged::NONE);
+            }
+            let r = rnd();
+            let key = if r < 0.15 {
+                Tagged::NONE
+            } else {
+                Tagged(t(now + (rnd() * 4.0).floor() * 0.25), rnd() < 0.5)
+            };
+            set.remove(&(keys[k as usize], k));
+            keys[k as usize] = key;
+            if !key.0.is_infinite() {
+                set.insert((key, k));
+            }
+            q.set(k, key);
+            assert_eq!(q.peek(), set.first().copied(), "step {step}");
+            if r < 0.5 {
+                if let Some((key, k)) = q.peek() {
+                    now = key.0.as_f64().max(now);
+                    set.remove(&(key, k));
+                    keys[k as usize] = Tagged::NONE;
+                    q.set(k, Tagged::NONE);
+                    assert_eq!(q.peek(), set.first().copied(), "pop at {step}");
+                }
+            }
+            if step % 20_000 == 19_999 {
+                let n = keys.len() as u32;
+                let mut order: Vec<u32> = (0..n).map(|k| (k * 7 + 3) % n).collect();
+                if n % 7 != 0 {
+                    let moved: Vec<Tagged> = order.iter().map(|&o| keys[o as usize]).collect();
+                    keys = moved;
+                    set = keys
+                        .iter()
+                        .enumerate()
+                        .filter(|(_, key)| !key.0.is_infinite())
+                        .map(|(k, &key)| (key, k as u32))
+                        .collect();
+                    q.reorder(&mut order);
+                    assert_eq!(q.peek(), set.first().copied(), "relabel at {step}");
+                }
+            }
+        }
+    }
+
     /// Against an ordered set, through growth, shrinking, ties, clustered and far keys,
     /// large times and relabelling: the least key is always the set's first.
     #[test]

@@ -260,6 +260,8 @@ pub struct Responder {
     breaks: BinaryHeap<Reverse<(Time, u32, u64)>>,
     next_serial: u64,
     groups: Vec<Group>,
+    /// Each particle's loaded group (`NONE`: none); empty in a scene without loading,
+    /// which never forms a group. Read through [`Responder::group`].
     group_of: Vec<u32>,
     /// Insertions over the whole run (statistics windows reset `stats`, not this).
     inserted_total: u64,
@@ -353,9 +355,10 @@ impl Responder {
         let next_serial = parts.iter().map(|p| p.links.len() as u64).sum::<u64>() + 1;
         let n = parts.len();
         let world_tc = world.tc.is_some();
+        let loads = world.loading.is_some_and(|l| l.restitution_time > 0.0);
         Responder {
             groups: Vec::new(),
-            group_of: vec![NONE; n],
+            group_of: if loads { vec![NONE; n] } else { Vec::new() },
             inserted_total: 0,
             free_groups: Vec::new(),
             restitutions: BinaryHeap::new(),
@@ -424,7 +427,7 @@ impl Responder {
         r.breaks = breaks.into_iter().map(Reverse).collect();
         r.next_serial = s.next_serial;
         r.groups = s.groups;
-        if s.group_of.len() == r.parts.len() {
+        if !r.group_of.is_empty() && s.group_of.len() == r.parts.len() {
             r.group_of = s.group_of;
         }
         r.inserted_total = s.inserted_total;
@@ -712,7 +715,7 @@ impl Responder {
     /// is added), every member moves at the group's common velocity, and the group's
     /// restitution moves to `due`.
     fn load(&mut self, a: u32, b: u32, n: DVec3, t: Time, due: Time) {
-        let (ga, gb) = (self.group_of[a as usize], self.group_of[b as usize]);
+        let (ga, gb) = (self.group(a), self.group(b));
         let chord = ga != NONE && ga == gb;
         let side = |g: u32, m: u32| {
             if g == NONE || chord {
@@ -844,6 +847,12 @@ impl Responder {
         1.0 / m
     }
 
+    /// Particle `id`'s loaded group (`NONE`: none, and always without loading).
+    #[inline]
+    fn group(&self, id: u32) -> u32 {
+        self.group_of.get(id as usize).copied().unwrap_or(NONE)
+    }
+
     /// The body an outside impulse on particle `i` moves: its loaded group whole, or `i`
     /// alone (`NONE`). An impulse from a wall, an anchor, a random impulse or a tether to a
     /// particle outside the group acts on the group as one rigid body: were it to move one
@@ -853,8 +862,8 @@ impl Responder {
     /// other particle of a pair impulse (`NONE` for none); between two members of one
     /// group an impulse is internal and moves each alone.
     fn body_group(&self, i: u32, partner: u32) -> u32 {
-        let g = self.group_of[i as usize];
-        if partner != NONE && self.group_of[partner as usize] == g {
+        let g = self.group(i);
+        if partner != NONE && self.group(partner) == g {
             NONE
         } else {
             g
@@ -1101,7 +1110,7 @@ impl Responder {
         let v = physics::random_impulse_velocity(p.traj.v, ri.alpha, ri.kt, mass, xi);
         let dp = (v - p.traj.v) * mass;
         // A loaded member passes its kick to the whole group.
-        if self.group_of[id as usize] != NONE {
+        if self.group(id) != NONE {
             self.kick_body(id, NONE, dp, t);
         } else {
             self.respond(id, x, v, t);
@@ -1114,7 +1123,7 @@ impl Responder {
             return;
         }
         // A particle leaves its loaded group whole: the group restitutes first.
-        let g = self.group_of[id as usize];
+        let g = self.group(id);
         if g != NONE {
             self.restitute(g, t);
         }
