@@ -142,13 +142,15 @@ impl<K: QueueKey> SlotQueue<K> {
         {
             self.rebuild(None, &key);
         } else if self.searches >= 1024 && self.searches as usize >= self.len {
-            // Crowded buckets: narrower ones; long runs of empty ones: wider ones.
+            // Crowded buckets: narrower ones; long runs of empty ones: wider ones. A slot
+            // looked at costs a key (two times, for the detector) and a compare, an empty
+            // bucket passed only a load: narrower from four a search on.
             let looked = self.looked as f64 / self.searches as f64;
             let passed = self.passed as f64 / self.searches as f64;
             // Narrower only while bucket numbers stay exact integers in an f64 (keys all at
             // one instant crowd a bucket at any width).
             let scale = self.min.map_or(1.0, |m| m.0.time().as_f64().abs() + 1.0);
-            if looked > 6.0 && passed < 2.0 && self.rate * 2.0 * scale < 1e15 {
+            if looked > 4.0 && passed < 2.0 && self.rate * 2.0 * scale < 1e15 {
                 self.rebuild(Some(self.rate * 2.0), &key);
             } else if passed > 6.0 && looked < 3.0 {
                 self.rebuild(Some(self.rate * 0.5), &key);
