@@ -10,11 +10,31 @@
 //! (rebuilt when buckets get crowded or runs of them empty).
 //!
 //! [`SlotQueue`] holds no keys: it reads them from its owner's store through a key function
-//! (slot -> key), because the physics queue's keys are the times of the slots' filed events,
+//! (slot -> key), because the detector's keys are the times of what the slots have filed,
 //! and a second copy would cost 16 bytes a particle. [`KeyedQueue`] is the same queue with
 //! a key store of its own, for keys nothing else holds.
+//!
+//! A key is a [`QueueKey`]: a time, which picks the bucket, and whatever else orders keys at
+//! one time (the detector's key says whether a slot's next due item is a physics event or
+//! a cell crossing, so that one queue orders both).
 
 use crate::devs::Time;
+
+/// What a queue orders slots by: a time (its bucket) first, then anything `Ord` adds at
+/// equal times. [`QueueKey::NONE`], the only key at infinite time, means "not queued".
+pub trait QueueKey: Copy + Ord + std::fmt::Debug {
+    const NONE: Self;
+    fn time(self) -> Time;
+}
+
+impl QueueKey for Time {
+    const NONE: Time = Time::INFINITY;
+
+    #[inline]
+    fn time(self) -> Time {
+        self
+    }
+}
 
 /// "No slot".
 const ABSENT: u32 = u32::MAX;
@@ -39,10 +59,10 @@ const EMPTY: Node = Node {
 /// the buckets).
 ///
 /// Every operation that compares takes the key function, which must give every slot's
-/// current key (`INFINITY`: not queued); a key changes only through [`SlotQueue::set`],
-/// which is told the slot's previous key.
+/// current key (one at infinite time: not queued); a key changes only through
+/// [`SlotQueue::set`], which is told the slot's previous key.
 #[derive(Debug)]
-pub struct SlotQueue {
+pub struct SlotQueue<K: QueueKey = Time> {
     nodes: Vec<Node>,
     heads: Vec<u32>,
     /// Buckets per unit time (the inverse width).
@@ -51,7 +71,7 @@ pub struct SlotQueue {
     /// No key lies in a bucket before this one (bucket numbers are not wrapped).
     cur: i64,
     /// The least key and its slot.
-    min: Option<(Time, u32)>,
+    min: Option<(K, u32)>,
     /// Work of the minimum searches since the last rebuild: slots looked at, empty buckets
     /// passed, searches.
     looked: u64,
@@ -59,14 +79,14 @@ pub struct SlotQueue {
     searches: u64,
 }
 
-impl Default for SlotQueue {
-    fn default() -> SlotQueue {
+impl<K: QueueKey> Default for SlotQueue<K> {
+    fn default() -> SlotQueue<K> {
         SlotQueue::with_capacity(0)
     }
 }
 
-impl SlotQueue {
-    pub fn with_capacity(n: usize) -> SlotQueue {
+impl<K: QueueKey> SlotQueue<K> {
+    pub fn with_capacity(n: usize) -> SlotQueue<K> {
         SlotQueue {
             nodes: Vec::with_capacity(n),
             heads: vec![ABSENT; MIN_BUCKETS],
@@ -82,7 +102,7 @@ impl SlotQueue {
 
     /// The earliest key and its slot.
     #[inline]
-    pub fn peek(&self) -> Option<(Time, u32)> {
+    pub fn peek(&self) -> Option<(K, u32)> {
         self.min
     }
 
@@ -97,22 +117,24 @@ impl SlotQueue {
         (number as u64 & (self.heads.len() as u64 - 1)) as usize
     }
 
-    /// Slot `k`'s key has changed from `old` to `key(k)` (`INFINITY` takes the slot out).
-    pub fn set(&mut self, k: u32, old: Time, key: impl Fn(u32) -> Time) {
+    /// Slot `k`'s key has changed from `old` to `key(k)` (a key at infinite time takes the
+    /// slot out).
+    pub fn set(&mut self, k: u32, old: K, key: impl Fn(u32) -> K) {
         let t = key(k);
+        let queued = !t.time().is_infinite();
         if self.nodes.len() <= k as usize {
             self.nodes.resize(k as usize + 1, EMPTY);
         }
-        if !old.is_infinite() {
-            self.unlink(k, old);
+        if !old.time().is_infinite() {
+            self.unlink(k, old.time());
         }
-        if !t.is_infinite() {
-            self.link(k, t);
+        if queued {
+            self.link(k, t.time());
         }
         match self.min {
             Some((_, m)) if m == k => self.search(&key),
-            Some(m) if !t.is_infinite() && (t, k) < m => self.min = Some((t, k)),
-            None if !t.is_infinite() => self.min = Some((t, k)),
+            Some(m) if queued && (t, k) < m => self.min = Some((t, k)),
+            None if queued => self.min = Some((t, k)),
             _ => {}
         }
         if self.len > 2 * self.heads.len()
@@ -120,13 +142,15 @@ impl SlotQueue {
         {
             self.rebuild(None, &key);
         } else if self.searches >= 1024 && self.searches as usize >= self.len {
-            // Crowded buckets: narrower ones; long runs of empty ones: wider ones.
+            // Crowded buckets: narrower ones; long runs of empty ones: wider ones. A slot
+            // looked at costs a key (two times, for the detector) and a compare, an empty
+            // bucket passed only a load: narrower from four a search on.
             let looked = self.looked as f64 / self.searches as f64;
             let passed = self.passed as f64 / self.searches as f64;
             // Narrower only while bucket numbers stay exact integers in an f64 (keys all at
             // one instant crowd a bucket at any width).
-            let scale = self.min.map_or(1.0, |m| m.0.as_f64().abs() + 1.0);
-            if looked > 6.0 && passed < 2.0 && self.rate * 2.0 * scale < 1e15 {
+            let scale = self.min.map_or(1.0, |m| m.0.time().as_f64().abs() + 1.0);
+            if looked > 4.0 && passed < 2.0 && self.rate * 2.0 * scale < 1e15 {
                 self.rebuild(Some(self.rate * 2.0), &key);
             } else if passed > 6.0 && looked < 3.0 {
                 self.rebuild(Some(self.rate * 0.5), &key);
@@ -172,7 +196,7 @@ impl SlotQueue {
     }
 
     /// Finds the least key from bucket `cur` on.
-    fn search(&mut self, key: &impl Fn(u32) -> Time) {
+    fn search(&mut self, key: &impl Fn(u32) -> K) {
         self.min = None;
         if self.len == 0 {
             self.cur = i64::MAX;
@@ -180,12 +204,12 @@ impl SlotQueue {
         }
         self.searches += 1;
         for _ in 0..self.heads.len() {
-            let mut best: Option<(Time, u32)> = None;
+            let mut best: Option<(K, u32)> = None;
             let mut s = self.heads[self.bucket(self.cur)];
             while s != ABSENT {
                 let t = key(s);
                 self.looked += 1;
-                if self.number(t) == self.cur && best.map_or(true, |b| (t, s) < b) {
+                if self.number(t.time()) == self.cur && best.map_or(true, |b| (t, s) < b) {
                     best = Some((t, s));
                 }
                 s = self.nodes[s as usize].next;
@@ -199,7 +223,7 @@ impl SlotQueue {
         }
         // A whole round of buckets without the least key: it lies further on; find it
         // directly.
-        let mut best: Option<(Time, u32)> = None;
+        let mut best: Option<(K, u32)> = None;
         for &head in &self.heads {
             let mut s = head;
             while s != ABSENT {
@@ -211,15 +235,15 @@ impl SlotQueue {
             }
         }
         self.min = best;
-        self.cur = best.map_or(i64::MAX, |(t, _)| self.number(t));
+        self.cur = best.map_or(i64::MAX, |(t, _)| self.number(t.time()));
     }
 
     /// Puts every key into a fresh set of buckets, of width `1 / rate` if given, else of a
     /// width estimated from the keys (about two keys a bucket near the front).
-    fn rebuild(&mut self, rate: Option<f64>, key: &impl Fn(u32) -> Time) {
+    fn rebuild(&mut self, rate: Option<f64>, key: &impl Fn(u32) -> K) {
         let finite = || {
             (0..self.nodes.len() as u32)
-                .map(key)
+                .map(|k| key(k).time())
                 .filter(|t| !t.is_infinite())
         };
         let count = finite().count();
@@ -246,7 +270,7 @@ impl SlotQueue {
         self.len = 0;
         self.cur = i64::MAX;
         for k in 0..self.nodes.len() as u32 {
-            let t = key(k);
+            let t = key(k).time();
             if !t.is_infinite() {
                 self.link(k, t);
             }
@@ -256,7 +280,7 @@ impl SlotQueue {
     }
 
     /// The caller has renumbered its `n` slots (keys and all): files them afresh.
-    pub fn renumbered(&mut self, n: usize, key: impl Fn(u32) -> Time) {
+    pub fn renumbered(&mut self, n: usize, key: impl Fn(u32) -> K) {
         self.nodes.clear();
         self.nodes.resize(n, EMPTY);
         let rate = self.rate;
@@ -273,14 +297,20 @@ impl SlotQueue {
 }
 
 /// A [`SlotQueue`] with its own store of keys.
-#[derive(Debug, Default)]
-pub struct KeyedQueue {
-    keys: Vec<Time>,
-    queue: SlotQueue,
+#[derive(Debug)]
+pub struct KeyedQueue<K: QueueKey = Time> {
+    keys: Vec<K>,
+    queue: SlotQueue<K>,
 }
 
-impl KeyedQueue {
-    pub fn with_capacity(n: usize) -> KeyedQueue {
+impl<K: QueueKey> Default for KeyedQueue<K> {
+    fn default() -> KeyedQueue<K> {
+        KeyedQueue::with_capacity(0)
+    }
+}
+
+impl<K: QueueKey> KeyedQueue<K> {
+    pub fn with_capacity(n: usize) -> KeyedQueue<K> {
         KeyedQueue {
             keys: Vec::with_capacity(n),
             queue: SlotQueue::with_capacity(n),
@@ -289,20 +319,20 @@ impl KeyedQueue {
 
     /// The earliest key and its slot.
     #[inline]
-    pub fn peek(&self) -> Option<(Time, u32)> {
+    pub fn peek(&self) -> Option<(K, u32)> {
         self.queue.peek()
     }
 
-    /// Slot `k`'s key (`INFINITY` if it has none).
+    /// Slot `k`'s key ([`QueueKey::NONE`] if it has none).
     #[inline]
-    pub fn key(&self, k: u32) -> Time {
-        self.keys.get(k as usize).copied().unwrap_or(Time::INFINITY)
+    pub fn key(&self, k: u32) -> K {
+        self.keys.get(k as usize).copied().unwrap_or(K::NONE)
     }
 
-    /// Sets slot `k`'s key; `INFINITY` takes the slot out.
-    pub fn set(&mut self, k: u32, t: Time) {
+    /// Sets slot `k`'s key; one at infinite time takes the slot out.
+    pub fn set(&mut self, k: u32, t: K) {
         if self.keys.len() <= k as usize {
-            self.keys.resize(k as usize + 1, Time::INFINITY);
+            self.keys.resize(k as usize + 1, K::NONE);
         }
         let old = std::mem::replace(&mut self.keys[k as usize], t);
         let keys = &self.keys;
@@ -314,8 +344,8 @@ impl KeyedQueue {
     pub fn reorder(&mut self, order: &mut [u32]) {
         debug_assert!(self.keys[order.len().min(self.keys.len())..]
             .iter()
-            .all(|t| t.is_infinite()));
-        self.keys.resize(order.len(), Time::INFINITY);
+            .all(|t| t.time().is_infinite()));
+        self.keys.resize(order.len(), K::NONE);
         permute(&mut self.keys, order);
         let keys = &self.keys;
         self.queue.renumbered(order.len(), |s| keys[s as usize]);
@@ -390,7 +420,7 @@ pub fn invert(order: &mut [u32]) {
 
 /// Field by field, so that `clone_from` reuses the destination's buffers (see
 /// `Subvolume`'s `clone_from`).
-impl Clone for SlotQueue {
+impl<K: QueueKey> Clone for SlotQueue<K> {
     fn clone(&self) -> Self {
         SlotQueue {
             nodes: self.nodes.clone(),
@@ -430,7 +460,7 @@ impl Clone for SlotQueue {
     }
 }
 
-impl Clone for KeyedQueue {
+impl<K: QueueKey> Clone for KeyedQueue<K> {
     fn clone(&self) -> Self {
         KeyedQueue {
             keys: self.keys.clone(),
@@ -512,6 +542,101 @@ mod tests {
         assert_eq!(q.key(0), t(1.0));
         assert_eq!(q.key(1), t(2.0));
         assert_eq!(q.peek(), Some((t(1.0), 0)));
+    }
+
+    /// A key with a second part (as the detector's: event or crossing).
+    #[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord)]
+    struct Tagged(Time, bool);
+
+    impl QueueKey for Tagged {
+        const NONE: Tagged = Tagged(Time::INFINITY, false);
+
+        fn time(self) -> Time {
+            self.0
+        }
+    }
+
+    /// Keys at one time order by their second part before their slot, and a change of the
+    /// second part alone moves the slot.
+    #[test]
+    fn ties_in_time_order_by_the_key_then_the_slot() {
+        let mut q: KeyedQueue<Tagged> = KeyedQueue::default();
+        q.set(0, Tagged(t(1.0), true));
+        q.set(1, Tagged(t(1.0), false));
+        q.set(2, Tagged(t(1.0), true));
+        q.set(3, Tagged(t(1.0), false));
+        assert_eq!(q.peek(), Some((Tagged(t(1.0), false), 1)));
+        q.set(1, Tagged(t(1.0), true));
+        assert_eq!(q.peek(), Some((Tagged(t(1.0), false), 3)));
+        q.set(3, Tagged(t(1.0), true));
+        assert_eq!(q.peek(), Some((Tagged(t(1.0), true), 0)));
+        q.set(2, Tagged(t(0.5), true));
+        assert_eq!(q.peek(), Some((Tagged(t(0.5), true), 2)));
+        q.set(2, Tagged::NONE);
+        q.set(0, Tagged::NONE);
+        assert_eq!(q.len(), 2);
+        assert_eq!(q.peek(), Some((Tagged(t(1.0), true), 1)));
+    }
+
+    /// A two-part key against an ordered set, with most keys tied in time (a few distinct
+    /// times, each crowding a bucket) and relabelling.
+    #[test]
+    fn a_two_part_key_agrees_with_an_ordered_set() {
+        let mut q: KeyedQueue<Tagged> = KeyedQueue::default();
+        let mut keys: Vec<Tagged> = Vec::new();
+        let mut set: BTreeSet<(Tagged, u32)> = BTreeSet::new();
+        let mut state = 0x2545_f491_4f6c_dd1du64;
+        let mut rnd = move || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            (state >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let mut now = 0.0;
+        for step in 0..60_000u32 {
+            let k = (rnd() * 500.0) as u32;
+            if keys.len() <= k as usize {
+                keys.resize(k as usize + 1, Tagged::NONE);
+            }
+            let r = rnd();
+            let key = if r < 0.15 {
+                Tagged::NONE
+            } else {
+                Tagged(t(now + (rnd() * 4.0).floor() * 0.25), rnd() < 0.5)
+            };
+            set.remove(&(keys[k as usize], k));
+            keys[k as usize] = key;
+            if !key.0.is_infinite() {
+                set.insert((key, k));
+            }
+            q.set(k, key);
+            assert_eq!(q.peek(), set.first().copied(), "step {step}");
+            if r < 0.5 {
+                if let Some((key, k)) = q.peek() {
+                    now = key.0.as_f64().max(now);
+                    set.remove(&(key, k));
+                    keys[k as usize] = Tagged::NONE;
+                    q.set(k, Tagged::NONE);
+                    assert_eq!(q.peek(), set.first().copied(), "pop at {step}");
+                }
+            }
+            if step % 20_000 == 19_999 {
+                let n = keys.len() as u32;
+                let mut order: Vec<u32> = (0..n).map(|k| (k * 7 + 3) % n).collect();
+                if n % 7 != 0 {
+                    let moved: Vec<Tagged> = order.iter().map(|&o| keys[o as usize]).collect();
+                    keys = moved;
+                    set = keys
+                        .iter()
+                        .enumerate()
+                        .filter(|(_, key)| !key.0.is_infinite())
+                        .map(|(k, &key)| (key, k as u32))
+                        .collect();
+                    q.reorder(&mut order);
+                    assert_eq!(q.peek(), set.first().copied(), "relabel at {step}");
+                }
+            }
+        }
     }
 
     /// Against an ordered set, through growth, shrinking, ties, clustered and far keys,
