@@ -135,6 +135,23 @@ pub struct SectorStats {
     pub seconds_fork: f64,
     #[serde(default)]
     pub seconds_catch_up: f64,
+    /// Finer figures of where the wall time goes. On the coordinator (serial): planning
+    /// the sectors at a window's start, and of the commit, the part that merges the
+    /// sectors' records into the trace (the ordered hash and tally).
+    #[serde(default)]
+    pub seconds_plan: f64,
+    #[serde(default)]
+    pub seconds_commit_trace: f64,
+    /// On the sectors' threads (summed over sectors): re-synchronising kept models' halo
+    /// copies, and indexing the logs and checking displacements after running a window.
+    #[serde(default)]
+    pub seconds_sync: f64,
+    #[serde(default)]
+    pub seconds_index: f64,
+    /// Speculation wall time beyond the slowest sector's task (summed over windows): the
+    /// pool's wake-up and join, and the coordinator's reduction of the sectors' figures.
+    #[serde(default)]
+    pub seconds_join: f64,
 }
 
 /// Slabs along one axis: sector k holds `[lo + k w, lo + (k + 1) w)`.
@@ -231,6 +248,50 @@ struct Plan {
     allowance: Vec<f64>,
 }
 
+/// Sector `k`'s part of a round from the committed state: its own particles (by their
+/// positions at the boundary) with their displacement allowances, its halo and what a
+/// fresh build holds.
+fn plan_sector(state: &TpsState, s: Slabs, delta: f64, halo: f64, k: usize) -> Plan {
+    let n = state.particles.len();
+    let t_w = state.t;
+    let mut plan = Plan {
+        own: Vec::new(),
+        is_own: vec![false; n],
+        mask: vec![false; n],
+        build_mask: vec![false; n],
+        allowance: Vec::new(),
+    };
+    for (i, p) in state.particles.iter().enumerate() {
+        if !p.present {
+            continue;
+        }
+        let u = s.coord(p.traj.at(t_w));
+        if s.owner(u) == k {
+            plan.own.push(i as u32);
+            plan.is_own[i] = true;
+            plan.mask[i] = true;
+            let d = s.depth(u, k);
+            plan.allowance.push(delta + (d - halo).max(0.0));
+        } else {
+            let d = s.distance_to(u, k);
+            plan.mask[i] = d <= halo;
+            plan.build_mask[i] = d <= BUILD_MARGIN * halo;
+        }
+    }
+    // Tether partners always come along, however far a tether stretched.
+    for &i in &plan.own {
+        for l in &state.particles[i as usize].links {
+            if let super::msg::TetherEnd::Particle(j) = l.tether.other {
+                plan.mask[j as usize] = true;
+            }
+        }
+    }
+    for (b, &m) in plan.build_mask.iter_mut().zip(&plan.mask) {
+        *b |= m;
+    }
+    plan
+}
+
 /// A trajectory update: particle, time, new trajectory, still present.
 type Update = (u32, Time, Trajectory, bool);
 
@@ -283,6 +344,21 @@ struct SectorSim {
     /// A spent model set (a failed or re-run window's models) whose buffers the next fork
     /// writes into.
     reuse: Option<Box<SectorSim>>,
+    /// The boundary at which every copy in these models last equalled the committed state
+    /// (built or re-synchronised there), and the particles the models changed since: with
+    /// the commit's changed particles, all that can differ at the next boundary.
+    matched: Option<Time>,
+    dirty: Vec<u32>,
+}
+
+/// A sector's part of committing a whole window, prepared on its own thread: its own
+/// records in canonical order, the physics events it simulated on halo copies, and its own
+/// particles that changed, as they stand at the window's end.
+#[derive(Default)]
+struct CommitPart {
+    records: Vec<(Time, PhysicsRecord)>,
+    halo_events: u64,
+    changed: Vec<(u32, super::responder::Particle, Option<super::ri::RiStream>)>,
 }
 
 impl SectorSim {
@@ -309,6 +385,8 @@ impl SectorSim {
             spare: None,
             catch_up: None,
             reuse: None,
+            matched: None,
+            dirty: Vec::new(),
         })
     }
 
@@ -332,6 +410,8 @@ impl SectorSim {
             spare: None,
             catch_up: None,
             reuse: None,
+            matched: self.matched,
+            dirty: self.dirty.clone(),
         })
     }
 
@@ -351,6 +431,8 @@ impl SectorSim {
         dst.synced_at = self.synced_at;
         dst.counted = self.counted;
         dst.touched.clone_from(&self.touched);
+        dst.matched = self.matched;
+        dst.dirty.clone_from(&self.dirty);
         dst.spare = None;
         dst.catch_up = None;
         dst.reuse = None;
@@ -369,7 +451,8 @@ impl SectorSim {
             return Ok(None);
         }
         // The failed window's commit counted these steps already, and its logs are
-        // not this window's.
+        // not this window's; what the steps changed may differ from the commit.
+        self.note_dirty();
         self.counted = (
             self.sim.stats().transitions(),
             self.responder().stats().stale,
@@ -432,34 +515,62 @@ impl SectorSim {
         mask.iter().zip(parts).all(|(&m, p)| !m || p.present)
     }
 
+    /// The particles these models changed in their last run, added to `dirty`.
+    fn note_dirty(&mut self) {
+        let rec = &self.rec;
+        self.dirty.extend(rec.updates.iter().map(|u| u.0));
+        self.dirty.extend(
+            rec.records
+                .iter()
+                .flat_map(|r| r.1.ids)
+                .filter(|&i| i != NONE),
+        );
+        self.dirty.extend(self.touched.iter().copied());
+        self.dirty.sort_unstable();
+        self.dirty.dedup();
+    }
+
     /// Sets every present copy that differs from `state` to it, at boundary `state.t`.
     /// False (nothing done) if a copy's tethers or affinity differ: those need a rebuild.
-    fn sync_to(&mut self, state: &TpsState) -> Result<bool, String> {
+    /// `changed` is the last commit's: the boundary it started from and the particles it
+    /// changed. If the models matched the state at that boundary, only those particles and
+    /// the models' own changes since can differ, and only they are compared; else all.
+    fn sync_to(
+        &mut self,
+        state: &TpsState,
+        changed: &Option<(Time, Vec<u32>)>,
+    ) -> Result<bool, String> {
+        let candidates: Option<Vec<u32>> = match (self.matched, changed) {
+            (Some(m), Some((from, ids))) if m == *from => {
+                let mut c = self.dirty.clone();
+                c.extend_from_slice(ids);
+                c.sort_unstable();
+                c.dedup();
+                Some(c)
+            }
+            _ => None,
+        };
         let parts = self.responder().particles();
-        if parts
-            .iter()
-            .zip(&state.particles)
-            .any(|(mine, truth)| mine.present && !bonds::same_bonds(mine, truth))
-        {
-            return Ok(false);
-        }
+        let all = 0..parts.len() as u32;
+        let ids: Box<dyn Iterator<Item = u32> + '_> = match &candidates {
+            Some(c) => Box::new(c.iter().copied()),
+            None => Box::new(all),
+        };
         let mut msgs = Vec::new();
-        for (i, (mine, truth)) in self
-            .responder()
-            .particles()
-            .iter()
-            .zip(&state.particles)
-            .enumerate()
-        {
+        for i in ids {
+            let (mine, truth) = (&parts[i as usize], &state.particles[i as usize]);
             if !mine.present {
                 continue;
+            }
+            if !bonds::same_bonds(mine, truth) {
+                return Ok(false);
             }
             let same = mine.counter == truth.counter
                 && mine.image == truth.image
                 && same_trajectory(&mine.traj, &truth.traj);
             if !same {
                 msgs.push(super::msg::SyncState {
-                    id: i as u32,
+                    id: i,
                     traj: truth.traj,
                     counter: truth.counter,
                     image: truth.image,
@@ -485,6 +596,45 @@ impl SectorSim {
         }
         self.synced.clear();
         log
+    }
+
+    /// This window's part of the commit if the whole window is committed (see
+    /// [`CommitPart`]): `first` indexes the window's trajectory updates by particle.
+    fn commit_part(&self, plan: &Plan, first: &[u32]) -> CommitPart {
+        let mut part = CommitPart::default();
+        // Particles a record names (a tether made or broken changes no trajectory), and
+        // those the window's inputs changed.
+        let mut ids: Vec<u32> = self.touched.clone();
+        for &(t, rec) in &self.rec.records {
+            ids.extend(rec.ids.iter().filter(|&&i| i != NONE));
+            if plan.is_own[rec.ids[0] as usize] {
+                part.records.push((t, rec));
+            } else if rec.kind.is_physics() {
+                part.halo_events += 1;
+            }
+        }
+        // A stable sort keeps the causal order of records with equal keys.
+        part.records.sort_by_key(|(t, r)| (*t, r.kind, r.ids));
+        // Changed: an own particle with a trajectory update or named by a record; the
+        // others are as the window found them.
+        ids.retain(|&i| plan.is_own[i as usize]);
+        ids.extend(
+            plan.own
+                .iter()
+                .filter(|&&i| first[i as usize] != first[i as usize + 1]),
+        );
+        ids.sort_unstable();
+        ids.dedup();
+        let parts = self.responder().particles();
+        let streams = super::state::ri_streams(&self.sim, self.ri);
+        part.changed = ids
+            .into_iter()
+            .map(|i| {
+                let st = streams.as_ref().map(|st| st[i as usize]);
+                (i, parts[i as usize].clone(), st)
+            })
+            .collect();
+        part
     }
 
     /// Runs every step before `t`.
@@ -655,6 +805,13 @@ struct Speculation {
     /// Seconds spent forking the models and freeing spent ones, and re-running a fork.
     forked: f64,
     caught: f64,
+    /// Seconds re-synchronising kept models (of `built`), indexing the logs and checking
+    /// displacements after the run, and the whole task.
+    sync: f64,
+    indexed: f64,
+    task: f64,
+    /// Seconds making the sector's plan.
+    planning: f64,
     rebuilt: bool,
     /// The models are a fork re-run to this window's start after a failure.
     resumed: bool,
@@ -667,6 +824,9 @@ struct Speculation {
     disp: Vec<(u32, f64)>,
     /// Own particles that went beyond their allowance, and when.
     violators: Vec<(u32, Time)>,
+    /// The sector's plan, when it made it (the window's first run).
+    plan: Option<Plan>,
+    part: CommitPart,
 }
 
 /// How a successful window grows the next one. At N = 97 556, η = 0.4 (1e6 events),
@@ -762,7 +922,13 @@ fn divergence(a: &[Update], b: &[Update]) -> Time {
 struct RoundInput {
     system: Arc<System>,
     state: Arc<TpsState>,
-    plans: Arc<Vec<Plan>>,
+    /// The plans, for a re-run of what was validated; else each sector makes its own.
+    plans: Option<Arc<Vec<Plan>>>,
+    slabs: Slabs,
+    delta: f64,
+    halo: f64,
+    /// The last commit's starting boundary and changed particles (see `SectorSim::sync_to`).
+    changed: Arc<Option<(Time, Vec<u32>)>>,
     /// Inputs an upper hierarchy scheduled (kinase recoveries), by time.
     inputs: Arc<Vec<(Time, Msg)>>,
     /// A re-run to t*: in forks of the validated models, or in models rebuilt over the
@@ -818,7 +984,9 @@ fn thread_cpu_seconds() -> f64 {
 impl SectorTask {
     fn run(self) -> Result<Speculation, String> {
         let cpu = thread_cpu_seconds();
+        let clock = std::time::Instant::now();
         let mut spec = self.work()?;
+        spec.task = clock.elapsed().as_secs_f64();
         spec.cpu = thread_cpu_seconds() - cpu;
         Ok(spec)
     }
@@ -827,7 +995,19 @@ impl SectorTask {
         let round = &*self.round;
         let (system, state) = (&*round.system, &*round.state);
         let (t_e, check) = (round.t_e, round.check);
-        let plan = &round.plans[self.k];
+        // The sector plans its own part of the window (in parallel with the others), unless
+        // a re-run must simulate what was validated.
+        let clock = std::time::Instant::now();
+        let planned = round
+            .plans
+            .is_none()
+            .then(|| plan_sector(state, round.slabs, round.delta, round.halo, self.k));
+        let planning = clock.elapsed().as_secs_f64();
+        let plan = match (&planned, &round.plans) {
+            (Some(p), _) => p,
+            (None, Some(all)) => &all[self.k],
+            (None, None) => unreachable!("planned when no plans are given"),
+        };
         let mask: &[bool] = match &round.replay {
             Some(Replay::Rebuild(m)) => &m[self.k],
             _ => &plan.build_mask,
@@ -865,10 +1045,14 @@ impl SectorTask {
         // to it at the boundary (the commit of the last window, published in `round`); a
         // copy whose tethers or affinity differ needs new models. A re-run in a fork starts
         // where the fork was taken: synchronised already.
+        let mut sync = 0.0;
         let kept = match live {
             Some(sim) if matches!(round.replay, Some(Replay::Forks)) => Some(sim),
             Some(mut sim) => {
-                if sim.holds(&plan.mask) && sim.sync_to(state)? {
+                let clock = std::time::Instant::now();
+                let ok = sim.holds(&plan.mask) && sim.sync_to(state, &round.changed)?;
+                sync = clock.elapsed().as_secs_f64();
+                if ok {
                     Some(sim)
                 } else {
                     reuse = reuse.or(Some(Box::new(sim)));
@@ -884,6 +1068,11 @@ impl SectorTask {
             }
             None => (SectorSim::build(system, state, Some(mask))?, true, 0),
         };
+        if !matches!(round.replay, Some(Replay::Forks)) {
+            // Built or synchronised: every copy equals the committed state now.
+            sim.matched = Some(t_w);
+            sim.dirty.clear();
+        }
         let built = clock.elapsed().as_secs_f64();
         // The fork stands before the window's scheduled inputs: whoever re-runs it gives
         // it those before the boundary it runs to.
@@ -949,9 +1138,14 @@ impl SectorTask {
         let t_end = stopped.unwrap_or(t_e);
         let ran = clock.elapsed().as_secs_f64();
         let cpu_run = thread_cpu_seconds() - cpu_run;
+        let clock = std::time::Instant::now();
+        sim.note_dirty();
         let log = sim.take_updates();
         let (by_particle, first) = index_updates(n, log);
         let links = bonds::LinkIndex::new(n, std::mem::take(&mut sim.rec.links));
+        // This sector's part of committing the whole window, prepared here in parallel
+        // with the other sectors: the coordinator only merges and hashes.
+        let part = sim.commit_part(plan, &first);
         let mut spec = Speculation {
             sim,
             by_particle,
@@ -961,6 +1155,10 @@ impl SectorTask {
             ran,
             forked,
             caught,
+            sync,
+            indexed: 0.0,
+            task: 0.0,
+            planning,
             rebuilt,
             resumed: resumed && !rebuilt,
             synced,
@@ -972,26 +1170,29 @@ impl SectorTask {
             stopped,
             disp: Vec::new(),
             violators: Vec::new(),
+            plan: None,
+            part,
         };
-        if !check {
-            return Ok(spec);
-        }
-        let world = &system.world;
-        let mut segs = Vec::new();
-        for (&i, &allow) in plan.own.iter().zip(&plan.allowance) {
-            let p = &state.particles[i as usize];
-            segs.clear();
-            segs.push((p.traj.t0, p.traj));
-            segs.extend(spec.history(i).iter().filter(|u| u.3).map(|u| (u.1, u.2)));
-            let start = p.traj.at(t_w);
-            let d = max_displacement(world, start, t_end, &segs);
-            spec.disp.push((i, d));
-            if d > allow {
-                if let Some(f) = displacement_failure(world, start, t_w, t_end, &segs, allow) {
-                    spec.violators.push((i, f));
+        if check {
+            let world = &system.world;
+            let mut segs = Vec::new();
+            for (&i, &allow) in plan.own.iter().zip(&plan.allowance) {
+                let p = &state.particles[i as usize];
+                segs.clear();
+                segs.push((p.traj.t0, p.traj));
+                segs.extend(spec.history(i).iter().filter(|u| u.3).map(|u| (u.1, u.2)));
+                let start = p.traj.at(t_w);
+                let d = max_displacement(world, start, t_end, &segs);
+                spec.disp.push((i, d));
+                if d > allow {
+                    if let Some(f) = displacement_failure(world, start, t_w, t_end, &segs, allow) {
+                        spec.violators.push((i, f));
+                    }
                 }
             }
         }
+        spec.indexed = clock.elapsed().as_secs_f64();
+        spec.plan = planned;
         Ok(spec)
     }
 }
@@ -1045,6 +1246,9 @@ pub struct SectorRun {
     upper_log: Option<Vec<(Time, PhysicsRecord)>>,
     /// Inputs an upper hierarchy scheduled, by time: every set of models gets them.
     inputs: Arc<Vec<(Time, Msg)>>,
+    /// The last commit's starting boundary and the particles it changed, for the kept
+    /// models' re-synchronisation; `None` when unknown (then every copy is compared).
+    changed: Arc<Option<(Time, Vec<u32>)>>,
 }
 
 impl SectorRun {
@@ -1140,7 +1344,9 @@ impl SectorRun {
             interrupted: false,
             upper_log: None,
             inputs: Arc::new(Vec::new()),
+            changed: Arc::new(None),
         };
+        run.prepare()?;
         run.begin_window();
         Ok(run)
     }
@@ -1247,54 +1453,17 @@ impl SectorRun {
         self.interrupted
     }
 
-    /// Particles of sector `k` and their allowances, from the positions at `t_w`.
-    fn plans(&self) -> Vec<Plan> {
-        let n = self.state.particles.len();
-        let t_w = self.state.t;
-        let s = self.slabs;
-        let coords: Vec<Option<f64>> = self
-            .state
-            .particles
-            .iter()
-            .map(|p| p.present.then(|| s.coord(p.traj.at(t_w))))
-            .collect();
-        (0..s.count)
-            .map(|k| {
-                let mut plan = Plan {
-                    own: Vec::new(),
-                    is_own: vec![false; n],
-                    mask: vec![false; n],
-                    build_mask: vec![false; n],
-                    allowance: Vec::new(),
-                };
-                for (i, u) in coords.iter().enumerate() {
-                    let Some(u) = *u else { continue };
-                    if s.owner(u) == k {
-                        plan.own.push(i as u32);
-                        plan.is_own[i] = true;
-                        plan.mask[i] = true;
-                        let d = s.depth(u, k);
-                        plan.allowance.push(self.delta + (d - self.halo).max(0.0));
-                    } else {
-                        let d = s.distance_to(u, k);
-                        plan.mask[i] = d <= self.halo;
-                        plan.build_mask[i] = d <= BUILD_MARGIN * self.halo;
-                    }
-                }
-                // Tether partners always come along, however far a tether stretched.
-                for &i in &plan.own {
-                    for l in &self.state.particles[i as usize].links {
-                        if let super::msg::TetherEnd::Particle(j) = l.tether.other {
-                            plan.mask[j as usize] = true;
-                        }
-                    }
-                }
-                for (b, &m) in plan.build_mask.iter_mut().zip(&plan.mask) {
-                    *b |= m;
-                }
-                plan
-            })
-            .collect()
+    /// Builds the sectors' models from the committed state before the run's clock starts,
+    /// as the sequential engine builds its models before its own (the first window keeps
+    /// them: a model set built and not run is the one the window would build).
+    fn prepare(&mut self) -> Result<(), String> {
+        if self.serial_reason.is_some() {
+            return Ok(());
+        }
+        let t = self.state.t;
+        let specs = self.speculate(None, None, None, t, false, false)?;
+        self.changed = Arc::new(Some((t, Vec::new())));
+        self.keep(specs.into_iter().map(|s| s.sim).collect())
     }
 
     /// One round: speculate, validate, commit. False when nothing is left to simulate.
@@ -1308,9 +1477,14 @@ impl SectorRun {
             return Ok(false);
         }
         let clock = std::time::Instant::now();
-        let plans = Arc::new(self.plans());
         let live = self.live.take();
-        let specs = self.speculate(&plans, live, None, t_e, true, self.forks)?;
+        let mut specs = self.speculate(None, live, None, t_e, true, self.forks)?;
+        let plans: Arc<Vec<Plan>> = Arc::new(
+            specs
+                .iter_mut()
+                .map(|s| s.plan.take().expect("each sector plans its window"))
+                .collect(),
+        );
         self.stats.seconds_speculate += clock.elapsed().as_secs_f64();
         let clock = std::time::Instant::now();
         let owner = self.owners(&plans);
@@ -1446,7 +1620,7 @@ impl SectorRun {
                     .collect();
                 self.stats.fork_resumes += 1;
                 self.speculate(
-                    &plans,
+                    Some(&plans),
                     Some(forks),
                     Some(Replay::Forks),
                     t_star,
@@ -1456,7 +1630,7 @@ impl SectorRun {
             } else {
                 let present: Vec<Vec<bool>> = specs.into_iter().map(|s| s.present).collect();
                 let replay = Some(Replay::Rebuild(present));
-                self.speculate(&plans, None, replay, t_star, false, false)?
+                self.speculate(Some(&plans), None, replay, t_star, false, false)?
             };
             self.stats.seconds_rerun += clock.elapsed().as_secs_f64();
             specs
@@ -1591,7 +1765,7 @@ impl SectorRun {
     /// through the [`devs_sync::Board`] the loom models check.
     fn speculate(
         &mut self,
-        plans: &Arc<Vec<Plan>>,
+        plans: Option<&Arc<Vec<Plan>>>,
         live: Option<Vec<SectorSim>>,
         replay: Option<Replay>,
         t_e: Time,
@@ -1601,18 +1775,23 @@ impl SectorRun {
         let round = Arc::new(RoundInput {
             system: Arc::clone(&self.system),
             state: Arc::clone(&self.state),
-            plans: Arc::clone(plans),
+            plans: plans.cloned(),
+            slabs: self.slabs,
+            delta: self.delta,
+            halo: self.halo,
+            changed: Arc::clone(&self.changed),
             inputs: Arc::clone(&self.inputs),
             replay,
             t_e,
             check,
             fork,
         });
+        let sectors = self.slabs.count;
         let mut live: Vec<Option<SectorSim>> = match live {
             Some(v) => v.into_iter().map(Some).collect(),
-            None => plans.iter().map(|_| None).collect(),
+            None => (0..sectors).map(|_| None).collect(),
         };
-        let tasks = (0..plans.len())
+        let tasks = (0..sectors)
             .map(|k| SectorTask {
                 round: Arc::clone(&round),
                 k,
@@ -1620,6 +1799,7 @@ impl SectorRun {
             })
             .collect();
         drop(round);
+        let clock = std::time::Instant::now();
         let number = self.pool.job().board.open(tasks);
         self.pool.run();
         let results = self
@@ -1643,6 +1823,9 @@ impl SectorRun {
         let longest = specs.iter().map(busy).fold(0.0, f64::max);
         let mean = specs.iter().map(busy).sum::<f64>() / specs.len() as f64;
         self.stats.seconds_imbalance += longest - mean;
+        self.stats.seconds_sync += specs.iter().map(|s| s.sync).sum::<f64>();
+        self.stats.seconds_plan += specs.iter().map(|s| s.planning).sum::<f64>();
+        self.stats.seconds_index += specs.iter().map(|s| s.indexed).sum::<f64>();
         self.stats.simulated_events += specs
             .iter()
             .map(|s| {
@@ -1655,6 +1838,8 @@ impl SectorRun {
             })
             .sum::<u64>();
         self.stats.rebuilds += specs.iter().any(|s| s.rebuilt) as u64;
+        let longest_task = specs.iter().map(|s| s.task).fold(0.0, f64::max);
+        self.stats.seconds_join += clock.elapsed().as_secs_f64() - longest_task;
         Ok(specs)
     }
 
@@ -1691,6 +1876,7 @@ impl SectorRun {
         snapshot: Option<usize>,
     ) -> Vec<SectorSim> {
         let mut records: Vec<(Time, PhysicsRecord)> = Vec::new();
+        let mut changed: Vec<u32> = Vec::new();
         let mut sims = Vec::with_capacity(specs.len());
         let t_w = self.state.t;
         // The sectors' tasks have ended, so this is the only hold: no copy.
@@ -1698,53 +1884,48 @@ impl SectorRun {
         Arc::make_mut(&mut self.state).t = t_star;
         for (k, spec) in specs.into_iter().enumerate() {
             let mut sim = spec.sim;
-            let upto = snapshot.map_or(sim.rec.records.len(), |j| spec.snapshots[j].records);
-            // Particles a record names (a tether made or broken changes no trajectory), and
-            // those the window's inputs changed.
-            let mut named: Vec<u32> = std::mem::take(&mut sim.touched);
-            for (t, rec) in sim.rec.records.drain(..).take(upto) {
-                debug_assert!(t < t_star);
-                named.extend(rec.ids.iter().filter(|&&i| i != NONE));
-                if owner[rec.ids[0] as usize] == k as u32 {
-                    records.push((t, rec));
-                } else if rec.kind.is_physics() {
-                    self.halo_events += 1;
-                }
-            }
             // The validity token belongs to these models, not to the state.
             let state = Arc::make_mut(&mut self.state);
-            let mut set = |i: usize, p: &super::responder::Particle, st: Option<_>| {
-                let tick = state.particles[i].tick;
-                state.particles[i] = p.clone();
-                state.particles[i].tick = tick;
+            let mut set = |i: u32, p: super::responder::Particle, st: Option<_>| {
+                let slot = &mut state.particles[i as usize];
+                let tick = slot.tick;
+                *slot = p;
+                slot.tick = tick;
                 if let Some(st) = st {
-                    state.ri[i] = st;
+                    state.ri[i as usize] = st;
                 }
+                changed.push(i);
             };
             if let Some(j) = snapshot {
+                let upto = spec.snapshots[j].records;
+                for (t, rec) in sim.rec.records.drain(..).take(upto) {
+                    debug_assert!(t < t_star);
+                    if owner[rec.ids[0] as usize] == k as u32 {
+                        records.push((t, rec));
+                    } else if rec.kind.is_physics() {
+                        self.halo_events += 1;
+                    }
+                }
                 // Undo logs in order: each particle ends at its latest change before b_j;
                 // one that did not change keeps its state from the window's start.
                 for sn in &spec.snapshots[..=j] {
                     for (i, p, st) in &sn.changed {
-                        set(*i as usize, p, *st);
+                        set(*i, p.clone(), *st);
                     }
                 }
             } else {
-                let parts = sim.responder().particles();
-                let streams = super::state::ri_streams(&sim.sim, sim.ri);
-                let plan = &plans[k];
-                // Changed: an own particle with a trajectory update or named by a record;
-                // the others are as the window found them.
-                let updated = plan
-                    .own
-                    .iter()
-                    .filter(|&&i| spec.first[i as usize] != spec.first[i as usize + 1]);
-                let named = named.iter().filter(|&&i| plan.is_own[i as usize]);
-                for &i in updated.chain(named) {
-                    let i = i as usize;
-                    set(i, &parts[i], streams.as_ref().map(|st| st[i]));
+                // The whole window: the sector prepared its part on its own thread.
+                debug_assert!(sim.rec.records.iter().all(|r| r.0 < t_star));
+                debug_assert_eq!(owner.len(), plans[k].is_own.len());
+                sim.rec.records.clear();
+                let part = spec.part;
+                self.halo_events += part.halo_events;
+                records.extend(part.records);
+                for (i, p, st) in part.changed {
+                    set(i, p, st);
                 }
             }
+            sim.touched.clear();
             let (tr, stale) = sim.take_counts();
             self.transitions += tr;
             self.stale += stale;
@@ -1752,6 +1933,7 @@ impl SectorRun {
         }
         // Canonical order; a stable sort keeps the causal order of records with equal keys,
         // which all come from one sector (the owner of their lowest id).
+        let clock = std::time::Instant::now();
         records.sort_by_key(|(t, r)| (*t, r.kind, r.ids));
         let before = self.physics_events();
         let last = records.last().map(|r| r.0);
@@ -1764,7 +1946,9 @@ impl SectorRun {
         if let Some(t) = last {
             self.horizon = self.horizon.max(t);
         }
+        self.changed = Arc::new(Some((t_w, changed)));
         self.drop_spent_inputs();
+        self.stats.seconds_commit_trace += clock.elapsed().as_secs_f64();
         sims
     }
 
@@ -1794,6 +1978,7 @@ impl SectorRun {
         whole: bool,
     ) -> Result<bool, String> {
         self.live = None;
+        self.changed = Arc::new(None);
         let mut sim = SectorSim::build(&self.system, &self.state, None)?;
         upper::inject_inputs(&mut sim.sim, &self.inputs, self.state.t, limit)?;
         let before = self.physics_events();

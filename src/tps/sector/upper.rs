@@ -125,6 +125,7 @@ impl SectorRun {
     ) -> Result<Simulator<Msg>, String> {
         let clock = std::time::Instant::now();
         self.live = None;
+        self.changed = std::sync::Arc::new(None);
         let at = self.state.t;
         let tps = self
             .system
