@@ -349,6 +349,10 @@ struct SectorSim {
     /// the commit's changed particles, all that can differ at the next boundary.
     matched: Option<Time>,
     dirty: Vec<u32>,
+    /// Which particles these models hold: the responder's `present` flags, kept here
+    /// from the logs (a particle leaves or enters only with a trajectory update), so that
+    /// a window need not read every particle of the system to know.
+    present: Vec<bool>,
 }
 
 /// A sector's part of committing a whole window, prepared on its own thread: its own
@@ -370,6 +374,13 @@ impl SectorSim {
         let mut sim =
             Simulator::from_flat(flat, Engine::Sequential, state.t).map_err(|e| e.to_string())?;
         sim.set_livelock_bound(TPS_LIVELOCK_BOUND);
+        let present = sim
+            .model::<Responder>(responder)
+            .ok_or("responder index")?
+            .particles()
+            .iter()
+            .map(|p| p.present)
+            .collect();
         Ok(SectorSim {
             sim,
             responder,
@@ -387,6 +398,7 @@ impl SectorSim {
             reuse: None,
             matched: None,
             dirty: Vec::new(),
+            present,
         })
     }
 
@@ -412,6 +424,7 @@ impl SectorSim {
             reuse: None,
             matched: self.matched,
             dirty: self.dirty.clone(),
+            present: self.present.clone(),
         })
     }
 
@@ -433,6 +446,7 @@ impl SectorSim {
         dst.touched.clone_from(&self.touched);
         dst.matched = self.matched;
         dst.dirty.clone_from(&self.dirty);
+        dst.present.clone_from(&self.present);
         dst.spare = None;
         dst.catch_up = None;
         dst.reuse = None;
@@ -511,12 +525,22 @@ impl SectorSim {
 
     /// Whether every particle `mask` marks is in these models.
     fn holds(&self, mask: &[bool]) -> bool {
-        let parts = self.responder().particles();
-        mask.iter().zip(parts).all(|(&m, p)| !m || p.present)
+        mask.iter().zip(&self.present).all(|(&m, &p)| !m || p)
     }
 
-    /// The particles these models changed in their last run, added to `dirty`.
+    /// The particles these models changed in their last run, added to `dirty`, and who
+    /// they hold now.
     fn note_dirty(&mut self) {
+        let rec = &self.rec;
+        for u in &rec.updates {
+            self.present[u.0 as usize] = u.3;
+        }
+        debug_assert!(self
+            .responder()
+            .particles()
+            .iter()
+            .zip(&self.present)
+            .all(|(p, &h)| p.present == h));
         let rec = &self.rec;
         self.dirty.extend(rec.updates.iter().map(|u| u.0));
         self.dirty.extend(
@@ -1091,12 +1115,7 @@ impl SectorTask {
         let clock = std::time::Instant::now();
         sim.touched = upper::inject_inputs(&mut sim.sim, &round.inputs, t_w, t_e)?;
         // Who is in these models: a re-run to t* must simulate exactly these.
-        let present: Vec<bool> = sim
-            .responder()
-            .particles()
-            .iter()
-            .map(|p| p.present)
-            .collect();
+        let present = sim.present.clone();
         let built = built + clock.elapsed().as_secs_f64();
         let clock = std::time::Instant::now();
         let cpu_run = thread_cpu_seconds();
