@@ -346,7 +346,8 @@ struct SectorSim {
     reuse: Option<Box<SectorSim>>,
     /// The boundary at which every copy in these models last equalled the committed state
     /// (built or re-synchronised there), and the particles the models changed since: with
-    /// the commit's changed particles, all that can differ at the next boundary.
+    /// the commit's changed particles, all that can differ at the next boundary (with
+    /// repeats).
     matched: Option<Time>,
     dirty: Vec<u32>,
     /// Which particles these models hold: the responder's `present` flags, kept here
@@ -550,8 +551,6 @@ impl SectorSim {
                 .filter(|&i| i != NONE),
         );
         self.dirty.extend(self.touched.iter().copied());
-        self.dirty.sort_unstable();
-        self.dirty.dedup();
     }
 
     /// Sets every present copy that differs from `state` to it, at boundary `state.t`.
@@ -640,15 +639,12 @@ impl SectorSim {
         // A stable sort keeps the causal order of records with equal keys.
         part.records.sort_by_key(|(t, r)| (*t, r.kind, r.ids));
         // Changed: an own particle with a trajectory update or named by a record; the
-        // others are as the window found them.
-        ids.retain(|&i| plan.is_own[i as usize]);
-        ids.extend(
-            plan.own
-                .iter()
-                .filter(|&&i| first[i as usize] != first[i as usize + 1]),
-        );
+        // others are as the window found them. (Few are named without an update.)
+        let updated = |i: u32| first[i as usize] != first[i as usize + 1];
+        ids.retain(|&i| plan.is_own[i as usize] && !updated(i));
         ids.sort_unstable();
         ids.dedup();
+        ids.extend(plan.own.iter().copied().filter(|&i| updated(i)));
         let parts = self.responder().particles();
         let streams = super::state::ri_streams(&self.sim, self.ri);
         part.changed = ids
