@@ -135,15 +135,16 @@ pub struct SectorStats {
     pub seconds_fork: f64,
     #[serde(default)]
     pub seconds_catch_up: f64,
-    /// Finer figures of where the wall time goes. On the coordinator (serial): planning
-    /// the sectors at a window's start, and of the commit, the part that merges the
-    /// sectors' records into the trace (the ordered hash and tally).
+    /// Finer figures of where the wall time goes. On the sectors' threads (summed over
+    /// sectors): planning a window. On the coordinator (serial), of the commit: the part
+    /// that merges the sectors' records into the trace (the ordered hash and tally).
     #[serde(default)]
     pub seconds_plan: f64,
     #[serde(default)]
     pub seconds_commit_trace: f64,
     /// On the sectors' threads (summed over sectors): re-synchronising kept models' halo
-    /// copies, and indexing the logs and checking displacements after running a window.
+    /// copies (part of `seconds_build`), and after running a window, indexing the logs,
+    /// preparing the commit and checking displacements.
     #[serde(default)]
     pub seconds_sync: f64,
     #[serde(default)]
