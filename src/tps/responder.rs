@@ -355,7 +355,7 @@ impl Responder {
         let next_serial = parts.iter().map(|p| p.links.len() as u64).sum::<u64>() + 1;
         let n = parts.len();
         let world_tc = world.tc.is_some();
-        let loads = world.loading.is_some_and(|l| l.restitution_time > 0.0);
+        let loads = world.active_loading().is_some();
         Responder {
             groups: Vec::new(),
             group_of: if loads { vec![NONE; n] } else { Vec::new() },
@@ -581,7 +581,7 @@ impl Responder {
                     let g = self.world.growth(t);
                     let (d, dd) = (d0 * g.scale, d0 * g.rate);
                     strain = (d - dist) / d;
-                    let loading = self.world.loading.filter(|l| l.restitution_time > 0.0);
+                    let loading = self.world.active_loading();
                     let closing = dx.dot(dv) - dist * dd < 0.0;
                     if closing && dist > 0.0 {
                         let n = dx / dist;
@@ -715,6 +715,10 @@ impl Responder {
     /// is added), every member moves at the group's common velocity, and the group's
     /// restitution moves to `due`.
     fn load(&mut self, a: u32, b: u32, n: DVec3, t: Time, due: Time) {
+        debug_assert!(
+            !self.group_of.is_empty(),
+            "loading without group bookkeeping"
+        );
         let (ga, gb) = (self.group(a), self.group(b));
         let chord = ga != NONE && ga == gb;
         let side = |g: u32, m: u32| {

@@ -2395,7 +2395,7 @@ impl AnyTpsRun {
 /// Why a scene runs in serial rounds only on the sector engine, if it does.
 fn serial_reason(world: &World) -> Option<String> {
     // Tethers, dynamic binding, off-rates and docking run in windows (see `bonds`).
-    if world.loading.is_some_and(|l| l.restitution_time > 0.0) {
+    if world.active_loading().is_some() {
         Some("loading (groups span sectors)".to_string())
     } else if world.compression.is_some() {
         Some("compression (growing radii change every contact distance)".to_string())

@@ -4,9 +4,9 @@
 //!
 //! Events are kept per particle slot: each slot holds its earliest predicted events (all
 //! of them at that one time) and its next cell crossing, and one calendar queue orders the
-//! slots by the earlier of the two (the event at a tie). Entries carry the event counters of the particles they involve;
-//! one whose partner has moved on is dropped when it comes due, and if it was the slot's
-//! last the particle predicts again. All valid events at the earliest time go out
+//! slots by the earlier of the two (the event at a tie). Entries carry the event counters
+//! of the particles they involve; one whose partner has moved on is dropped when it comes
+//! due, and if it was the slot's last the particle predicts again. All valid events at the earliest time go out
 //! together, so the set emitted at one instant does not depend on how space was decomposed.
 //!
 //! A prediction is a function of the two trajectories (and walls): it is computed at the
@@ -1080,6 +1080,7 @@ impl Subvolume {
         }
         // Same time: the key stays.
         let f = self.filed(k, &rest[0]);
+        debug_assert_eq!(f.time, self.filing[k as usize].time, "ties share one time");
         self.filing[k as usize].set_first(f);
         if rest.len() > 1 {
             self.ties.insert(k, rest.split_off(1));
@@ -1102,7 +1103,13 @@ impl Subvolume {
     /// Restores the invariant that the earliest slot's entries stand, then collects every
     /// valid physics event at the earliest time into `emit` (crossings due then stay filed).
     /// A crossing strictly earlier than every filed event goes first, and the events behind
-    /// it are checked when they come due.
+    /// it are checked when they come to the front. A stale entry is thus repaired later than
+    /// when the crossings had a queue of their own, and that changes nothing filed first:
+    /// an event of the slot earlier than its stale entry involves a particle that moved
+    /// since the slot last predicted, and that particle's own prediction (the same function
+    /// of the two trajectories) has filed it already, in the subvolume that owns its
+    /// contact point. A repair can find such an event again (a pair in contact after a
+    /// collision at this very instant, its root clamped to `now`), never one nobody filed.
     fn settle(&mut self, now: Time) {
         loop {
             self.unemit();

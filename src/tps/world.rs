@@ -333,6 +333,13 @@ impl World {
         self.inv_masses[s as usize]
     }
 
+    /// Loading as collisions apply it: on, and with a restitution time (0 is the exact
+    /// law, no groups). Every model that loads or keeps groups asks this one rule.
+    #[inline]
+    pub fn active_loading(&self) -> Option<Loading> {
+        self.loading.filter(|l| l.restitution_time > 0.0)
+    }
+
     #[inline]
     pub fn pair(&self, a: u16, b: u16) -> &PairRule {
         &self.pairs[a as usize * self.species.len() + b as usize]
