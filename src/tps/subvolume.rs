@@ -207,13 +207,12 @@ struct Hot {
     t0: Time,
 }
 
-/// Who a slot is: small, and read beside its trajectory.
+/// Who a slot is: small, and read beside its trajectory. The species is the particle's,
+/// for good, so it is read from the shared `species_of` by id rather than kept per slot.
 #[derive(Clone, Copy, Debug)]
 struct Meta {
     id: u32,
     counter: u32,
-    species: u16,
-    immovable: bool,
 }
 
 impl Hot {
@@ -226,8 +225,6 @@ impl Hot {
 const FREE: Meta = Meta {
     id: NONE,
     counter: 0,
-    species: 0,
-    immovable: false,
 };
 
 /// The rest of a slot.
@@ -418,8 +415,21 @@ impl Subvolume {
     }
 
     #[inline]
+    fn species(&self, m: &Meta) -> u16 {
+        self.species_of[m.id as usize]
+    }
+
+    #[inline]
     fn radius(&self, m: &Meta) -> f64 {
-        self.world.species[m.species as usize].radius
+        self.world.species[self.species(m) as usize].radius
+    }
+
+    /// Of an immovable species (infinite mass).
+    #[inline]
+    fn immovable(&self, m: &Meta) -> bool {
+        self.world.species[self.species(m) as usize]
+            .mass
+            .is_infinite()
     }
 
     #[inline]
@@ -444,8 +454,6 @@ impl Subvolume {
             self.set_tethers(k, tethers);
             return;
         }
-        let species = self.species_of[r.id as usize];
-        let sp = &self.world.species[species as usize];
         let hot = Hot {
             x0: r.traj.x0,
             v: r.traj.v,
@@ -454,8 +462,6 @@ impl Subvolume {
         let meta = Meta {
             id: r.id,
             counter: r.counter,
-            species,
-            immovable: sp.mass.is_infinite(),
         };
         let cold = Cold {
             image: [0; 3],
@@ -714,6 +720,7 @@ impl Subvolume {
         let w = &*self.world;
         let me = &self.hot[k as usize];
         let mm = self.meta[k as usize];
+        let me_immovable = self.immovable(&mm);
         fn consider(ties: &mut Vec<Entry>, e: Entry) {
             match ties.first() {
                 Some(b) if e.time > b.time => {}
@@ -749,7 +756,7 @@ impl Subvolume {
             // A particle has one slot here, so its own slot is the one to skip. The other's
             // record is read only where it is needed: in a large system it is a cache miss
             // of its own, and most candidates are receding.
-            if q == k || (mm.immovable && self.meta[q as usize].immovable) {
+            if q == k || (me_immovable && self.immovable(&self.meta[q as usize])) {
                 continue;
             }
             let other = &self.hot[q as usize];
@@ -900,7 +907,9 @@ impl Subvolume {
             Some(d) => d,
             None => {
                 let (am, bm) = pair_of(self.meta[q as usize]);
-                self.world.pair(am.species, bm.species).blocking
+                self.world
+                    .pair(self.species(&am), self.species(&bm))
+                    .blocking
             }
         };
         let dt = physics::predict_blocking(dx, dv, d)?;
@@ -939,7 +948,10 @@ impl Subvolume {
         } else {
             (o, m, (xo, xm))
         };
-        let d = self.world.pair(a.1.species, b.1.species).blocking;
+        let d = self
+            .world
+            .pair(self.species(&a.1), self.species(&b.1))
+            .blocking;
         self.pair_event_at(a, b, x, tr, lag, d, EventKind::Collision, now)
     }
 
