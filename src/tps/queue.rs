@@ -11,8 +11,8 @@
 //!
 //! [`SlotQueue`] holds no keys: it reads them from its owner's store through a key function
 //! (slot -> key), because the detector's keys are the times of what the slots have filed,
-//! and a second copy would cost 16 bytes a particle. [`KeyedQueue`] is the same queue with
-//! a key store of its own, for keys nothing else holds.
+//! and a second copy would cost 16 bytes a particle. The tests drive it through a harness
+//! that keeps a store of keys of its own.
 //!
 //! A key is a [`QueueKey`]: a time, which picks the bucket, and whatever else orders keys at
 //! one time (the detector's key says whether a slot's next due item is a physics event or
@@ -296,70 +296,6 @@ impl<K: QueueKey> SlotQueue<K> {
     }
 }
 
-/// A [`SlotQueue`] with its own store of keys.
-#[derive(Debug)]
-pub struct KeyedQueue<K: QueueKey = Time> {
-    keys: Vec<K>,
-    queue: SlotQueue<K>,
-}
-
-impl<K: QueueKey> Default for KeyedQueue<K> {
-    fn default() -> KeyedQueue<K> {
-        KeyedQueue::with_capacity(0)
-    }
-}
-
-impl<K: QueueKey> KeyedQueue<K> {
-    pub fn with_capacity(n: usize) -> KeyedQueue<K> {
-        KeyedQueue {
-            keys: Vec::with_capacity(n),
-            queue: SlotQueue::with_capacity(n),
-        }
-    }
-
-    /// The earliest key and its slot.
-    #[inline]
-    pub fn peek(&self) -> Option<(K, u32)> {
-        self.queue.peek()
-    }
-
-    /// Slot `k`'s key ([`QueueKey::NONE`] if it has none).
-    #[inline]
-    pub fn key(&self, k: u32) -> K {
-        self.keys.get(k as usize).copied().unwrap_or(K::NONE)
-    }
-
-    /// Sets slot `k`'s key; one at infinite time takes the slot out.
-    pub fn set(&mut self, k: u32, t: K) {
-        if self.keys.len() <= k as usize {
-            self.keys.resize(k as usize + 1, K::NONE);
-        }
-        let old = std::mem::replace(&mut self.keys[k as usize], t);
-        let keys = &self.keys;
-        self.queue.set(k, old, |s| keys[s as usize]);
-    }
-
-    /// Renumbers the slots so that new slot `k` is old slot `order[k]`, keeping the keys
-    /// ([`permute`]'s order).
-    pub fn reorder(&mut self, order: &mut [u32]) {
-        debug_assert!(self.keys[order.len().min(self.keys.len())..]
-            .iter()
-            .all(|t| t.time().is_infinite()));
-        self.keys.resize(order.len(), K::NONE);
-        permute(&mut self.keys, order);
-        let keys = &self.keys;
-        self.queue.renumbered(order.len(), |s| keys[s as usize]);
-    }
-
-    pub fn len(&self) -> usize {
-        self.queue.len()
-    }
-
-    pub fn is_empty(&self) -> bool {
-        self.queue.is_empty()
-    }
-}
-
 /// The high bit of a slot number: marks an entry of `order` done while it is walked.
 pub const MARK: u32 = 1 << 31;
 
@@ -460,21 +396,6 @@ impl<K: QueueKey> Clone for SlotQueue<K> {
     }
 }
 
-impl<K: QueueKey> Clone for KeyedQueue<K> {
-    fn clone(&self) -> Self {
-        KeyedQueue {
-            keys: self.keys.clone(),
-            queue: self.queue.clone(),
-        }
-    }
-
-    fn clone_from(&mut self, src: &Self) {
-        let KeyedQueue { keys, queue } = self;
-        keys.clone_from(&src.keys);
-        queue.clone_from(&src.queue);
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -482,6 +403,62 @@ mod tests {
 
     fn t(x: f64) -> Time {
         Time::new(x).unwrap()
+    }
+
+    /// A [`SlotQueue`] with its own store of keys: the harness the tests drive it through.
+    #[derive(Debug)]
+    struct KeyedQueue<K: QueueKey = Time> {
+        keys: Vec<K>,
+        queue: SlotQueue<K>,
+    }
+
+    impl<K: QueueKey> Default for KeyedQueue<K> {
+        fn default() -> KeyedQueue<K> {
+            KeyedQueue {
+                keys: Vec::new(),
+                queue: SlotQueue::default(),
+            }
+        }
+    }
+
+    impl<K: QueueKey> KeyedQueue<K> {
+        /// The earliest key and its slot.
+        #[inline]
+        fn peek(&self) -> Option<(K, u32)> {
+            self.queue.peek()
+        }
+
+        /// Slot `k`'s key ([`QueueKey::NONE`] if it has none).
+        #[inline]
+        fn key(&self, k: u32) -> K {
+            self.keys.get(k as usize).copied().unwrap_or(K::NONE)
+        }
+
+        /// Sets slot `k`'s key; one at infinite time takes the slot out.
+        fn set(&mut self, k: u32, t: K) {
+            if self.keys.len() <= k as usize {
+                self.keys.resize(k as usize + 1, K::NONE);
+            }
+            let old = std::mem::replace(&mut self.keys[k as usize], t);
+            let keys = &self.keys;
+            self.queue.set(k, old, |s| keys[s as usize]);
+        }
+
+        /// Renumbers the slots so that new slot `k` is old slot `order[k]`, keeping the keys
+        /// ([`permute`]'s order).
+        fn reorder(&mut self, order: &mut [u32]) {
+            debug_assert!(self.keys[order.len().min(self.keys.len())..]
+                .iter()
+                .all(|t| t.time().is_infinite()));
+            self.keys.resize(order.len(), K::NONE);
+            permute(&mut self.keys, order);
+            let keys = &self.keys;
+            self.queue.renumbered(order.len(), |s| keys[s as usize]);
+        }
+
+        fn len(&self) -> usize {
+            self.queue.len()
+        }
     }
 
     #[test]
@@ -578,14 +555,22 @@ mod tests {
         assert_eq!(q.peek(), Some((Tagged(t(1.0), true), 1)));
     }
 
-    /// A two-part key against an ordered set, with most keys tied in time (a few distinct
-    /// times, each crowding a bucket) and relabelling.
-    #[test]
-    fn a_two_part_key_agrees_with_an_ordered_set() {
-        let mut q: KeyedQueue<Tagged> = KeyedQueue::default();
-        let mut keys: Vec<Tagged> = Vec::new();
-        let mut set: BTreeSet<(Tagged, u32)> = BTreeSet::new();
-        let mut state = 0x2545_f491_4f6c_dd1du64;
+    /// Drives a queue and an ordered set with the same changes, `steps` of them, and checks
+    /// after each that the queue's least key is the set's first: `slots(step)` slots are in
+    /// play, `key(step, now, r, rnd)` gives a slot its new key (`now` is the latest key
+    /// popped; `r` below 0.5 also pops the least), and every `relabel_every` steps the slots
+    /// are renumbered (new slot k is old slot (7k + 3) mod n, unless n is a multiple of 7).
+    fn agrees_with_an_ordered_set_for<K: QueueKey>(
+        seed: u64,
+        steps: u32,
+        relabel_every: u32,
+        slots: impl Fn(u32) -> u32,
+        mut key: impl FnMut(u32, f64, f64, &mut dyn FnMut() -> f64) -> K,
+    ) {
+        let mut q: KeyedQueue<K> = KeyedQueue::default();
+        let mut keys: Vec<K> = Vec::new();
+        let mut set: BTreeSet<(K, u32)> = BTreeSet::new();
+        let mut state = seed;
         let mut rnd = move || {
             state ^= state << 13;
             state ^= state >> 7;
@@ -593,43 +578,40 @@ mod tests {
             (state >> 11) as f64 / (1u64 << 53) as f64
         };
         let mut now = 0.0;
-        for step in 0..60_000u32 {
-            let k = (rnd() * 500.0) as u32;
+        for step in 0..steps {
+            let k = (rnd() * slots(step) as f64) as u32;
             if keys.len() <= k as usize {
-                keys.resize(k as usize + 1, Tagged::NONE);
+                keys.resize(k as usize + 1, K::NONE);
             }
             let r = rnd();
-            let key = if r < 0.15 {
-                Tagged::NONE
-            } else {
-                Tagged(t(now + (rnd() * 4.0).floor() * 0.25), rnd() < 0.5)
-            };
+            let new = key(step, now, r, &mut rnd);
             set.remove(&(keys[k as usize], k));
-            keys[k as usize] = key;
-            if !key.0.is_infinite() {
-                set.insert((key, k));
+            keys[k as usize] = new;
+            if !new.time().is_infinite() {
+                set.insert((new, k));
             }
-            q.set(k, key);
+            q.set(k, new);
             assert_eq!(q.peek(), set.first().copied(), "step {step}");
+            assert_eq!(q.len(), set.len());
+            // Pop the least now and then, as the detector does.
             if r < 0.5 {
-                if let Some((key, k)) = q.peek() {
-                    now = key.0.as_f64().max(now);
-                    set.remove(&(key, k));
-                    keys[k as usize] = Tagged::NONE;
-                    q.set(k, Tagged::NONE);
+                if let Some((least, k)) = q.peek() {
+                    now = least.time().as_f64().max(now);
+                    set.remove(&(least, k));
+                    keys[k as usize] = K::NONE;
+                    q.set(k, K::NONE);
                     assert_eq!(q.peek(), set.first().copied(), "pop at {step}");
                 }
             }
-            if step % 20_000 == 19_999 {
+            if step % relabel_every == relabel_every - 1 {
                 let n = keys.len() as u32;
-                let mut order: Vec<u32> = (0..n).map(|k| (k * 7 + 3) % n).collect();
                 if n % 7 != 0 {
-                    let moved: Vec<Tagged> = order.iter().map(|&o| keys[o as usize]).collect();
-                    keys = moved;
+                    let mut order: Vec<u32> = (0..n).map(|k| (k * 7 + 3) % n).collect();
+                    keys = order.iter().map(|&o| keys[o as usize]).collect();
                     set = keys
                         .iter()
                         .enumerate()
-                        .filter(|(_, key)| !key.0.is_infinite())
+                        .filter(|(_, key)| !key.time().is_infinite())
                         .map(|(k, &key)| (key, k as u32))
                         .collect();
                     q.reorder(&mut order);
@@ -639,74 +621,40 @@ mod tests {
         }
     }
 
-    /// Against an ordered set, through growth, shrinking, ties, clustered and far keys,
-    /// large times and relabelling: the least key is always the set's first.
+    /// A two-part key, with most keys tied in time (a few distinct times, each crowding a
+    /// bucket), and relabelling.
+    #[test]
+    fn a_two_part_key_agrees_with_an_ordered_set() {
+        agrees_with_an_ordered_set_for(
+            0x2545_f491_4f6c_dd1d,
+            60_000,
+            20_000,
+            |_| 500,
+            |_, now, r, rnd| {
+                if r < 0.15 {
+                    Tagged::NONE
+                } else {
+                    Tagged(t(now + (rnd() * 4.0).floor() * 0.25), rnd() < 0.5)
+                }
+            },
+        );
+    }
+
+    /// Through growth, shrinking, ties, clustered and far keys, large times and relabelling.
     #[test]
     fn agrees_with_an_ordered_set() {
-        let mut q = KeyedQueue::default();
-        let mut keys: Vec<Time> = Vec::new();
-        let mut set: BTreeSet<(Time, u32)> = BTreeSet::new();
-        let mut state = 0x9e37_79b9_7f4a_7c15u64;
-        let mut rnd = move || {
-            state ^= state << 13;
-            state ^= state >> 7;
-            state ^= state << 17;
-            (state >> 11) as f64 / (1u64 << 53) as f64
-        };
-        let mut now = 0.0;
-        for step in 0..200_000u32 {
-            let phase = (step / 20_000) % 5;
-            let slots = if phase == 2 { 50 } else { 3000 };
-            let k = (rnd() * slots as f64) as u32;
-            if keys.len() <= k as usize {
-                keys.resize(k as usize + 1, Time::INFINITY);
-            }
-            let r = rnd();
-            let time = match phase {
+        let phase = |step: u32| (step / 20_000) % 5;
+        agrees_with_an_ordered_set_for(
+            0x9e37_79b9_7f4a_7c15,
+            200_000,
+            50_000,
+            |step| if phase(step) == 2 { 50 } else { 3000 },
+            |step, now, r, rnd| match phase(step) {
                 _ if r < 0.2 => Time::INFINITY,
                 3 => t(1e9 + now + (r * 4.0).floor() * 1e-3),
                 4 if r > 0.9 => t(now + 1e6 * r),
                 _ => t(now + rnd() * 3.0),
-            };
-            set.remove(&(keys[k as usize], k));
-            keys[k as usize] = time;
-            if !time.is_infinite() {
-                set.insert((time, k));
-            }
-            q.set(k, time);
-            assert_eq!(q.peek(), set.first().copied(), "step {step}");
-            assert_eq!(q.len(), set.len());
-            // Pop the least now and then, as the detector does.
-            if r < 0.5 {
-                if let Some((tm, k)) = q.peek() {
-                    now = tm.as_f64().max(now);
-                    set.remove(&(tm, k));
-                    keys[k as usize] = Time::INFINITY;
-                    q.set(k, Time::INFINITY);
-                    assert_eq!(q.peek(), set.first().copied(), "pop at {step}");
-                }
-            }
-            if step % 50_000 == 49_999 {
-                let n = keys.len() as u32;
-                let map: Vec<u32> = (0..n).map(|k| (k * 7 + 3) % n).collect();
-                let mut moved = vec![Time::INFINITY; n as usize];
-                for (old, &tm) in keys.iter().enumerate() {
-                    moved[map[old] as usize] = tm;
-                }
-                if n % 7 != 0 {
-                    keys = moved;
-                    set = keys
-                        .iter()
-                        .enumerate()
-                        .filter(|(_, tm)| !tm.is_infinite())
-                        .map(|(k, &tm)| (tm, k as u32))
-                        .collect();
-                    let mut order = map.clone();
-                    invert(&mut order);
-                    q.reorder(&mut order);
-                    assert_eq!(q.peek(), set.first().copied(), "relabel at {step}");
-                }
-            }
-        }
+            },
+        );
     }
 }

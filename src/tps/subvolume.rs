@@ -6,8 +6,9 @@
 //! of them at that one time) and its next cell crossing, and one calendar queue orders the
 //! slots by the earlier of the two (the event at a tie). Entries carry the event counters
 //! of the particles they involve; one whose partner has moved on is dropped when it comes
-//! due, and if it was the slot's last the particle predicts again. All valid events at the earliest time go out
-//! together, so the set emitted at one instant does not depend on how space was decomposed.
+//! due, and if it was the slot's last the particle predicts again. All valid events at the
+//! earliest time go out together, so the set emitted at one instant does not depend on how
+//! space was decomposed.
 //!
 //! A prediction is a function of the two trajectories (and walls): it is computed at the
 //! later of the two start times, never at the instant it is made, so a detector built
@@ -748,10 +749,11 @@ impl Subvolume {
         // Every candidate's trajectory is touched before any is used: the loads are
         // independent and few instructions apart, so their cache misses (one per candidate
         // in a large system) are in flight together rather than one per loop turn.
-        let touched = candidates
+        // The fold's value means nothing; `black_box` keeps the loads.
+        let epochs = candidates
             .iter()
             .fold(0i64, |acc, &q| acc ^ self.hot[q as usize].t0.epoch());
-        std::hint::black_box(touched);
+        std::hint::black_box(epochs);
         for &q in candidates.iter() {
             // A particle has one slot here, so its own slot is the one to skip. The other's
             // record is read only where it is needed: in a large system it is a cache miss
