@@ -501,8 +501,10 @@ fn zero_time_livelock_is_caught_and_names_the_models() {
             time,
             transitions,
             models,
+            cause,
         } => {
             assert_eq!(*time, t(3.0));
+            assert_eq!(*cause, None, "the kernel alone knows no cause");
             assert!(*transitions > 1000 && *transitions <= 1002, "{transitions}");
             // The loop alternates: the last step holds one of the two, never the idle model.
             assert!(

@@ -959,3 +959,51 @@ const TIGHT_PNT: Tol = Tol {
     tether: 1e-11,
     wall: 1e-10,
 };
+
+/// A pair turning on a taut tether with e = 0.9 collapses onto it (its retractions come e
+/// times sooner each time, ~180 of them, then time creeps by rounding: measured, 2e6
+/// events advanced it by 2e-9). Without `tc` the run must stop with an error that names
+/// the pair and `tc`, not creep on; with `tc` the pair turns on with time advancing.
+#[test]
+fn taut_tether_collapse_is_reported_and_the_tc_model_resolves_it() {
+    let name = "tether_collapse.toml";
+    let s = scene(name);
+    let mut r = start(&s, [1, 1, 1], INSTANT_BOUND);
+    let err = run_to(&mut r, 50.0, 200_000).expect_err("the collapse must stop the run");
+    match &err {
+        DevsError::Stalled { time, reason, .. } => {
+            let msg = err.to_string();
+            assert!(
+                reason.contains("particles 0 and 1") && reason.contains("`tc`"),
+                "{msg}"
+            );
+            // The collapse point of this scene: after it only rounding moves time.
+            assert!((time.as_f64() - 23.4582452).abs() < 1e-6, "{msg}");
+        }
+        e => panic!("{name}: wanted a stalled run, got {e}"),
+    }
+    assert!(
+        r.physics_events() < 200_000,
+        "reported only after {} events",
+        r.physics_events()
+    );
+
+    let mut s = s;
+    std::sync::Arc::make_mut(&mut s.system.world).tc = Some(1e-4);
+    let mut r = start(&s, [1, 1, 1], INSTANT_BOUND);
+    let e0 = stats(&mut r).kinetic_energy.unwrap();
+    run_to(&mut r, 50.0, 2_000_000).unwrap_or_else(|e| panic!("{name} with tc: {e}"));
+    assert!(
+        r.sim.next_time().as_f64() > 50.0,
+        "time crept: t = {}",
+        r.now()
+    );
+    check_state(&r, TIGHT, name);
+    let st = stats(&mut r);
+    assert!(st.max_tether_excess < TIGHT.tether, "{st:?}");
+    // Inelastic until t_c takes over: energy lost, never gained.
+    let e1 = st.kinetic_energy.unwrap();
+    assert!(e1 < e0 && e1 > 0.0, "energy {e0} -> {e1}");
+    assert!(st.momentum_drift.unwrap() < 1e-10, "{st:?}");
+    sector_matches_sequential_on(name, &s, 20_000);
+}

@@ -1,8 +1,8 @@
 //! Random scenes: spaces (walled box, periodic box, sphere off the origin), one to three
 //! species of random radius, mass and valence, random impulses, binding rules with random
-//! probability, length and off-rate, restitution 1 or 0.9. Every scene must keep the
-//! geometry laws at every sample time, conserve what its kind conserves, and give the
-//! same physics trace however the detector is decomposed.
+//! probability, length and off-rate, restitution 1 or 0.9 (with the TC model, t_c = 1e-4).
+//! Every scene must keep the geometry laws at every sample time, conserve what its kind
+//! conserves, and give the same physics trace however the detector is decomposed.
 //!
 //! Tolerances as in tps_tethers.rs (1e-9 relative for geometry) and tps_conservation.rs
 //! (1e-10 relative for conserved quantities).
@@ -29,6 +29,11 @@ fn random_case(case: u64) -> Case {
     let ns = 1 + (rng.uniform() * 3.0) as usize;
     let e = if rng.uniform() < 0.2 { 0.9 } else { 1.0 };
     let mut s = format!("seed = {case}\nrestitution = {e:?}\n");
+    if e < 1.0 {
+        // Without the TC model a pair turning on a taut tether collapses (case 73 did, at
+        // t = 4.7075): the run then stops with an error, as stability.rs checks.
+        s += "tc = 1e-4\n";
+    }
     let vol = match kind {
         0 | 1 => {
             let l = 8.0 + rng.uniform() * 6.0;
@@ -175,4 +180,12 @@ fn many_random_scenes_keep_the_laws_and_decompose() {
         check_case(case, 40, 500);
         same_trace_decomposed(case, 10_000);
     }
+}
+
+/// Case 73 (a periodic gas with binding, e = 0.9 and random impulses) collapsed onto the
+/// taut tether of particles 21 and 86 at t = 4.7075 before the generator gave inelastic
+/// scenes a `tc`; with it the case keeps the laws past that time.
+#[test]
+fn random_case_73_runs_past_its_tether_collapse() {
+    check_case(73, 40, 500);
 }

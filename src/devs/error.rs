@@ -29,6 +29,16 @@ pub enum DevsError {
         time: Time,
         transitions: u64,
         models: Vec<String>,
+        /// What the layer above the kernel found at that instant (the TPS run: which
+        /// physics events repeated, and why), if it could tell.
+        cause: Option<String>,
+    },
+    /// A model found that simulated time will no longer advance usefully: it creeps by
+    /// rounding-sized steps, which the bound on transitions at one instant does not see.
+    Stalled {
+        time: Time,
+        model: String,
+        reason: String,
     },
     /// Injected input at a time earlier than the simulation's current time.
     InputInPast { time: Time, now: Time },
@@ -68,12 +78,24 @@ impl fmt::Display for DevsError {
                 time,
                 transitions,
                 models,
-            } => write!(
-                f,
-                "zero-time livelock: {transitions} transitions at t = {time} without time \
-                 advancing; models involved: {}",
-                models.join(", ")
-            ),
+                cause,
+            } => {
+                write!(
+                    f,
+                    "zero-time livelock: {transitions} transitions at t = {time} without time \
+                     advancing; models involved: {}",
+                    models.join(", ")
+                )?;
+                match cause {
+                    Some(c) => write!(f, "; {c}"),
+                    None => Ok(()),
+                }
+            }
+            DevsError::Stalled {
+                time,
+                model,
+                reason,
+            } => write!(f, "run stalled at t = {time} ({model}): {reason}"),
             DevsError::InputInPast { time, now } => {
                 write!(
                     f,

@@ -715,6 +715,7 @@ impl<M: Message> Simulator<M> {
                 time: t,
                 transitions: self.at_instant,
                 models,
+                cause: None,
             });
         }
         Ok(())

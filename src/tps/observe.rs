@@ -11,7 +11,8 @@
 use std::io::Write;
 
 use super::msg::{EventKind, Msg, PhysicsRecord};
-use crate::devs::{Fnv64, Observer, PortId, Time, TraceDigest};
+use super::world::World;
+use crate::devs::{DevsError, Fnv64, Observer, PortId, Time, TraceDigest};
 
 /// Physics counts and diagnostics of a statistics window, reduced from the records in the
 /// trace's canonical order, so that every engine that commits the same trace gets the same
@@ -180,6 +181,12 @@ impl PhysicsTrace {
         self.max_at_instant
     }
 
+    /// The records of the instant being committed, which a livelock leaves unflushed.
+    pub fn pending_at(&self, t: Time) -> impl Iterator<Item = &PhysicsRecord> {
+        let now = self.instant == t;
+        self.pending.iter().filter(move |_| now).map(|(r, _)| r)
+    }
+
     /// Writes the trace bytes kept so far.
     pub fn write_bytes(&mut self, w: &mut dyn Write) -> std::io::Result<()> {
         self.flush();
@@ -198,5 +205,97 @@ impl Observer<Msg> for PhysicsTrace {
         if let Msg::Physics(r) = msg {
             self.commit(t, *r);
         }
+    }
+}
+
+/// Says in physics terms why a TPS run stood still: to a kernel [`DevsError::Livelock`] it
+/// adds the commonest physics event among `records` (those of the instant it stood at) and,
+/// for collisions with restitution below 1 and no TC model, the likely cause and its
+/// remedy. Any other error, or a livelock without physics records, passes unchanged.
+pub fn explain_livelock<'a>(
+    err: DevsError,
+    records: impl IntoIterator<Item = &'a PhysicsRecord>,
+    world: &World,
+) -> DevsError {
+    let DevsError::Livelock {
+        time,
+        transitions,
+        models,
+        cause: None,
+    } = err
+    else {
+        return err;
+    };
+    let mut counts = std::collections::HashMap::<(EventKind, [u32; 2]), u64>::new();
+    let mut total = 0u64;
+    for r in records {
+        if r.kind.is_physics() {
+            *counts.entry((r.kind, r.ids)).or_default() += 1;
+            total += 1;
+        }
+    }
+    // Ties go to the smallest key, so the message does not depend on hashing order.
+    let top = counts
+        .into_iter()
+        .max_by(|a, b| a.1.cmp(&b.1).then(b.0.cmp(&a.0)));
+    let cause = top.map(|((kind, ids), n)| {
+        let what = match kind {
+            EventKind::Collision => "blocking collisions",
+            EventKind::TetherCollision => "tether collisions",
+            EventKind::WallCollision => "wall collisions",
+            _ => "random impulses",
+        };
+        let who = match ids {
+            [i, crate::tps::msg::NONE] => format!("particle {i}"),
+            [i, j] => format!("particles {i} and {j}"),
+        };
+        let mut c = format!("{total} physics events at that instant, {n} of them {what} of {who}");
+        if kind != EventKind::Impulse && world.restitution < 1.0 && world.tc.is_none() {
+            c += &format!(". {}", collapse_remedy(world));
+        }
+        c
+    });
+    DevsError::Livelock {
+        time,
+        transitions,
+        models,
+        cause,
+    }
+}
+
+/// Why restitution below 1 without the TC model can stop a run, and what to set.
+fn collapse_remedy(world: &World) -> String {
+    format!(
+        "With restitution {} and no `tc` this is inelastic collapse: each inelastic \
+         collision brings the next one closer in time, until time stands still (a pair \
+         turning on a taut tether, or a particle on a sphere wall, collapses so). Set `tc` \
+         in the scene (the TC model: a collision within t_c of a particle's last one is \
+         elastic; docs/tps.md, \"Inelastic collapse\")",
+        world.restitution
+    )
+}
+
+/// The error for an inelastic collapse the responder saw ([`Responder::collapse`]): at `t`,
+/// particle `i` and `j` (`NONE`: its anchor or a sphere wall) kept sliding on their
+/// constraint.
+///
+/// [`Responder::collapse`]: super::responder::Responder::collapse
+pub fn collapse_error((t, i, j): (Time, u32, u32), world: &World) -> DevsError {
+    let who = if j == crate::tps::msg::NONE {
+        format!("particle {i} and its tether anchor or sphere wall")
+    } else {
+        format!("particles {i} and {j}")
+    };
+    DevsError::Stalled {
+        time: t,
+        model: "responder".into(),
+        reason: format!(
+            "{who} met their constraint {} times in a row sliding along it (normal speed \
+             below {:e} of their relative speed), and each such event advances time by \
+             rounding only. {}",
+            super::responder::COLLAPSE_RUN,
+            crate::tps::physics::SLIDING_SPEED_RATIO,
+            collapse_remedy(world)
+        ),
     }
 }

@@ -334,6 +334,21 @@ pub fn collision_impulse_growing(
     n * ((1.0 + e) * (dv.dot(n) - dd) / (inv_mu * n.length_squared()))
 }
 
+/// Relative normal speed below which a retraction at a curved constraint (a taut tether,
+/// the inside of a sphere wall) slides along it rather than meets it; see
+/// [`sliding_retraction`].
+pub const SLIDING_SPEED_RATIO: f64 = 1e-9;
+
+/// Whether a retraction with normal speed `normal` (≥ 0, outwards) at relative speed
+/// `speed` slides along its constraint. With restitution e < 1 every retraction of a pair
+/// turning on a taut tether comes e times sooner than the one before (the chord back to
+/// d_t takes 2 e u_n d_t / |Δv|²), so the pair collapses onto the constraint in finite
+/// time; once sliding, the chords last ~1e-15 and time crawls. A run of sliding
+/// retractions of one pair is that collapse, which only the TC model can stop.
+pub fn sliding_retraction(normal: f64, speed: f64) -> bool {
+    normal <= SLIDING_SPEED_RATIO * speed
+}
+
 /// The TC model (Luding & McNamara, 1998) against inelastic collapse: a collision whose
 /// particles last collided `since` ago (the more recent of the two) is elastic if that is
 /// less than `tc`, else it has the scene's restitution `e`. Collapse needs ever faster

@@ -273,6 +273,41 @@ pub struct Responder {
     pending_virial: f64,
     /// The TC model only: each particle's last collision (empty without `tc`).
     last_collision: Vec<Option<Time>>,
+    /// Watches for inelastic collapse onto a curved constraint (no `tc`, e < 1).
+    collapse: CollapseWatch,
+}
+
+/// Sliding retractions ([`physics::sliding_retraction`]) of one pair in a row, with no
+/// sliding retraction of another pair between, that make an inelastic collapse. A grazing
+/// retraction happens by chance once in ~1e9; a collapsing pair makes one per event.
+pub const COLLAPSE_RUN: u32 = 1000;
+
+/// The pair of the latest sliding retraction, how many it made in a row, and when a run of
+/// [`COLLAPSE_RUN`] was first reached. It only reports: the physics goes on unchanged.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+struct CollapseWatch {
+    pair: (u32, u32),
+    run: u32,
+    found: Option<(Time, u32, u32)>,
+}
+
+impl CollapseWatch {
+    fn retraction(&mut self, i: u32, j: u32, sliding: bool, t: Time) {
+        if !sliding {
+            if self.pair == (i, j) {
+                self.run = 0;
+            }
+            return;
+        }
+        if self.pair != (i, j) {
+            self.pair = (i, j);
+            self.run = 0;
+        }
+        self.run += 1;
+        if self.run >= COLLAPSE_RUN && self.found.is_none() {
+            self.found = Some((t, i, j));
+        }
+    }
 }
 
 /// The responder's state besides its particles, at an event boundary (nothing pending to
@@ -371,6 +406,23 @@ impl Responder {
             actions: Vec::new(),
             pending_virial: 0.0,
             last_collision: if world_tc { vec![None; n] } else { Vec::new() },
+            collapse: CollapseWatch::default(),
+        }
+    }
+
+    /// Where and for which pair (the second `NONE` for an anchor or a wall) the responder saw
+    /// an inelastic collapse onto a tether or a sphere wall, if it did: a run of
+    /// [`COLLAPSE_RUN`] sliding retractions in a scene with e < 1 and no `tc`.
+    pub fn collapse(&self) -> Option<(Time, u32, u32)> {
+        self.collapse.found
+    }
+
+    /// Notes a retraction of (i, j) at a curved constraint with outward normal speed
+    /// `normal` at relative speed `speed`, where collapse is possible.
+    fn watch_retraction(&mut self, i: u32, j: u32, normal: f64, speed: f64, t: Time) {
+        if self.world.restitution < 1.0 && self.world.tc.is_none() {
+            let sliding = physics::sliding_retraction(normal, speed);
+            self.collapse.retraction(i, j, sliding, t);
         }
     }
 
@@ -598,6 +650,10 @@ impl Responder {
                 } else {
                     let d = tethered.expect("checked");
                     strain = (dist - d) / d;
+                    // Found coming back inside, the retraction is a null event of rounding
+                    // (the pair slides on its tether): it counts as sliding too.
+                    let normal = if dist > 0.0 { dx.dot(dv) / dist } else { 0.0 };
+                    self.watch_retraction(c.i, c.j, normal, dv.length(), t);
                     if !approaching && dist > 0.0 {
                         // A tether from outside a loaded group pulls the group whole.
                         let n = dx / dist;
@@ -641,6 +697,8 @@ impl Responder {
                 // Δv = 0 − v; separating when Δx·Δv > 0. The anchor is immovable (inverse
                 // mass 0) and pulls a loaded member's group whole.
                 let inv = self.body_inv_mass(c.i, NONE);
+                let normal = if dist > 0.0 { dx.dot(-v) / dist } else { 0.0 };
+                self.watch_retraction(c.i, NONE, normal, v.length(), t);
                 if dx.dot(-v) > 0.0 && dist > 0.0 && inv > 0.0 {
                     let jimp = physics::collision_impulse(dx / dist, -v, inv, 0.0, e);
                     self.kick_body(c.i, NONE, jimp, t);
@@ -675,6 +733,9 @@ impl Responder {
                 // A loaded group meets the wall as one body: its total mass takes the
                 // impulse, so it keeps moving together instead of colliding with itself.
                 let inv = self.body_inv_mass(c.i, NONE);
+                if let Wall::SphereInside { .. } = wall {
+                    self.watch_retraction(c.i, NONE, v.dot(n), v.length(), t);
+                }
                 let jw = match wall {
                     _ if !moving_out => DVec3::ZERO,
                     Wall::Plane { high, .. } if rdot > 0.0 => {
@@ -1328,6 +1389,7 @@ impl Clone for Responder {
             actions: self.actions.clone(),
             pending_virial: self.pending_virial,
             last_collision: self.last_collision.clone(),
+            collapse: self.collapse,
         }
     }
 
@@ -1348,6 +1410,7 @@ impl Clone for Responder {
             actions,
             pending_virial,
             last_collision,
+            collapse,
         } = self;
         world.clone_from(&src.world);
         parts.clone_from(&src.parts);
@@ -1363,6 +1426,7 @@ impl Clone for Responder {
         actions.clone_from(&src.actions);
         *pending_virial = src.pending_virial;
         last_collision.clone_from(&src.last_collision);
+        *collapse = src.collapse;
     }
 }
 
@@ -1379,6 +1443,41 @@ mod tests {
             std::mem::size_of::<Particle>() <= 96,
             "{}",
             std::mem::size_of::<Particle>()
+        );
+    }
+
+    #[test]
+    fn collapse_is_a_run_of_one_pairs_sliding_retractions() {
+        let t = Time::new(2.0).unwrap();
+        let mut w = CollapseWatch::default();
+        for _ in 1..COLLAPSE_RUN {
+            w.retraction(3, 7, true, t);
+        }
+        assert_eq!(w.found, None, "one short of the run");
+        // Another pair's ordinary retraction leaves the run alone; its sliding one, or
+        // an ordinary one of the same pair, starts it again.
+        w.retraction(1, 2, false, t);
+        w.retraction(3, 7, true, t);
+        assert_eq!(w.found, Some((t, 3, 7)));
+        let mut w = CollapseWatch::default();
+        for k in 0..3 * COLLAPSE_RUN {
+            let pair = if k % 2 == 0 { (3, 7) } else { (1, 2) };
+            w.retraction(pair.0, pair.1, true, t);
+            if k % 500 == 0 {
+                w.retraction(1, 2, false, t);
+            }
+        }
+        assert_eq!(w.found, None, "two pairs taking turns are not one collapse");
+        let mut w = CollapseWatch::default();
+        for k in 0..3 * COLLAPSE_RUN {
+            w.retraction(3, 7, k % 999 != 0, t);
+        }
+        assert_eq!(w.found, None, "an ordinary retraction breaks the run");
+        assert!(!physics::sliding_retraction(1e-8, 1.0));
+        assert!(physics::sliding_retraction(1e-10, 1.0));
+        assert!(
+            physics::sliding_retraction(-1e-16, 1.0),
+            "found coming back: sliding"
         );
     }
 

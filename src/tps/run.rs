@@ -18,6 +18,10 @@ use crate::devs::{hex16, Coupled, DevsError, Engine, Observer, Simulator, Time};
 /// Bound on transitions at one instant before a TPS run stops as a livelock.
 pub const TPS_LIVELOCK_BOUND: u64 = 10_000_000;
 
+/// Steps between two looks at the responder's collapse watch: a collapse makes an event a
+/// step, so it is reported within this many events of being found.
+pub const COLLAPSE_CHECK_STEPS: u64 = 4096;
+
 /// What the statistics window starts from.
 #[derive(Clone, Debug)]
 pub(crate) struct Window {
@@ -342,7 +346,25 @@ impl TpsRun {
             a: &mut self.trace,
             b: self.extra.as_mut(),
         };
-        Ok(self.sim.step(&mut obs)?.is_some())
+        match self.sim.step(&mut obs) {
+            Ok(stepped) => {
+                if self.sim.stats().steps % COLLAPSE_CHECK_STEPS == 0 {
+                    if let Some(c) = self.responder().collapse() {
+                        return Err(super::observe::collapse_error(c, self.responder().world()));
+                    }
+                }
+                Ok(stepped.is_some())
+            }
+            Err(e) => {
+                let t = self.sim.now();
+                let world = self.responder().world();
+                Err(super::observe::explain_livelock(
+                    e,
+                    self.trace.pending_at(t),
+                    world,
+                ))
+            }
+        }
     }
 
     /// Whether a run loop stopped early because [`TpsRun::stop`] was set.

@@ -658,10 +658,30 @@ impl SectorSim {
         part
     }
 
+    /// One step, as [`super::run::TpsRun::step`] takes it: a livelock explained in physics
+    /// terms by the records of its instant, a collapse the responder saw reported.
+    fn step(&mut self) -> Result<(), DevsError> {
+        if let Err(e) = self.sim.step(&mut self.rec) {
+            let t = self.sim.now();
+            let at = self.rec.records.iter().filter(|r| r.0 == t).map(|r| &r.1);
+            return Err(super::observe::explain_livelock(
+                e,
+                at,
+                self.responder().world(),
+            ));
+        }
+        if self.sim.stats().steps % super::run::COLLAPSE_CHECK_STEPS == 0 {
+            if let Some(c) = self.responder().collapse() {
+                return Err(super::observe::collapse_error(c, self.responder().world()));
+            }
+        }
+        Ok(())
+    }
+
     /// Runs every step before `t`.
     fn run_before(&mut self, t: Time) -> Result<(), DevsError> {
         while self.sim.next_time() < t {
-            self.sim.step(&mut self.rec)?;
+            self.step()?;
         }
         Ok(())
     }
@@ -673,11 +693,11 @@ impl SectorSim {
             if self.rec.records.len() >= budget {
                 let now = self.sim.now();
                 while self.sim.next_time() == now {
-                    self.sim.step(&mut self.rec)?;
+                    self.step()?;
                 }
                 return Ok(Some(now.next_up()));
             }
-            self.sim.step(&mut self.rec)?;
+            self.step()?;
         }
         Ok(None)
     }
