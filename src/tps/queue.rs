@@ -279,6 +279,14 @@ impl<K: QueueKey> SlotQueue<K> {
         self.search(key);
     }
 
+    /// Frees the slots' nodes ahead of a renumbering, after which only
+    /// [`SlotQueue::renumbered`] may be called: the caller's renumbering lists then take
+    /// the nodes' place instead of adding to the run's peak memory.
+    pub fn release(&mut self) {
+        self.nodes = Vec::new();
+        self.min = None;
+    }
+
     /// The caller has renumbered its `n` slots (keys and all): files them afresh.
     pub fn renumbered(&mut self, n: usize, key: impl Fn(u32) -> K) {
         self.nodes.clear();

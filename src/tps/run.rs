@@ -26,13 +26,36 @@ pub(crate) struct Window {
     pub energy: f64,
     pub momentum: DVec3,
     pub momentum_scale: f64,
-    /// Unwrapped start positions of the mobile particles present; NaN for the others (a
-    /// quarter smaller than an `Option` per particle).
-    pub positions: Vec<DVec3>,
+    /// Unwrapped start positions of the mobile particles present ([`StartPosition::NONE`]
+    /// for the others).
+    pub positions: Vec<StartPosition>,
     pub transitions: u64,
     pub physics_events: u64,
     /// What the window counted before a resume, in models that no longer exist.
     pub carried: Carried,
+}
+
+/// A particle's unwrapped position at the start of a statistics window, in single
+/// precision: the window holds one for every particle for as long as it lasts, and at 24
+/// bytes it was the largest per-particle array of a run after the models' own. It only
+/// enters the mean squared displacement, whose absolute error per axis this bounds by
+/// 2^-24 |x| (3e-6 σ at 50 σ from the origin): far below the statistical error of a mean
+/// over any window long enough to measure one. The physics never reads it. NaN marks a
+/// particle whose displacement the window does not count (a quarter smaller than an
+/// `Option`).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(crate) struct StartPosition([f32; 3]);
+
+impl StartPosition {
+    pub const NONE: StartPosition = StartPosition([f32::NAN; 3]);
+
+    pub fn new(x: DVec3) -> StartPosition {
+        StartPosition(x.as_vec3().to_array())
+    }
+
+    pub fn get(self) -> Option<DVec3> {
+        (!self.0[0].is_nan()).then(|| glam::Vec3::from_array(self.0).as_dvec3())
+    }
 }
 
 /// A window's counts from the runs before a resume, added to those of this one.
@@ -65,11 +88,7 @@ impl Window {
             energy: self.energy,
             momentum: self.momentum,
             momentum_scale: self.momentum_scale,
-            positions: self
-                .positions
-                .iter()
-                .map(|x| (!x.is_nan()).then_some(*x))
-                .collect(),
+            positions: self.positions.iter().map(|x| x.get()).collect(),
             physics_events: self.physics_events,
             carried: Carried {
                 transitions: transitions - self.transitions + self.carried.transitions,
@@ -90,7 +109,7 @@ impl Window {
             positions: w
                 .positions
                 .into_iter()
-                .map(|x| x.unwrap_or(DVec3::NAN))
+                .map(|x| x.map_or(StartPosition::NONE, StartPosition::new))
                 .collect(),
             transitions,
             physics_events: w.physics_events,
@@ -126,9 +145,9 @@ impl Window {
             .iter()
             .map(|p| {
                 if p.is_mobile(world) {
-                    unwrapped_position(world, p, t)
+                    StartPosition::new(unwrapped_position(world, p, t))
                 } else {
-                    DVec3::NAN
+                    StartPosition::NONE
                 }
             })
             .collect();
@@ -180,7 +199,7 @@ pub(crate) fn window_stats(w: &Window, end: WindowEnd<'_>, provenance: Provenanc
     let mut msd = 0.0;
     let mut msd_n = 0usize;
     for i in mobile() {
-        if let Some(&x0) = w.positions.get(i).filter(|x| !x.is_nan()) {
+        if let Some(x0) = w.positions.get(i).and_then(|x| x.get()) {
             msd += (unwrapped_position(end.world, &end.parts[i], t) - x0).length_squared();
             msd_n += 1;
         }
@@ -486,7 +505,7 @@ impl TpsRun {
         self.responder_mut().reset_stats();
         self.trace.begin_window();
         // The old window's positions go before the new ones come: both at once would set
-        // the run's peak memory (24 bytes a particle).
+        // the run's peak memory (12 bytes a particle).
         self.window.positions = Vec::new();
         let r = self.responder();
         self.window = Window::start(r.world(), r.particles(), t, transitions, physics_events);
@@ -586,4 +605,28 @@ pub struct RunStats {
     /// The run was stopped by a signal before it reached its end; the figures cover what
     /// ran.
     pub interrupted: bool,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The window's start positions are one per particle for the whole window: a size test
+    /// keeps them from growing back (docs/tps.md, memory).
+    #[test]
+    fn start_positions_stay_small() {
+        assert_eq!(std::mem::size_of::<StartPosition>(), 12);
+    }
+
+    #[test]
+    fn start_position_keeps_what_it_marks() {
+        assert_eq!(StartPosition::NONE.get(), None);
+        let x = DVec3::new(49.9, -0.1, 1e-3);
+        let got = StartPosition::new(x).get().expect("a position was stored");
+        assert!((got - x).abs().max_element() <= x.abs().max_element() * f32::EPSILON as f64);
+        assert_eq!(
+            StartPosition::new(DVec3::new(3.0, 4.0, 0.5)).get(),
+            Some(DVec3::new(3.0, 4.0, 0.5))
+        );
+    }
 }

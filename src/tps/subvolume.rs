@@ -1246,6 +1246,8 @@ impl Subvolume {
         self.since_sort = 0;
         let n = self.hot.len();
         assert!(n < MARK as usize, "too many slots");
+        // The queue is filed afresh below: its nodes (8 bytes a slot) make room for `order`.
+        self.queue.release();
         let mut order: Vec<u32> = (0..n as u32).collect();
         let key = |k: u32| -> usize {
             if self.meta[k as usize].id == NONE {
@@ -1292,14 +1294,15 @@ impl Subvolume {
                 }
             }
         }
-        let filing = &self.filing;
-        self.queue.renumbered(n, |s| filing[s as usize].due());
         for l in self.local.iter_mut() {
             if *l != NONE {
                 *l = map[*l as usize];
             }
         }
         self.free = (n - self.free.len()..n).map(|k| k as u32).rev().collect();
+        drop(map);
+        let filing = &self.filing;
+        self.queue.renumbered(n, |s| filing[s as usize].due());
     }
 }
 
