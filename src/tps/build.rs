@@ -11,7 +11,7 @@ use super::msg::{Msg, Response, Tether, TetherEnd, Trajectory};
 use super::responder::{port, Link, Links, Particle, Responder};
 use super::ri::RandomImpulseGenerator;
 use super::state::TpsState;
-use super::subvolume::{Region, Subvolume};
+use super::subvolume::{Region, SpeciesOf, Subvolume};
 use super::tracker::{Lattice, Tracker};
 use super::world::World;
 use crate::devs::Coupled;
@@ -209,7 +209,9 @@ impl System {
                 p.links.iter().map(|l| l.tether).collect::<Vec<Tether>>(),
             )
         });
-        let species_of = Arc::new(self.particles.iter().map(|p| p.species).collect::<Vec<_>>());
+        let species_of = Arc::new(SpeciesOf::new(
+            &self.particles.iter().map(|p| p.species).collect::<Vec<_>>(),
+        ));
         let lattice = Lattice::new(&world, dims)?;
         let mut detector = Coupled::new("detector");
         detector.input("response").output("collision");

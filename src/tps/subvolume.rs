@@ -209,7 +209,7 @@ struct Hot {
 }
 
 /// Who a slot is: small, and read beside its trajectory. The species is the particle's,
-/// for good, so it is read from the shared `species_of` by id rather than kept per slot.
+/// for good, so it is read from the shared [`SpeciesOf`] by id rather than kept per slot.
 #[derive(Clone, Copy, Debug)]
 struct Meta {
     id: u32,
@@ -250,6 +250,51 @@ struct CellLink {
 }
 
 const UNLINKED: CellLink = CellLink { next: NONE };
+
+/// Each particle's species by id, shared by a detector's subvolumes. A scene whose
+/// particles are all of one species (a gas) keeps that one number instead of a list of
+/// them (2 bytes a particle).
+#[derive(Clone, Debug)]
+pub struct SpeciesOf {
+    n: usize,
+    /// Each particle's species; empty while all are `only`.
+    each: Vec<u16>,
+    only: u16,
+}
+
+impl SpeciesOf {
+    pub fn new(species: &[u16]) -> SpeciesOf {
+        let only = species.first().copied().unwrap_or(0);
+        let each = if species.iter().all(|&s| s == only) {
+            Vec::new()
+        } else {
+            species.to_vec()
+        };
+        SpeciesOf {
+            n: species.len(),
+            each,
+            only,
+        }
+    }
+
+    /// How many particles the system has.
+    pub fn len(&self) -> usize {
+        self.n
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.n == 0
+    }
+
+    #[inline]
+    pub fn get(&self, id: u32) -> u16 {
+        if self.each.is_empty() {
+            self.only
+        } else {
+            self.each[id as usize]
+        }
+    }
+}
 
 /// How this subvolume maps world positions into its grid, and what it owns.
 #[derive(Clone, Copy, Debug)]
@@ -302,7 +347,7 @@ pub struct Subvolume {
     /// The slots a neighbour scan reads, gathered before any is read.
     candidates: Vec<u32>,
     touched: Vec<u32>,
-    species_of: Arc<Vec<u16>>,
+    species_of: Arc<SpeciesOf>,
     /// Blocking needs nothing but the nearest image and a fixed contact distance: the
     /// neighbour scan's short path ([`Self::plain_blocking_event`]).
     plain_blocking: bool,
@@ -319,7 +364,7 @@ impl Subvolume {
     pub fn new(
         world: Arc<World>,
         region: Region,
-        species_of: Arc<Vec<u16>>,
+        species_of: Arc<SpeciesOf>,
         members: impl IntoIterator<Item = (Response, Vec<Tether>), IntoIter: ExactSizeIterator>,
     ) -> Subvolume {
         let members = members.into_iter();
@@ -417,7 +462,7 @@ impl Subvolume {
 
     #[inline]
     fn species(&self, m: &Meta) -> u16 {
-        self.species_of[m.id as usize]
+        self.species_of.get(m.id)
     }
 
     #[inline]
@@ -1534,5 +1579,23 @@ impl Clone for Subvolume {
         *uniform_blocking = src.uniform_blocking;
         *since_sort = src.since_sort;
         *stats = src.stats;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn species_of_one_species_keeps_no_list() {
+        let one = SpeciesOf::new(&[3; 1000]);
+        assert!(one.each.is_empty());
+        assert_eq!((one.len(), one.get(0), one.get(999)), (1000, 3, 3));
+        let mixed = SpeciesOf::new(&[0, 0, 2, 0, 1]);
+        assert_eq!(mixed.len(), 5);
+        assert_eq!(
+            (0..5).map(|i| mixed.get(i)).collect::<Vec<_>>(),
+            [0, 0, 2, 0, 1]
+        );
     }
 }
