@@ -30,35 +30,71 @@ pub(crate) struct Window {
     pub energy: f64,
     pub momentum: DVec3,
     pub momentum_scale: f64,
-    /// Unwrapped start positions of the mobile particles present ([`StartPosition::NONE`]
-    /// for the others).
-    pub positions: Vec<StartPosition>,
+    /// Unwrapped start positions of the mobile particles present (none for the others).
+    pub positions: StartPositions,
     pub transitions: u64,
     pub physics_events: u64,
     /// What the window counted before a resume, in models that no longer exist.
     pub carried: Carried,
 }
 
-/// A particle's unwrapped position at the start of a statistics window, in single
-/// precision: the window holds one for every particle for as long as it lasts, and at 24
-/// bytes it was the largest per-particle array of a run after the models' own. It only
-/// enters the mean squared displacement, whose absolute error per axis this bounds by
-/// 2^-24 |x| (3e-6 σ at 50 σ from the origin): far below the statistical error of a mean
-/// over any window long enough to measure one. The physics never reads it. NaN marks a
-/// particle whose displacement the window does not count (a quarter smaller than an
-/// `Option`).
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub(crate) struct StartPosition([f32; 3]);
+/// The particles' unwrapped positions at the start of a statistics window, in single
+/// precision where that rounds a coordinate by less than [`START_POSITION_ROUNDING`] of the
+/// smallest particle diameter, else in double. The window holds one for every particle for
+/// as long as it lasts, and at 24 bytes it was the largest per-particle array of a run
+/// after the models' own. Only the mean squared displacement reads them: single precision
+/// errs by 2^-24 |x| per axis (3e-6 σ at 50 σ from the origin), which biases a mean over
+/// the particles by its square only; a space whose coordinates reach 2^24 × 1e-4 σ ≈ 1 700
+/// σ from the origin (a box of ~10^7 particles, or a small scene placed far out) keeps
+/// double. NaN marks a particle whose displacement the window does not count (a quarter
+/// smaller than an `Option`).
+#[derive(Clone, Debug, PartialEq)]
+pub(crate) enum StartPositions {
+    Single(Vec<[f32; 3]>),
+    Double(Vec<DVec3>),
+}
 
-impl StartPosition {
-    pub const NONE: StartPosition = StartPosition([f32::NAN; 3]);
+/// Largest rounding of a start position allowed in single precision, relative to the
+/// smallest particle diameter (see [`StartPositions`]).
+pub const START_POSITION_ROUNDING: f64 = 1e-4;
 
-    pub fn new(x: DVec3) -> StartPosition {
-        StartPosition(x.as_vec3().to_array())
+impl StartPositions {
+    /// The positions `xs` (none: not counted) in the precision `world`'s extent allows.
+    pub fn new(world: &World, xs: impl ExactSizeIterator<Item = Option<DVec3>>) -> Self {
+        let (lo, len) = (world.space.lo(), world.space.box_len());
+        // Unwrapped coordinates of a periodic space drift out of it: allow a box's worth.
+        let reach = (lo.abs() + len).max_element() + len.max_element();
+        let diameter = world
+            .species
+            .iter()
+            .map(|s| 2.0 * s.radius)
+            .fold(f64::INFINITY, f64::min);
+        if reach * f64::from(f32::EPSILON) <= START_POSITION_ROUNDING * diameter {
+            let single = |x: Option<DVec3>| x.map_or([f32::NAN; 3], |x| x.as_vec3().to_array());
+            StartPositions::Single(xs.map(single).collect())
+        } else {
+            StartPositions::Double(xs.map(|x| x.unwrap_or(DVec3::NAN)).collect())
+        }
     }
 
-    pub fn get(self) -> Option<DVec3> {
-        (!self.0[0].is_nan()).then(|| glam::Vec3::from_array(self.0).as_dvec3())
+    /// Particle `i`'s start position, if the window counts it.
+    pub fn get(&self, i: usize) -> Option<DVec3> {
+        let x = match self {
+            StartPositions::Single(v) => glam::Vec3::from_array(*v.get(i)?).as_dvec3(),
+            StartPositions::Double(v) => *v.get(i)?,
+        };
+        (!x.x.is_nan()).then_some(x)
+    }
+
+    pub fn len(&self) -> usize {
+        match self {
+            StartPositions::Single(v) => v.len(),
+            StartPositions::Double(v) => v.len(),
+        }
+    }
+
+    fn empty() -> Self {
+        StartPositions::Double(Vec::new())
     }
 }
 
@@ -92,7 +128,9 @@ impl Window {
             energy: self.energy,
             momentum: self.momentum,
             momentum_scale: self.momentum_scale,
-            positions: self.positions.iter().map(|x| x.get()).collect(),
+            positions: (0..self.positions.len())
+                .map(|i| self.positions.get(i))
+                .collect(),
             physics_events: self.physics_events,
             carried: Carried {
                 transitions: transitions - self.transitions + self.carried.transitions,
@@ -103,18 +141,14 @@ impl Window {
     }
 
     /// The window of `w` continued in models whose transition count is `transitions` now.
-    pub(crate) fn restore(w: WindowState, transitions: u64) -> Window {
+    pub(crate) fn restore(world: &World, w: WindowState, transitions: u64) -> Window {
         Window {
             t: w.t,
             wall: Instant::now(),
             energy: w.energy,
             momentum: w.momentum,
             momentum_scale: w.momentum_scale,
-            positions: w
-                .positions
-                .into_iter()
-                .map(|x| x.map_or(StartPosition::NONE, StartPosition::new))
-                .collect(),
+            positions: StartPositions::new(world, w.positions.into_iter()),
             transitions,
             physics_events: w.physics_events,
             carried: w.carried,
@@ -129,7 +163,7 @@ impl Window {
             energy: 0.0,
             momentum: DVec3::ZERO,
             momentum_scale: 0.0,
-            positions: Vec::new(),
+            positions: StartPositions::empty(),
             transitions: 0,
             physics_events: 0,
             carried: Carried::default(),
@@ -145,16 +179,12 @@ impl Window {
         physics_events: u64,
     ) -> Window {
         let (energy, momentum, momentum_scale) = kinetics(world, parts);
-        let positions = parts
-            .iter()
-            .map(|p| {
-                if p.is_mobile(world) {
-                    StartPosition::new(unwrapped_position(world, p, t))
-                } else {
-                    StartPosition::NONE
-                }
-            })
-            .collect();
+        let positions = StartPositions::new(
+            world,
+            parts
+                .iter()
+                .map(|p| p.is_mobile(world).then(|| unwrapped_position(world, p, t))),
+        );
         Window {
             t,
             wall: Instant::now(),
@@ -203,7 +233,7 @@ pub(crate) fn window_stats(w: &Window, end: WindowEnd<'_>, provenance: Provenanc
     let mut msd = 0.0;
     let mut msd_n = 0usize;
     for i in mobile() {
-        if let Some(x0) = w.positions.get(i).and_then(|x| x.get()) {
+        if let Some(x0) = w.positions.get(i) {
             msd += (unwrapped_position(end.world, &end.parts[i], t) - x0).length_squared();
             msd_n += 1;
         }
@@ -491,7 +521,8 @@ impl TpsRun {
     /// Continues the statistics window `w` (taken by [`TpsRun::window_state`] of the run
     /// this one resumes).
     pub fn restore_window(&mut self, w: WindowState) {
-        self.window = Window::restore(w, self.sim.stats().transitions());
+        let transitions = self.sim.stats().transitions();
+        self.window = Window::restore(self.responder().world(), w, transitions);
         // The fresh models' stale count starts now; the window carries the earlier one.
         self.responder_mut().reset_stats();
     }
@@ -528,7 +559,7 @@ impl TpsRun {
         self.trace.begin_window();
         // The old window's positions go before the new ones come: both at once would set
         // the run's peak memory (12 bytes a particle).
-        self.window.positions = Vec::new();
+        self.window.positions = StartPositions::empty();
         let r = self.responder();
         self.window = Window::start(r.world(), r.particles(), t, transitions, physics_events);
     }
@@ -633,22 +664,37 @@ pub struct RunStats {
 mod tests {
     use super::*;
 
-    /// The window's start positions are one per particle for the whole window: a size test
-    /// keeps them from growing back (docs/tps.md, memory).
+    /// The window's start positions are one per particle for the whole window: single
+    /// precision where it is accurate enough, double where it is not.
     #[test]
-    fn start_positions_stay_small() {
-        assert_eq!(std::mem::size_of::<StartPosition>(), 12);
-    }
-
-    #[test]
-    fn start_position_keeps_what_it_marks() {
-        assert_eq!(StartPosition::NONE.get(), None);
+    fn start_positions_are_single_only_where_accurate() {
+        use crate::tps::world::{Space, Species};
+        let bead = Species {
+            name: "bead".into(),
+            radius: 0.5,
+            mass: 1.0,
+            ri: None,
+            valence: 0,
+        };
+        let boxed = |side: f64| Space::Box {
+            size: DVec3::splat(side),
+            periodic: [true; 3],
+        };
+        let mut world = World::new(vec![bead], boxed(50.0), 1);
         let x = DVec3::new(49.9, -0.1, 1e-3);
-        let got = StartPosition::new(x).get().expect("a position was stored");
+        let xs = [Some(x), None, Some(DVec3::new(3.0, 4.0, 0.5))];
+        let p = StartPositions::new(&world, xs.into_iter());
+        assert!(matches!(p, StartPositions::Single(_)), "{p:?}");
+        assert_eq!(std::mem::size_of::<[f32; 3]>(), 12);
+        let got = p.get(0).expect("a position was stored");
         assert!((got - x).abs().max_element() <= x.abs().max_element() * f32::EPSILON as f64);
-        assert_eq!(
-            StartPosition::new(DVec3::new(3.0, 4.0, 0.5)).get(),
-            Some(DVec3::new(3.0, 4.0, 0.5))
-        );
+        assert_eq!(p.get(1), None);
+        assert_eq!(p.get(2), Some(DVec3::new(3.0, 4.0, 0.5)));
+        assert_eq!(p.get(3), None);
+        // A box reaching 1e6 rounds by 0.06 in single precision: double it is.
+        world.space = boxed(1e6);
+        let p = StartPositions::new(&world, xs.into_iter());
+        assert_eq!(p.get(0), Some(x));
+        assert!(matches!(p, StartPositions::Double(_)), "{p:?}");
     }
 }

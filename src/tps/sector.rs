@@ -1460,7 +1460,7 @@ impl SectorRun {
 
     /// Continues the statistics window `w` of the run this one resumes.
     pub fn restore_window(&mut self, w: super::run::WindowState) {
-        self.window = Window::restore(w, self.transitions);
+        self.window = Window::restore(&self.system.world, w, self.transitions);
     }
 
     /// Runs every event up to and including `until`.
