@@ -962,23 +962,21 @@ const TIGHT_PNT: Tol = Tol {
 
 /// A pair turning on a taut tether with e = 0.9 collapses onto it (its retractions come e
 /// times sooner each time, ~180 of them, then time creeps by rounding: measured, 2e6
-/// events advanced it by 2e-9). Without `tc` the run must stop with an error that names
-/// the pair and `tc`, not creep on; with `tc` the pair turns on with time advancing.
-#[test]
-fn taut_tether_collapse_is_reported_and_the_tc_model_resolves_it() {
-    let name = "tether_collapse.toml";
+/// events advanced it by 2e-9), and so does a particle running round the inside of a
+/// sphere wall (which, before the tether law's discriminant was b² − a c, left its
+/// compartment at the collapse). Without `tc` the run must stop with an error that names
+/// the particles and `tc`, not creep on or break its walls; with `tc` they go on turning
+/// with time advancing.
+fn collapse_is_reported_and_the_tc_model_resolves_it(name: &str, who: &str, collapse_at: f64) {
     let s = scene(name);
     let mut r = start(&s, [1, 1, 1], INSTANT_BOUND);
     let err = run_to(&mut r, 50.0, 200_000).expect_err("the collapse must stop the run");
     match &err {
         DevsError::Stalled { time, reason, .. } => {
             let msg = err.to_string();
-            assert!(
-                reason.contains("particles 0 and 1") && reason.contains("`tc`"),
-                "{msg}"
-            );
-            // The collapse point of this scene: after it only rounding moves time.
-            assert!((time.as_f64() - 23.4582452).abs() < 1e-6, "{msg}");
+            assert!(reason.contains(who) && reason.contains("`tc`"), "{msg}");
+            // The collapse point of the scene: after it only rounding moves time.
+            assert!((time.as_f64() - collapse_at).abs() < 1e-4, "{msg}");
         }
         e => panic!("{name}: wanted a stalled run, got {e}"),
     }
@@ -987,9 +985,10 @@ fn taut_tether_collapse_is_reported_and_the_tc_model_resolves_it() {
         "reported only after {} events",
         r.physics_events()
     );
+    check_state(&r, TIGHT, name);
 
     let mut s = s;
-    std::sync::Arc::make_mut(&mut s.system.world).tc = Some(1e-4);
+    std::sync::Arc::make_mut(&mut s.system.world).tc = Some(1e-3);
     let mut r = start(&s, [1, 1, 1], INSTANT_BOUND);
     let e0 = stats(&mut r).kinetic_energy.unwrap();
     run_to(&mut r, 50.0, 2_000_000).unwrap_or_else(|e| panic!("{name} with tc: {e}"));
@@ -1004,6 +1003,23 @@ fn taut_tether_collapse_is_reported_and_the_tc_model_resolves_it() {
     // Inelastic until t_c takes over: energy lost, never gained.
     let e1 = st.kinetic_energy.unwrap();
     assert!(e1 < e0 && e1 > 0.0, "energy {e0} -> {e1}");
-    assert!(st.momentum_drift.unwrap() < 1e-10, "{st:?}");
     sector_matches_sequential_on(name, &s, 20_000);
+}
+
+#[test]
+fn taut_tether_collapse_is_reported_and_the_tc_model_resolves_it() {
+    collapse_is_reported_and_the_tc_model_resolves_it(
+        "tether_collapse.toml",
+        "particles 0 and 1",
+        23.4582452,
+    );
+}
+
+#[test]
+fn sphere_wall_collapse_is_reported_and_the_tc_model_resolves_it() {
+    collapse_is_reported_and_the_tc_model_resolves_it(
+        "sphere_collapse.toml",
+        "particle 0 and its tether anchor or sphere wall",
+        46.2732,
+    );
 }

@@ -187,7 +187,11 @@ pub fn predict_tethering(dx: DVec3, dv: DVec3, d_t: f64) -> Option<f64> {
     if c >= 0.0 && b >= 0.0 {
         return Some(0.0);
     }
-    let disc = discriminant(dx, dv, d_t);
+    // b² − a c itself, not the Lagrange form: inside (c < 0) it is a sum of two terms ≥ 0,
+    // exact to rounding, while a d² − |Δx × Δv|² cancels to noise at the tether's length.
+    // There a pair moving out at a grazing 1e-16 of its speed was given the root −c/b
+    // (32 time units) instead of ~1e-7, and left its sphere wall for good.
+    let disc = b * b - a * c;
     if disc < 0.0 {
         // Only reachable for c > 0 and b < 0 (see above).
         return Some(-2.0 * b / a);
@@ -817,6 +821,36 @@ mod tests {
             let r = separation_at(dx, dv, t);
             assert!((r - d_t).abs() < 4.0 * EPS * d_t, "r − d_t = {:e}", r - d_t);
         }
+    }
+
+    #[test]
+    fn grazing_tether_a_hair_inside_retracts_at_once() {
+        // Tangential motion a hair inside d_t, moving out at ~1e-16 of the speed: the
+        // separation reaches d_t after ≈ √(−c/a), whatever the sign of the tiny b. The
+        // Lagrange form of the discriminant cancelled to 0 here and gave −c/b = 32
+        // (a particle on a sphere wall then left its compartment).
+        let mut rng = test_rng(11);
+        let mut checked = 0;
+        for _ in 0..1000 {
+            let d_t = uniform_in(&mut rng, 0.5, 8.0);
+            let dir = standard_normal3(&mut rng).normalize();
+            let dx = dir * d_t * (1.0 - 4.0 * EPS);
+            let g = standard_normal3(&mut rng);
+            let tangent = (g - dir * g.dot(dir)).normalize() * uniform_in(&mut rng, 0.1, 3.0);
+            let dv = tangent + dir * (tangent.length() * 1e-16);
+            let (a, b, c) = separation_quadratic(dx, dv, d_t);
+            if c >= 0.0 || b <= 0.0 {
+                continue;
+            }
+            let t = predict_tethering(dx, dv, d_t).unwrap();
+            let graze = (-c / a).sqrt();
+            assert!(
+                t > 0.0 && t <= 1.01 * graze,
+                "t = {t:e}, √(−c/a) = {graze:e}"
+            );
+            checked += 1;
+        }
+        assert!(checked > 100, "{checked}");
     }
 
     #[test]
