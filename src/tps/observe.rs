@@ -275,11 +275,11 @@ fn collapse_remedy(world: &World) -> String {
     )
 }
 
-/// The error for an inelastic collapse the responder saw ([`Responder::collapse`]): at `t`,
-/// particle `i` and `j` (`NONE`: its anchor or a sphere wall) kept sliding on their
-/// constraint.
+/// The error for an inelastic collapse the responder saw
+/// ([`Responder::check_collapse`]): at `t`, particle `i` and `j` (`NONE`: its anchor or a
+/// sphere wall) kept sliding on their constraint.
 ///
-/// [`Responder::collapse`]: super::responder::Responder::collapse
+/// [`Responder::check_collapse`]: super::responder::Responder::check_collapse
 pub fn collapse_error((t, i, j): (Time, u32, u32), world: &World) -> DevsError {
     let who = if j == crate::tps::msg::NONE {
         format!("particle {i} and its tether anchor or sphere wall")

@@ -16,7 +16,7 @@ use super::msg::{
 use super::physics;
 use super::rng::{exponential, keyed_rng, standard_normal3, uniform01, DrawKind};
 use super::world::{Wall, World};
-use crate::devs::{Atomic, Bag, Outbox, Outgoing, PortId, Time};
+use crate::devs::{Atomic, Bag, DevsError, Outbox, Outgoing, PortId, Time};
 
 /// Output ports of the responder.
 pub mod port {
@@ -410,18 +410,27 @@ impl Responder {
         }
     }
 
-    /// Where and for which pair (the second `NONE` for an anchor or a wall) the responder saw
-    /// an inelastic collapse onto a tether or a sphere wall, if it did: a run of
-    /// [`COLLAPSE_RUN`] sliding retractions in a scene with e < 1 and no `tc`.
-    pub fn collapse(&self) -> Option<(Time, u32, u32)> {
-        self.collapse.found
+    /// What both engines call after each step, `steps` being their kernel's count: every
+    /// [`super::run::COLLAPSE_CHECK_STEPS`] steps, an inelastic collapse onto a tether or a
+    /// sphere wall seen so far (a run of [`COLLAPSE_RUN`] sliding retractions of one pair
+    /// in a scene with e < 1 and no `tc`) is the run's error.
+    pub fn check_collapse(&self, steps: u64) -> Result<(), DevsError> {
+        if steps % super::run::COLLAPSE_CHECK_STEPS != 0 {
+            return Ok(());
+        }
+        match self.collapse.found {
+            Some(c) => Err(super::observe::collapse_error(c, &self.world)),
+            None => Ok(()),
+        }
     }
 
-    /// Notes a retraction of (i, j) at a curved constraint with outward normal speed
-    /// `normal` at relative speed `speed`, where collapse is possible.
-    fn watch_retraction(&mut self, i: u32, j: u32, normal: f64, speed: f64, t: Time) {
+    /// Notes a retraction of (i, j) at a curved constraint, `dx` pointing outwards along
+    /// it and `dv` the relative velocity, where collapse is possible (e < 1, no `tc`).
+    fn watch_retraction(&mut self, i: u32, j: u32, dx: DVec3, dv: DVec3, t: Time) {
         if self.world.restitution < 1.0 && self.world.tc.is_none() {
-            let sliding = physics::sliding_retraction(normal, speed);
+            let dist = dx.length();
+            let normal = if dist > 0.0 { dx.dot(dv) / dist } else { 0.0 };
+            let sliding = physics::sliding_retraction(normal, dv.length());
             self.collapse.retraction(i, j, sliding, t);
         }
     }
@@ -652,8 +661,7 @@ impl Responder {
                     strain = (dist - d) / d;
                     // Found coming back inside, the retraction is a null event of rounding
                     // (the pair slides on its tether): it counts as sliding too.
-                    let normal = if dist > 0.0 { dx.dot(dv) / dist } else { 0.0 };
-                    self.watch_retraction(c.i, c.j, normal, dv.length(), t);
+                    self.watch_retraction(c.i, c.j, dx, dv, t);
                     if !approaching && dist > 0.0 {
                         // A tether from outside a loaded group pulls the group whole.
                         let n = dx / dist;
@@ -697,8 +705,7 @@ impl Responder {
                 // Δv = 0 − v; separating when Δx·Δv > 0. The anchor is immovable (inverse
                 // mass 0) and pulls a loaded member's group whole.
                 let inv = self.body_inv_mass(c.i, NONE);
-                let normal = if dist > 0.0 { dx.dot(-v) / dist } else { 0.0 };
-                self.watch_retraction(c.i, NONE, normal, v.length(), t);
+                self.watch_retraction(c.i, NONE, dx, -v, t);
                 if dx.dot(-v) > 0.0 && dist > 0.0 && inv > 0.0 {
                     let jimp = physics::collision_impulse(dx / dist, -v, inv, 0.0, e);
                     self.kick_body(c.i, NONE, jimp, t);
@@ -734,7 +741,7 @@ impl Responder {
                 // impulse, so it keeps moving together instead of colliding with itself.
                 let inv = self.body_inv_mass(c.i, NONE);
                 if let Wall::SphereInside { .. } = wall {
-                    self.watch_retraction(c.i, NONE, v.dot(n), v.length(), t);
+                    self.watch_retraction(c.i, NONE, n, v, t);
                 }
                 let jw = match wall {
                     _ if !moving_out => DVec3::ZERO,

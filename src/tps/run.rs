@@ -56,7 +56,7 @@ pub(crate) enum StartPositions {
 
 /// Largest rounding of a start position allowed in single precision, relative to the
 /// smallest particle diameter (see [`StartPositions`]).
-pub const START_POSITION_ROUNDING: f64 = 1e-4;
+pub(crate) const START_POSITION_ROUNDING: f64 = 1e-4;
 
 impl StartPositions {
     /// The positions `xs` (none: not counted) in the precision `world`'s extent allows.
@@ -397,11 +397,7 @@ impl TpsRun {
         };
         match self.sim.step(&mut obs) {
             Ok(stepped) => {
-                if self.sim.stats().steps % COLLAPSE_CHECK_STEPS == 0 {
-                    if let Some(c) = self.responder().collapse() {
-                        return Err(super::observe::collapse_error(c, self.responder().world()));
-                    }
-                }
+                self.responder().check_collapse(self.sim.stats().steps)?;
                 Ok(stepped.is_some())
             }
             Err(e) => {

@@ -670,12 +670,7 @@ impl SectorSim {
                 self.responder().world(),
             ));
         }
-        if self.sim.stats().steps % super::run::COLLAPSE_CHECK_STEPS == 0 {
-            if let Some(c) = self.responder().collapse() {
-                return Err(super::observe::collapse_error(c, self.responder().world()));
-            }
-        }
-        Ok(())
+        self.responder().check_collapse(self.sim.stats().steps)
     }
 
     /// Runs every step before `t`.
