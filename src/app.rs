@@ -246,7 +246,10 @@ pub fn tps_session(scene: &Scene, text: &str, args: &RunArgs) -> AppResult<Sessi
     let (run, engine_label) = AnyTpsRun::new(
         &scene.system,
         &args.engine,
-        args.threads,
+        &SectorOptions {
+            threads: args.threads,
+            ..SectorOptions::default()
+        },
         args.trace.is_some(),
     )?;
     let plan = RunPlan {
@@ -528,14 +531,13 @@ pub fn bench_gas(
     sector: &SectorOptions,
 ) -> AppResult<String> {
     let scene = parse_scene(&gas_scene(o)?, "<gas>")?;
-    let threads = sector.threads;
     if engine_name == "both" {
         return bench_both(&scene, events, sector);
     }
     // What is resident before the models exist: the scene, not the parse's high-water mark
     // (a 10^6-particle scene's text and TOML tree peak far above what stays).
     let rss0 = resident_rss();
-    let (mut run, label) = AnyTpsRun::new(&scene.system, engine_name, threads, false)?;
+    let (mut run, label) = AnyTpsRun::new(&scene.system, engine_name, sector, false)?;
     // Melt and equilibrate a little before timing.
     run.run_events(scene.system.n() as u64, |_, _| {})?;
     run.begin_window();

@@ -9,6 +9,11 @@ use clap::{Args, Parser, Subcommand};
 
 use tps_devs::devstone::{self, DevstoneConfig, EngineKind, ModelKind};
 
+/// The system allocator with huge pages for the large particle arrays of 10^6-particle
+/// scenes (the `huge-pages` crate says why and what it measured).
+#[global_allocator]
+static ALLOCATOR: huge_pages::HugePageAlloc = huge_pages::HugePageAlloc;
+
 #[derive(Parser)]
 #[command(
     name = "tps-devs",

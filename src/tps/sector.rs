@@ -2154,13 +2154,10 @@ impl AnyTpsRun {
     pub fn new(
         system: &System,
         engine: &str,
-        threads: Option<usize>,
+        opts: &SectorOptions,
         keep_trace: bool,
     ) -> Result<(AnyTpsRun, String), String> {
-        let opts = SectorOptions {
-            threads,
-            ..SectorOptions::default()
-        };
+        let threads = opts.threads;
         let seq = || -> Result<AnyTpsRun, String> {
             super::run::TpsRun::new(system.build("TPS"), Engine::Sequential, keep_trace)
                 .map(|r| AnyTpsRun::Sequential(Box::new(r)))
@@ -2169,7 +2166,7 @@ impl AnyTpsRun {
         match engine {
             "sequential" => Ok((seq()?, "sequential".into())),
             "parallel" => Ok((
-                AnyTpsRun::Sectors(Box::new(SectorRun::new(system, &opts, keep_trace)?)),
+                AnyTpsRun::Sectors(Box::new(SectorRun::new(system, opts, keep_trace)?)),
                 "parallel".into(),
             )),
             "auto" => {
@@ -2190,7 +2187,7 @@ impl AnyTpsRun {
                 match why_not {
                     Some(r) => Ok((seq()?, format!("auto: sequential ({r})"))),
                     None => Ok((
-                        AnyTpsRun::Sectors(Box::new(SectorRun::new(system, &opts, keep_trace)?)),
+                        AnyTpsRun::Sectors(Box::new(SectorRun::new(system, opts, keep_trace)?)),
                         "auto: parallel".into(),
                     )),
                 }
