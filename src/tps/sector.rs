@@ -245,8 +245,11 @@ struct Plan {
     /// What a fresh build of the sector simulates: the halo and a margin, so that the
     /// models can be kept across windows while particles drift.
     build_mask: Vec<bool>,
-    /// Displacement allowance of each own particle (same order as `own`).
+    /// Displacement allowance of each own particle (same order as `own`); none is below
+    /// the round's δ.
     allowance: Vec<f64>,
+    /// The largest speed of an own particle at the boundary.
+    speed_max: f64,
 }
 
 /// Sector `k`'s part of a round from the committed state: its own particles (by their
@@ -261,7 +264,9 @@ fn plan_sector(state: &TpsState, s: Slabs, delta: f64, halo: f64, k: usize) -> P
         mask: vec![false; n],
         build_mask: vec![false; n],
         allowance: Vec::new(),
+        speed_max: 0.0,
     };
+    let mut v2_max = 0.0f64;
     for (i, p) in state.particles.iter().enumerate() {
         if !p.present {
             continue;
@@ -273,6 +278,7 @@ fn plan_sector(state: &TpsState, s: Slabs, delta: f64, halo: f64, k: usize) -> P
             plan.mask[i] = true;
             let d = s.depth(u, k);
             plan.allowance.push(delta + (d - halo).max(0.0));
+            v2_max = v2_max.max(p.traj.v.length_squared());
         } else {
             let d = s.distance_to(u, k);
             plan.mask[i] = d <= halo;
@@ -290,6 +296,7 @@ fn plan_sector(state: &TpsState, s: Slabs, delta: f64, halo: f64, k: usize) -> P
     for (b, &m) in plan.build_mask.iter_mut().zip(&plan.mask) {
         *b |= m;
     }
+    plan.speed_max = v2_max.sqrt();
     plan
 }
 
@@ -351,6 +358,9 @@ struct SectorSim {
     /// repeats).
     matched: Option<Time>,
     dirty: Vec<u32>,
+    /// Set when the whole of the last window was committed from these models: their own
+    /// particles then, which are the committed ones (the re-synchronisation skips them).
+    committed_own: Option<Vec<bool>>,
     /// Which particles these models hold: the responder's `present` flags, kept here
     /// from the logs (a particle leaves or enters only with a trajectory update), so that
     /// a window need not read every particle of the system to know.
@@ -400,6 +410,7 @@ impl SectorSim {
             reuse: None,
             matched: None,
             dirty: Vec::new(),
+            committed_own: None,
             present,
         })
     }
@@ -426,6 +437,7 @@ impl SectorSim {
             reuse: None,
             matched: self.matched,
             dirty: self.dirty.clone(),
+            committed_own: None,
             present: self.present.clone(),
         })
     }
@@ -448,6 +460,7 @@ impl SectorSim {
         dst.touched.clone_from(&self.touched);
         dst.matched = self.matched;
         dst.dirty.clone_from(&self.dirty);
+        dst.committed_own = None;
         dst.present.clone_from(&self.present);
         dst.spare = None;
         dst.catch_up = None;
@@ -564,10 +577,21 @@ impl SectorSim {
         state: &TpsState,
         changed: &Option<(Time, Vec<u32>)>,
     ) -> Result<bool, String> {
+        // Only present copies can differ, and of those not the own particles of a window
+        // committed whole from these models.
+        let own = self.committed_own.take();
+        let present = &self.present;
+        let may_differ =
+            |i: u32| present[i as usize] && !own.as_ref().is_some_and(|o| o[i as usize]);
         let candidates: Option<Vec<u32>> = match (self.matched, changed) {
             (Some(m), Some((from, ids))) if m == *from => {
-                let mut c = self.dirty.clone();
-                c.extend_from_slice(ids);
+                let mut c: Vec<u32> = self
+                    .dirty
+                    .iter()
+                    .chain(ids)
+                    .copied()
+                    .filter(|&i| may_differ(i))
+                    .collect();
                 c.sort_unstable();
                 c.dedup();
                 Some(c)
@@ -575,7 +599,7 @@ impl SectorSim {
             _ => None,
         };
         let parts = self.responder().particles();
-        let all = 0..parts.len() as u32;
+        let all = (0..parts.len() as u32).filter(|&i| may_differ(i));
         let ids: Box<dyn Iterator<Item = u32> + '_> = match &candidates {
             Some(c) => Box::new(c.iter().copied()),
             None => Box::new(all),
@@ -583,9 +607,6 @@ impl SectorSim {
         let mut msgs = Vec::new();
         for i in ids {
             let (mine, truth) = (&parts[i as usize], &state.particles[i as usize]);
-            if !mine.present {
-                continue;
-            }
             if !bonds::same_bonds(mine, truth) {
                 return Ok(false);
             }
@@ -858,6 +879,9 @@ struct Speculation {
     stopped: Option<Time>,
     /// Each own particle's largest displacement from its place at the window's start.
     disp: Vec<(u32, f64)>,
+    /// Instead of `disp`, one bound on every own particle's displacement, where that bound
+    /// is within the smallest allowance (no own particle can have exceeded its own).
+    disp_bound: Option<f64>,
     /// Own particles that went beyond their allowance, and when.
     violators: Vec<(u32, Time)>,
     /// The sector's plan, when it made it (the window's first run).
@@ -1104,6 +1128,8 @@ impl SectorTask {
             }
             None => (SectorSim::build(system, state, Some(mask))?, true, 0),
         };
+        // What the last commit left is for the synchronisation just done, or for none.
+        sim.committed_own = None;
         if !matches!(round.replay, Some(Replay::Forks)) {
             // Built or synchronised: every copy equals the committed state now.
             sim.matched = Some(t_w);
@@ -1200,11 +1226,27 @@ impl SectorTask {
             snapshots,
             stopped,
             disp: Vec::new(),
+            disp_bound: None,
             violators: Vec::new(),
             plan: None,
             part,
         };
-        if check {
+        // A particle's displacement is at most its path length, at most the window's largest
+        // speed times its length: where that is within δ, every allowance holds.
+        let bound = if check {
+            let v2 = spec
+                .by_particle
+                .iter()
+                .filter(|u| u.3 && plan.is_own[u.0 as usize])
+                .map(|u| u.2.v.length_squared())
+                .fold(0.0f64, f64::max);
+            let bound = plan.speed_max.max(v2.sqrt()) * t_end.since(t_w);
+            (bound * (1.0 + 1e-9) <= round.delta).then_some(bound)
+        } else {
+            None
+        };
+        spec.disp_bound = bound;
+        if check && bound.is_none() {
             let world = &system.world;
             let mut segs = Vec::new();
             for (&i, &allow) in plan.own.iter().zip(&plan.allowance) {
@@ -1699,9 +1741,16 @@ impl SectorRun {
         let t_w = self.state.t;
         let n = self.state.particles.len();
         let mut disp = vec![0.0f64; n];
-        for s in specs {
+        for (k, s) in specs.iter().enumerate() {
             for &(i, d) in &s.disp {
                 disp[i as usize] = d;
+            }
+            if let Some(b) = s.disp_bound {
+                for (d, &o) in disp.iter_mut().zip(owner) {
+                    if o as usize == k {
+                        *d = b;
+                    }
+                }
             }
         }
         let d_max = disp.iter().copied().fold(0.0, f64::max);
@@ -1955,6 +2004,7 @@ impl SectorRun {
                 for (i, p, st) in part.changed {
                     set(i, p, st);
                 }
+                sim.committed_own = Some(plans[k].is_own.clone());
             }
             sim.touched.clear();
             let (tr, stale) = sim.take_counts();
