@@ -338,3 +338,22 @@ fn wrong_valence_of_halo_copies_is_caught() {
     let p = par.parallel.unwrap();
     assert!(p.halo_failures > 0, "{p:?}");
 }
+
+/// `--engine auto` takes the sector engine only with two threads, a thin halo and an idle
+/// machine. The halo share is 2 · cuts · (reach + 2δ) / L with two periodic slabs: a dilute
+/// gas of 4,000 at η = 0.02 has L = 47.1 and share 0.144 (under the 0.17 bound), the same
+/// number at η = 0.3 has L = 19.0 and share 0.357.
+#[test]
+fn auto_takes_the_sector_engine_only_where_it_pays() {
+    use tps_devs::tps::sector::auto_sequential_reason;
+    let dilute = gas(4000, 0.02, 1, Lattice::Random, None);
+    let dense = gas(4000, 0.3, 1, Lattice::Random, None);
+    assert_eq!(auto_sequential_reason(&dilute.system, 2, Some(0.0)), None);
+    assert_eq!(auto_sequential_reason(&dilute.system, 2, None), None);
+    let why = auto_sequential_reason(&dense.system, 2, Some(0.0)).expect("dense: sequential");
+    assert!(why.contains("halo share 0.36"), "{why}");
+    let why = auto_sequential_reason(&dilute.system, 1, Some(0.0)).expect("one thread");
+    assert!(why.contains("one thread"), "{why}");
+    let why = auto_sequential_reason(&dilute.system, 2, Some(1e6)).expect("busy machine");
+    assert!(why.contains("busy"), "{why}");
+}

@@ -184,6 +184,25 @@ impl Slabs {
         self.len / self.count as f64
     }
 
+    /// The halo every sector simulates beyond its slab for a displacement allowance
+    /// `delta`: a little more than reach + 2δ, so rounding in the checks cannot eat the
+    /// margin.
+    fn halo(&self, world: &World, delta: f64) -> f64 {
+        world.reach + 2.0 * delta * (1.0 + 1e-9) + 1e-12 * self.len
+    }
+
+    /// The work the halo copies add, as a share of the whole, in a uniform scene: each
+    /// cut between slabs (`count` of them on a periodic axis, one fewer on a walled one)
+    /// has a halo on either side.
+    fn halo_share(&self, halo: f64) -> f64 {
+        let cuts = if self.periodic {
+            self.count
+        } else {
+            self.count - 1
+        };
+        2.0 * cuts as f64 * halo / self.len
+    }
+
     /// Coordinate along the axis, relative to `lo` (wrapped on a periodic axis).
     fn coord(&self, x: DVec3) -> f64 {
         let u = x[self.axis] - self.lo;
@@ -1350,8 +1369,7 @@ impl SectorRun {
             ));
         }
         let slabs = Slabs::new(world, sectors);
-        // A little more than reach + 2δ, so rounding in the checks cannot eat the margin.
-        let halo = world.reach + 2.0 * delta * (1.0 + 1e-9) + 1e-12 * slabs.len;
+        let halo = slabs.halo(world, delta);
         let serial_reason = serial_reason(world).or_else(|| {
             state
                 .responder
@@ -2191,11 +2209,55 @@ pub enum AnyTpsRun {
     Sectors(Box<SectorRun>),
 }
 
-/// From how many particles `--engine auto` takes the sector engine; `None`: never yet. On
-/// 2 cores the sector engine has not beaten the sequential one on any scene measured (0.8×
-/// at 10^4 and 10^5 particles on a quiet machine: docs/parallel.md), so auto stays
-/// sequential until a measurement says otherwise.
-pub const AUTO_SECTORS_FROM: Option<usize> = None;
+/// The largest halo share (estimated as [`Slabs::halo_share`]) at which `--engine auto`
+/// takes the sector engine. Measured on 2 cores, quiet machine, gas at η = 0.40 (session
+/// 8, docs/parallel.md): estimated share 0.28 (N = 10 976) ran 0.95–1.02× the sequential
+/// engine, 0.20 (32 000) 1.00–1.07×, 0.16 (55 296) 1.06–1.21×, 0.14 (97 556) 1.00–1.30×,
+/// 0.06 (10^6) 1.21–1.24×.
+pub const AUTO_MAX_HALO_SHARE: f64 = 0.17;
+
+/// Why `--engine auto` runs `system` sequentially on `threads` threads with the machine's
+/// one-minute load average `load` (`None` if unknown), or `None` to take the sector engine:
+/// it needs two threads, a scene the windows can split, a thin halo, and cores to itself
+/// (two threads that meet at a barrier every window wait for whichever one another
+/// process has descheduled: at load 7 on 2 cores the sector engine ran at 0.4–0.6×).
+pub fn auto_sequential_reason(
+    system: &System,
+    threads: usize,
+    load: Option<f64>,
+) -> Option<String> {
+    if threads < 2 {
+        return Some("one thread".into());
+    }
+    if let Some(r) = serial_reason(&system.world) {
+        return Some(r);
+    }
+    let world = &system.world;
+    let slabs = Slabs::new(world, threads);
+    let share = slabs.halo_share(slabs.halo(world, DEFAULT_DELTA * world.reach));
+    if !(share <= AUTO_MAX_HALO_SHARE) {
+        return Some(format!(
+            "halo share {share:.2} above {AUTO_MAX_HALO_SHARE}: too few particles for {threads} slabs"
+        ));
+    }
+    let cores = devs_sync::default_threads() as f64;
+    match load {
+        Some(l) if l > cores - 0.5 => Some(format!(
+            "load average {l:.2} on {cores} cores: the machine is busy"
+        )),
+        _ => None,
+    }
+}
+
+/// The machine's one-minute load average, where the system says (Linux).
+pub fn load_average() -> Option<f64> {
+    std::fs::read_to_string("/proc/loadavg")
+        .ok()?
+        .split_whitespace()
+        .next()?
+        .parse()
+        .ok()
+}
 
 impl AnyTpsRun {
     /// The run `engine` names: `sequential`, `parallel` (always the sector engine) or `auto`
@@ -2221,19 +2283,7 @@ impl AnyTpsRun {
             )),
             "auto" => {
                 let threads = threads.unwrap_or_else(devs_sync::default_threads);
-                let why_not = if threads < 2 {
-                    Some("one thread".to_string())
-                } else {
-                    match AUTO_SECTORS_FROM {
-                        None => Some(
-                            "the sector engine does not pay on any scene measured yet".to_string(),
-                        ),
-                        Some(from) if system.n() < from => {
-                            Some(format!("{} particles < {from}", system.n()))
-                        }
-                        Some(_) => serial_reason(&system.world),
-                    }
-                };
+                let why_not = auto_sequential_reason(system, threads, load_average());
                 match why_not {
                     Some(r) => Ok((seq()?, format!("auto: sequential ({r})"))),
                     None => Ok((
