@@ -219,6 +219,19 @@ impl CellGrid {
 }
 
 impl CellGrid {
+    /// This grid with every cell cut into `k`³ equal cells (`k` along each axis), so that
+    /// fine cell `c` lies in coarse cell `c.div_euclid(k)`.
+    pub fn refined(&self, k: i32) -> CellGrid {
+        let dims = self.dims.map(|d| d * k);
+        let total = dims.iter().map(|&d| d as usize).product::<usize>();
+        CellGrid {
+            cell: self.cell / k as f64,
+            dims,
+            wrap: self.wrap,
+            heads: vec![NONE; total],
+        }
+    }
+
     /// A grid of exactly `dims` cells over `extent` (the tracker's lattice of subvolumes).
     pub fn lattice(extent: DVec3, dims: [usize; 3], wrap: [bool; 3]) -> CellGrid {
         let d = dims.map(|d| d as i32);

@@ -2235,7 +2235,7 @@ pub fn auto_sequential_reason(
     let world = &system.world;
     let slabs = Slabs::new(world, threads);
     let share = slabs.halo_share(slabs.halo(world, DEFAULT_DELTA * world.reach));
-    if !(share <= AUTO_MAX_HALO_SHARE) {
+    if share > AUTO_MAX_HALO_SHARE || share.is_nan() {
         return Some(format!(
             "halo share {share:.2} above {AUTO_MAX_HALO_SHARE}: too few particles for {threads} slabs"
         ));

@@ -30,7 +30,7 @@ use super::images::Images;
 use super::msg::{Collision, EventKind, Msg, Response, Tether, TetherEnd, NONE};
 use super::physics;
 use super::queue::{invert, permute, QueueKey, SlotQueue, MARK};
-use super::world::World;
+use super::world::{FineCells, World};
 use crate::devs::{Atomic, Bag, Outbox, Time};
 
 /// Largest number of cells one subvolume's grid may have.
@@ -311,6 +311,102 @@ pub enum Region {
     },
 }
 
+/// A finer grid for the small species of a scene where a few big particles set the width
+/// every cell must have (vesicles of diameter 40 among synapsin of diameter 10: cells of 40
+/// hold a dozen synapsin each, and a synapsin's scan of 27 of them tests ~330 pairs for the
+/// ~5 it could meet). Small slots live in these cells, `k`³ to a cell of [`Subvolume::grid`]
+/// and at least as wide as any interaction between two small species; big slots live in
+/// the coarse grid. A small slot scans its 27 fine cells for small partners and the big
+/// slots of the 27 coarse cells around the coarse cell its fine cell lies in; a big slot
+/// scans the big slots of its 27 coarse cells and the small slots of every fine cell inside
+/// them. So each pair is in each other's neighbourhood exactly where a single grid of coarse
+/// cells would put it, and a crossing of either grid's faces scans the layer it adds.
+#[derive(Clone, Debug)]
+struct Fine {
+    grid: CellGrid,
+    k: i32,
+    /// Per species: lives in the coarse grid.
+    big: Vec<bool>,
+}
+
+/// The fine grid `grid`'s slots would gain from, if any: two or more fine cells per coarse
+/// cell along every axis for the small species (those whose own interaction distance is
+/// at most half a coarse cell), where the estimated scan cost falls by 30% or more. A
+/// wrapped axis needs at least 3 coarse cells, so that the 27 around a cell are distinct.
+fn fine_grid(world: &World, grid: &CellGrid, species_of: &SpeciesOf) -> Option<Fine> {
+    let n = world.species.len();
+    if world.fine_cells == FineCells::Off
+        || n < 2
+        || (0..3).any(|a| grid.wrap[a] && grid.dims[a] < 3)
+    {
+        return None;
+    }
+    let grown = world.compression.map_or(1.0, |c| c.final_scale());
+    let reach = |a: usize, b: usize| {
+        let p = world.pair(a as u16, b as u16);
+        (p.blocking * grown).max(p.binding.map_or(0.0, |r| r.length))
+    };
+    let coarse = grid.cell.min_element();
+    let big: Vec<bool> = (0..n).map(|a| reach(a, a) > 0.5 * coarse).collect();
+    if big.iter().all(|&b| !b) || big.iter().all(|&b| b) {
+        return None;
+    }
+    let mut small_reach: f64 = 0.0;
+    for a in (0..n).filter(|&a| !big[a]) {
+        for b in (0..n).filter(|&b| !big[b]) {
+            small_reach = small_reach.max(reach(a, b));
+        }
+    }
+    let width = small_reach * (1.0 + 1e-9) + 1e-12 * coarse;
+    let mut k = ((coarse / width).floor() as i64).min(16) as i32;
+    let cells = |k: i32| {
+        grid.dims
+            .iter()
+            .map(|&d| (d * k) as usize)
+            .product::<usize>()
+    };
+    while k >= 2 && cells(k) > MAX_CELLS {
+        k -= 1;
+    }
+    if k < 2 {
+        return None;
+    }
+    // What a scan costs, estimated at uniform density as cell heads read plus (about 8
+    // times dearer) pairs tested, for every particle once: fine cells pay only where the
+    // small particles are dense enough that their scans' pairs outweigh the fine cells a
+    // big particle's scan reads.
+    let count_big = (0..species_of.len() as u32)
+        .filter(|&i| big[species_of.get(i) as usize])
+        .count() as f64;
+    let count_small = species_of.len() as f64 - count_big;
+    let volume = world.space.box_len().element_product();
+    let (coarse_cell, fine_cell) = (
+        grid.cell.element_product(),
+        grid.cell.element_product() / (k * k * k) as f64,
+    );
+    let per_coarse = |count: f64| 27.0 * coarse_cell * count / volume;
+    const PAIR: f64 = 8.0;
+    let single = (count_big + count_small) * (27.0 + PAIR * per_coarse(count_big + count_small));
+    let small_scan =
+        54.0 + PAIR * (27.0 * fine_cell * count_small / volume + per_coarse(count_big));
+    let big_scan = 27.0 * (1 + k * k * k) as f64 + PAIR * per_coarse(count_big + count_small);
+    let two = count_small * small_scan + count_big * big_scan;
+    if world.fine_cells == FineCells::Auto && (two >= 0.7 * single || two.is_nan()) {
+        return None;
+    }
+    Some(Fine {
+        grid: grid.refined(k),
+        k,
+        big,
+    })
+}
+
+/// The coarse cell a fine cell lies in.
+#[inline]
+fn coarse_of(c: [i32; 3], k: i32) -> [i32; 3] {
+    c.map(|x| x.div_euclid(k))
+}
+
 /// Counters of the detector's own work (not physics events).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub struct SubvolumeStats {
@@ -323,7 +419,12 @@ pub struct Subvolume {
     world: Arc<World>,
     region: Region,
     images: Images,
+    /// Cells as wide as the largest interaction: every slot's, unless `fine` takes the
+    /// small species'.
     grid: CellGrid,
+    fine: Option<Fine>,
+    /// The fine cells a big slot's scan reads, gathered per scan.
+    fine_cells: Vec<usize>,
     hot: Vec<Hot>,
     meta: Vec<Meta>,
     cold: Vec<Cold>,
@@ -397,6 +498,7 @@ impl Subvolume {
                 .iter()
                 .all(|p| p.blocking.to_bits() == d.to_bits())
         });
+        let fine = fine_grid(&world, &grid, &species_of);
         let mut s = Subvolume {
             plain_blocking,
             uniform_blocking,
@@ -404,6 +506,8 @@ impl Subvolume {
             world,
             region,
             grid,
+            fine,
+            fine_cells: Vec::new(),
             hot: Vec::with_capacity(n),
             meta: Vec::with_capacity(n),
             cold: Vec::with_capacity(n),
@@ -463,6 +567,36 @@ impl Subvolume {
     #[inline]
     fn species(&self, m: &Meta) -> u16 {
         self.species_of.get(m.id)
+    }
+
+    /// Whether slot `k` lives in the fine grid.
+    #[inline]
+    fn is_fine(&self, k: u32) -> bool {
+        self.fine
+            .as_ref()
+            .is_some_and(|f| !f.big[self.species(&self.meta[k as usize]) as usize])
+    }
+
+    /// The grid slot `k` lives in.
+    #[inline]
+    fn grid_of(&self, k: u32) -> &CellGrid {
+        match &self.fine {
+            Some(f) if self.is_fine(k) => &f.grid,
+            _ => &self.grid,
+        }
+    }
+
+    #[inline]
+    fn grid_of_mut(&mut self, k: u32) -> &mut CellGrid {
+        if self.is_fine(k) {
+            &mut self
+                .fine
+                .as_mut()
+                .expect("a fine slot has a fine grid")
+                .grid
+        } else {
+            &mut self.grid
+        }
     }
 
     #[inline]
@@ -544,7 +678,7 @@ impl Subvolume {
     fn file(&mut self, k: u32, now: Time) {
         let h = self.hot[k as usize];
         let p = self.to_local(h.at(now));
-        let c = self.grid.coords(p);
+        let c = self.grid_of(k).coords(p);
         let start = p - h.v * now.since(h.t0);
         let unshifted = h.x0 - self.origin();
         let (len, periodic) = (self.world.space.box_len(), self.world.space.periodic());
@@ -579,18 +713,22 @@ impl Subvolume {
 
     /// Puts slot `k` at the head of the list of the cell its `cell` coordinates name.
     fn link(&mut self, k: u32) {
-        let cell = self.grid.index(self.cold[k as usize].cell);
-        let head = self.grid.head(cell);
+        let c = self.cold[k as usize].cell;
+        let grid = self.grid_of_mut(k);
+        let cell = grid.index(c);
+        let head = grid.head(cell);
+        grid.set_head(cell, k);
         self.links[k as usize] = CellLink { next: head };
-        self.grid.set_head(cell, k);
     }
 
     fn unfile(&mut self, k: u32) {
-        let cell = self.grid.index(self.cold[k as usize].cell);
+        let c = self.cold[k as usize].cell;
+        let grid = self.grid_of_mut(k);
+        let cell = grid.index(c);
+        let mut q = grid.head(cell);
         let next = self.links[k as usize].next;
-        let mut q = self.grid.head(cell);
         if q == k {
-            self.grid.set_head(cell, next);
+            self.grid_of_mut(k).set_head(cell, next);
             return;
         }
         while self.links[q as usize].next != k {
@@ -734,19 +872,61 @@ impl Subvolume {
 
     /// Predicts slot `k`'s earliest events and files them.
     fn predict(&mut self, k: u32, now: Time) {
+        let c = self.cold[k as usize].cell;
         let mut cells = [0usize; 27];
-        let nc = self.grid.neighbours(self.cold[k as usize].cell, &mut cells);
-        self.predict_over(k, now, &cells[..nc]);
+        let Some(f) = &self.fine else {
+            let nc = self.grid.neighbours(c, &mut cells);
+            self.predict_over(k, now, &cells[..nc], &[]);
+            return;
+        };
+        if self.is_fine(k) {
+            let mut fine = [0usize; 27];
+            let nf = f.grid.neighbours(c, &mut fine);
+            let nc = self.grid.neighbours(coarse_of(c, f.k), &mut cells);
+            self.predict_over(k, now, &cells[..nc], &fine[..nf]);
+        } else {
+            let nc = self.grid.neighbours(c, &mut cells);
+            let mut fine = std::mem::take(&mut self.fine_cells);
+            self.fine_inside(c, None, &mut fine);
+            self.predict_over(k, now, &cells[..nc], &fine);
+            self.fine_cells = fine;
+        }
     }
 
-    /// Predicts slot `k`'s earliest events against the particles of `cells` (and its
-    /// tethers and walls) and files them.
-    fn predict_over(&mut self, k: u32, now: Time, cells: &[usize]) {
+    /// The fine cells inside the coarse cells around coarse cell `c` (the 27, or with
+    /// `layer = Some((axis, dir))` only the 9 of the layer beyond `c`), into `out`.
+    fn fine_inside(&self, c: [i32; 3], layer: Option<(usize, i32)>, out: &mut Vec<usize>) {
+        out.clear();
+        let f = self.fine.as_ref().expect("a fine grid");
+        let range = |a: usize| match layer {
+            Some((axis, dir)) if axis == a => (c[a] + dir)..=(c[a] + dir),
+            _ => (c[a] - 1)..=(c[a] + 1),
+        };
+        let inside = |a: usize, x: i32| self.grid.wrap[a] || (0..self.grid.dims[a]).contains(&x);
+        let k = f.k;
+        for z in range(2).filter(|&z| inside(2, z)) {
+            for y in range(1).filter(|&y| inside(1, y)) {
+                for x in range(0).filter(|&x| inside(0, x)) {
+                    for fz in z * k..(z + 1) * k {
+                        for fy in y * k..(y + 1) * k {
+                            for fx in x * k..(x + 1) * k {
+                                out.push(f.grid.index([fx, fy, fz]));
+                            }
+                        }
+                    }
+                }
+            }
+        }
+    }
+
+    /// Predicts slot `k`'s earliest events against the particles of `cells` (and of
+    /// `fine_cells` of the fine grid, if any), its tethers and walls, and files them.
+    fn predict_over(&mut self, k: u32, now: Time, cells: &[usize], fine_cells: &[usize]) {
         self.stats.predictions += 1;
         let mut found = std::mem::take(&mut self.scratch);
         let mut candidates = std::mem::take(&mut self.candidates);
         found.clear();
-        self.scan(k, now, cells, &mut found, &mut candidates);
+        self.scan(k, now, cells, fine_cells, &mut found, &mut candidates);
         self.file_events(k, &found);
         self.scratch = found;
         self.candidates = candidates;
@@ -760,6 +940,7 @@ impl Subvolume {
         k: u32,
         now: Time,
         cells: &[usize],
+        fine_cells: &[usize],
         ties: &mut Vec<Entry>,
         candidates: &mut Vec<u32>,
     ) {
@@ -789,6 +970,15 @@ impl Subvolume {
             while q != NONE {
                 candidates.push(q);
                 q = self.links[q as usize].next;
+            }
+        }
+        if let Some(f) = &self.fine {
+            for &cell in fine_cells {
+                let mut q = f.grid.head(cell);
+                while q != NONE {
+                    candidates.push(q);
+                    q = self.links[q as usize].next;
+                }
             }
         }
         // Every candidate's trajectory is touched before any is used: the loads are
@@ -895,7 +1085,7 @@ impl Subvolume {
     fn predict_crossing(&mut self, k: u32, now: Time) {
         let h = &self.hot[k as usize];
         let c = &self.cold[k as usize];
-        match self.grid.exit(c.cell, self.local0(k), h.v) {
+        match self.grid_of(k).exit(c.cell, self.local0(k), h.v) {
             Some((dt, axis, dir)) => {
                 let time = h.t0.plus(dt).max(now);
                 self.set_crossing(k, time, (axis as u8) * 2 + (dir > 0) as u8);
@@ -1233,19 +1423,52 @@ impl Subvolume {
             self.unfile(k);
             let axis = (aux / 2) as usize;
             let dir = if aux % 2 == 1 { 1 } else { -1 };
+            let old = self.cold[k as usize].cell;
             self.cold[k as usize].cell[axis] += dir;
             self.link(k);
             // Partners in the cells it already saw have their events with it filed (or
             // will predict again themselves when they move): only the new layer is new.
-            let mut cells = [0usize; 27];
-            match self
-                .grid
-                .face(self.cold[k as usize].cell, axis, dir, &mut cells)
-            {
-                Some(n) => self.predict_over(k, t, &cells[..n]),
+            self.predict_layer(k, old, axis, dir, t);
+            self.predict_crossing(k, t);
+        }
+    }
+
+    /// Predicts slot `k`, which has just stepped from cell `old` along `axis` in direction
+    /// `dir`, against the layer of cells the step adds to its neighbourhood.
+    fn predict_layer(&mut self, k: u32, old: [i32; 3], axis: usize, dir: i32, t: Time) {
+        let c = self.cold[k as usize].cell;
+        let mut cells = [0usize; 27];
+        let Some(f) = &self.fine else {
+            match self.grid.face(c, axis, dir, &mut cells) {
+                Some(n) => self.predict_over(k, t, &cells[..n], &[]),
                 None => self.predict(k, t),
             }
-            self.predict_crossing(k, t);
+            return;
+        };
+        if self.is_fine(k) {
+            let mut fine = [0usize; 27];
+            let nf = f
+                .grid
+                .face(c, axis, dir, &mut fine)
+                .expect("a fine grid's wrapped axes have 3 cells or more");
+            let (from, to) = (coarse_of(old, f.k), coarse_of(c, f.k));
+            let nc = if from == to {
+                0
+            } else {
+                self.grid
+                    .face(to, axis, dir, &mut cells)
+                    .expect("a fine grid's coarse wrapped axes have 3 cells or more")
+            };
+            self.predict_over(k, t, &cells[..nc], &fine[..nf]);
+        } else {
+            let nc = self
+                .grid
+                .face(c, axis, dir, &mut cells)
+                .expect("a fine grid's coarse wrapped axes have 3 cells or more");
+            let mut fine = std::mem::take(&mut self.fine_cells);
+            self.fine_inside(c, Some((axis, dir)), &mut fine);
+            self.predict_over(k, t, &cells[..nc], &fine);
+            self.fine_cells = fine;
         }
     }
 
@@ -1294,11 +1517,18 @@ impl Subvolume {
         // The queue is filed afresh below: its nodes (8 bytes a slot) make room for `order`.
         self.queue.release();
         let mut order: Vec<u32> = (0..n as u32).collect();
+        // Fine slots in fine-cell order, then coarse ones in coarse-cell order.
+        let fine_len = self
+            .fine
+            .as_ref()
+            .map_or(0, |f| f.grid.dims.iter().map(|&d| d as usize).product());
         let key = |k: u32| -> usize {
             if self.meta[k as usize].id == NONE {
                 usize::MAX
+            } else if self.is_fine(k) {
+                self.grid_of(k).index(self.cold[k as usize].cell)
             } else {
-                self.grid.index(self.cold[k as usize].cell)
+                fine_len + self.grid.index(self.cold[k as usize].cell)
             }
         };
         // Unstable (no buffer) is the same order: the keys are distinct.
@@ -1330,12 +1560,14 @@ impl Subvolume {
                 if self.meta[k].id == NONE {
                     continue;
                 }
-                let cell = self.grid.index(self.cold[k].cell);
-                let head = self.grid.head(cell);
+                let c = self.cold[k].cell;
+                let grid = self.grid_of_mut(k as u32);
+                let cell = grid.index(c);
+                let head = grid.head(cell);
                 if pass == 1 {
-                    self.grid.set_head(cell, head & !MARK);
+                    grid.set_head(cell, head & !MARK);
                 } else if head & MARK == 0 {
-                    self.grid.set_head(cell, map[head as usize] | MARK);
+                    grid.set_head(cell, map[head as usize] | MARK);
                 }
             }
         }
@@ -1501,6 +1733,8 @@ impl Clone for Subvolume {
             region: self.region,
             images: self.images,
             grid: self.grid.clone(),
+            fine: self.fine.clone(),
+            fine_cells: self.fine_cells.clone(),
             hot: self.hot.clone(),
             meta: self.meta.clone(),
             cold: self.cold.clone(),
@@ -1532,6 +1766,8 @@ impl Clone for Subvolume {
             region,
             images,
             grid,
+            fine,
+            fine_cells,
             hot,
             meta,
             cold,
@@ -1558,6 +1794,8 @@ impl Clone for Subvolume {
         *region = src.region;
         *images = src.images;
         grid.clone_from(&src.grid);
+        fine.clone_from(&src.fine);
+        fine_cells.clone_from(&src.fine_cells);
         hot.clone_from(&src.hot);
         meta.clone_from(&src.meta);
         cold.clone_from(&src.cold);

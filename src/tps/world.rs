@@ -237,6 +237,20 @@ impl Compression {
     }
 }
 
+/// Whether the detector's subvolumes give the small species of a scene their own finer cells
+/// where a few big particles set the width of every cell (see `Fine` in the subvolume).
+/// They change what a scan reads, never the trace, so `Off` and `Always` are there to check
+/// that and to measure what the fine cells save.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum FineCells {
+    /// Where the estimated scan cost falls by 30% or more.
+    #[default]
+    Auto,
+    Off,
+    /// Wherever the species allow it, whatever it costs.
+    Always,
+}
+
 /// Everything fixed about one TPS simulation.
 #[derive(Clone, Debug, PartialEq)]
 pub struct World {
@@ -261,6 +275,9 @@ pub struct World {
     pub seed: u64,
     /// The largest interaction distance between two centres (blocking, tethers, binding).
     pub reach: f64,
+    /// Whether a detector gives the small species of a scene with a few big ones their own
+    /// finer cells (the trace is the same either way).
+    pub fine_cells: FineCells,
     /// Per species, 1/m (0 for an immovable species), computed once so that the hot
     /// paths do not divide; particles carry only their species.
     inv_masses: Vec<f64>,
@@ -316,6 +333,7 @@ impl World {
             start: crate::devs::Time::ZERO,
             seed,
             reach: 0.0,
+            fine_cells: FineCells::Auto,
         };
         w.update_reach(0.0);
         w
