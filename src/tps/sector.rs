@@ -1786,25 +1786,31 @@ impl SectorRun {
             .collect();
         by_u.sort_by(|a, b| a.0.total_cmp(&b.0));
         let reach = world.reach;
-        for (y, s) in specs.iter().enumerate() {
-            for &(v, tv) in &s.violators {
-                if tv >= t_fail {
-                    continue;
+        // Earliest first: the first violator that threatens a pair sets the failure time,
+        // and no later one can set an earlier.
+        let mut violators: Vec<(Time, usize, u32)> = specs
+            .iter()
+            .enumerate()
+            .flat_map(|(y, s)| s.violators.iter().map(move |&(v, tv)| (tv, y, v)))
+            .collect();
+        violators.sort_unstable();
+        for (tv, y, v) in violators {
+            if tv >= t_fail {
+                break;
+            }
+            let vi = v as usize;
+            let range = disp[vi] + d_max + reach;
+            let u = slabs.coord(start[vi]);
+            let threatened = candidates(&by_u, u, range, slabs).any(|w| {
+                let wi = w as usize;
+                let x = owner[wi] as usize;
+                if x == y || specs[x].present[vi] || specs[y].present[wi] {
+                    return false;
                 }
-                let vi = v as usize;
-                let range = disp[vi] + d_max + reach;
-                let u = slabs.coord(start[vi]);
-                let threatened = candidates(&by_u, u, range, slabs).any(|w| {
-                    let wi = w as usize;
-                    let x = owner[wi] as usize;
-                    if x == y || specs[x].present[vi] || specs[y].present[wi] {
-                        return false;
-                    }
-                    world.separation(start[vi], start[wi]).length() <= disp[vi] + disp[wi] + reach
-                });
-                if threatened {
-                    t_fail = tv;
-                }
+                world.separation(start[vi], start[wi]).length() <= disp[vi] + disp[wi] + reach
+            });
+            if threatened {
+                t_fail = tv;
             }
         }
         t_fail
