@@ -1794,6 +1794,9 @@ impl SectorRun {
             .flat_map(|(y, s)| s.violators.iter().map(move |&(v, tv)| (tv, y, v)))
             .collect();
         violators.sort_unstable();
+        // For each sector, the particles it does not simulate (in slab order): the only
+        // ones a violator of it can meet unseen.
+        let mut unseen: Vec<Option<Vec<(f64, u32)>>> = vec![None; specs.len()];
         for (tv, y, v) in violators {
             if tv >= t_fail {
                 break;
@@ -1801,7 +1804,13 @@ impl SectorRun {
             let vi = v as usize;
             let range = disp[vi] + d_max + reach;
             let u = slabs.coord(start[vi]);
-            let threatened = candidates(&by_u, u, range, slabs).any(|w| {
+            let by_u = unseen[y].get_or_insert_with(|| {
+                by_u.iter()
+                    .copied()
+                    .filter(|&(_, w)| !specs[y].present[w as usize])
+                    .collect()
+            });
+            let threatened = candidates(by_u, u, range, slabs).any(|w| {
                 let wi = w as usize;
                 let x = owner[wi] as usize;
                 if x == y || specs[x].present[vi] || specs[y].present[wi] {
