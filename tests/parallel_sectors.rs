@@ -356,4 +356,12 @@ fn auto_takes_the_sector_engine_only_where_it_pays() {
     assert!(why.contains("one thread"), "{why}");
     let why = auto_sequential_reason(&dilute.system, 2, Some(1e6)).expect("busy machine");
     assert!(why.contains("busy"), "{why}");
+    // Point particles interact at no distance: the sector engine refuses a zero allowance.
+    let points = scene(
+        "seed = 1\n[space]\nbox = [10.0, 10.0, 10.0]\nperiodic = [true, true, true]\n\n\
+         [[species]]\nname = \"P\"\nradius = 0.0\nmass = 1.0\n\n\
+         [[generate]]\nspecies = \"P\"\ncount = 10\nkt = 1.0\n",
+    );
+    let why = auto_sequential_reason(&points.system, 2, Some(0.0)).expect("no reach");
+    assert!(why.contains("no interaction distance"), "{why}");
 }

@@ -16,12 +16,32 @@ fn wrap_coord(c: i32, dims: i32) -> i32 {
 }
 
 /// A regular grid over `[0, extent)` in a subvolume's local frame, wrapped on periodic axes.
-#[derive(Clone, Debug)]
+#[derive(Debug)]
 pub struct CellGrid {
     pub cell: DVec3,
     pub dims: [i32; 3],
     pub wrap: [bool; 3],
     heads: Vec<u32>,
+}
+
+/// Field by field, so that `clone_from` (a sector's fork into last window's spare) writes
+/// into the destination's heads instead of allocating new ones.
+impl Clone for CellGrid {
+    fn clone(&self) -> Self {
+        CellGrid {
+            cell: self.cell,
+            dims: self.dims,
+            wrap: self.wrap,
+            heads: self.heads.clone(),
+        }
+    }
+
+    fn clone_from(&mut self, src: &Self) {
+        self.cell = src.cell;
+        self.dims = src.dims;
+        self.wrap = src.wrap;
+        self.heads.clone_from(&src.heads);
+    }
 }
 
 impl CellGrid {

@@ -2248,6 +2248,9 @@ pub fn auto_sequential_reason(
         return Some(r);
     }
     let world = &system.world;
+    if !(world.reach > 0.0 && world.reach.is_finite()) {
+        return Some(format!("no interaction distance (reach {})", world.reach));
+    }
     let slabs = Slabs::new(world, threads);
     let share = slabs.halo_share(slabs.halo(world, DEFAULT_DELTA * world.reach));
     if share > AUTO_MAX_HALO_SHARE || share.is_nan() {

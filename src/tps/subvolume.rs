@@ -321,12 +321,30 @@ pub enum Region {
 /// scans the big slots of its 27 coarse cells and the small slots of every fine cell inside
 /// them. So each pair is in each other's neighbourhood exactly where a single grid of coarse
 /// cells would put it, and a crossing of either grid's faces scans the layer it adds.
-#[derive(Clone, Debug)]
+#[derive(Debug)]
 struct Fine {
     grid: CellGrid,
     k: i32,
     /// Per species: lives in the coarse grid.
     big: Vec<bool>,
+}
+
+/// Field by field, so that a fork writes into the spare's buffers (the fine heads are k³
+/// times the coarse ones).
+impl Clone for Fine {
+    fn clone(&self) -> Self {
+        Fine {
+            grid: self.grid.clone(),
+            k: self.k,
+            big: self.big.clone(),
+        }
+    }
+
+    fn clone_from(&mut self, src: &Self) {
+        self.grid.clone_from(&src.grid);
+        self.k = src.k;
+        self.big.clone_from(&src.big);
+    }
 }
 
 /// The fine grid `grid`'s slots would gain from, if any: two or more fine cells per coarse
@@ -357,7 +375,9 @@ fn fine_grid(world: &World, grid: &CellGrid, species_of: &SpeciesOf) -> Option<F
             small_reach = small_reach.max(reach(a, b));
         }
     }
-    let width = small_reach * (1.0 + 1e-9) + 1e-12 * coarse;
+    // The same margins as the coarse cells' (`Subvolume::new`): relative, and one for
+    // rounding in positions, which scales with the box.
+    let width = small_reach * (1.0 + 1e-9) + 1e-12 * world.space.box_len().max_element();
     let mut k = ((coarse / width).floor() as i64).min(16) as i32;
     let cells = |k: i32| {
         grid.dims

@@ -81,9 +81,13 @@ fn advise(p: *mut u8, len: usize) {
             // block's, and whatever shares its first and last 2 MiB) and never changes,
             // frees or moves their contents; where part of the range is unmapped or THP is
             // off, the call fails for that part and pages stay ordinary, so its result is
-            // ignored.
+            // ignored. `__errno_location` is the calling thread's errno, always valid.
+            // A failed call sets errno after an allocation that succeeded; put it back.
             unsafe {
+                let errno = libc::__errno_location();
+                let saved = *errno;
                 libc::madvise(start as *mut libc::c_void, end - start, libc::MADV_HUGEPAGE);
+                *errno = saved;
             }
         }
     }
