@@ -346,22 +346,43 @@ fn wrong_valence_of_halo_copies_is_caught() {
 #[test]
 fn auto_takes_the_sector_engine_only_where_it_pays() {
     use tps_devs::tps::sector::auto_sequential_reason;
+    let on = |threads: usize| SectorOptions {
+        threads: Some(threads),
+        ..SectorOptions::default()
+    };
     let dilute = gas(4000, 0.02, 1, Lattice::Random, None);
     let dense = gas(4000, 0.3, 1, Lattice::Random, None);
-    assert_eq!(auto_sequential_reason(&dilute.system, 2, Some(0.0)), None);
-    assert_eq!(auto_sequential_reason(&dilute.system, 2, None), None);
-    let why = auto_sequential_reason(&dense.system, 2, Some(0.0)).expect("dense: sequential");
+    assert_eq!(
+        auto_sequential_reason(&dilute.system, &on(2), Some(0.0)),
+        None
+    );
+    assert_eq!(auto_sequential_reason(&dilute.system, &on(2), None), None);
+    let why = auto_sequential_reason(&dense.system, &on(2), Some(0.0)).expect("dense: sequential");
     assert!(why.contains("halo share 0.36"), "{why}");
-    let why = auto_sequential_reason(&dilute.system, 1, Some(0.0)).expect("one thread");
+    let why = auto_sequential_reason(&dilute.system, &on(1), Some(0.0)).expect("one thread");
     assert!(why.contains("one thread"), "{why}");
-    let why = auto_sequential_reason(&dilute.system, 2, Some(1e6)).expect("busy machine");
+    let why = auto_sequential_reason(&dilute.system, &on(2), Some(1e6)).expect("busy machine");
     assert!(why.contains("busy"), "{why}");
+    // The knobs the run would use: a wider allowance (δ = 1: halo 3, share 0.25) or a
+    // third slab (share 0.22) thickens the halo past the bound.
+    let wide = SectorOptions {
+        delta: Some(1.0),
+        ..on(2)
+    };
+    let why = auto_sequential_reason(&dilute.system, &wide, Some(0.0)).expect("wide halo");
+    assert!(why.contains("halo share 0.25"), "{why}");
+    let three = SectorOptions {
+        sectors: Some(3),
+        ..on(2)
+    };
+    let why = auto_sequential_reason(&dilute.system, &three, Some(0.0)).expect("three slabs");
+    assert!(why.contains("halo share 0.22"), "{why}");
     // Point particles interact at no distance: the sector engine refuses a zero allowance.
     let points = scene(
         "seed = 1\n[space]\nbox = [10.0, 10.0, 10.0]\nperiodic = [true, true, true]\n\n\
          [[species]]\nname = \"P\"\nradius = 0.0\nmass = 1.0\n\n\
          [[generate]]\nspecies = \"P\"\ncount = 10\nkt = 1.0\n",
     );
-    let why = auto_sequential_reason(&points.system, 2, Some(0.0)).expect("no reach");
+    let why = auto_sequential_reason(&points.system, &on(2), Some(0.0)).expect("no reach");
     assert!(why.contains("no interaction distance"), "{why}");
 }

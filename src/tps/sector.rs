@@ -2231,18 +2231,24 @@ pub enum AnyTpsRun {
 /// 0.06 (10^6) 1.21–1.24×.
 pub const AUTO_MAX_HALO_SHARE: f64 = 0.17;
 
-/// Why `--engine auto` runs `system` sequentially on `threads` threads with the machine's
-/// one-minute load average `load` (`None` if unknown), or `None` to take the sector engine:
-/// it needs two threads, a scene the windows can split, a thin halo, and cores to itself
-/// (two threads that meet at a barrier every window wait for whichever one another
-/// process has descheduled: at load 7 on 2 cores the sector engine ran at 0.4–0.6×).
+/// Why `--engine auto` runs `system` sequentially rather than on the sector engine set up
+/// as `opts` says, with the machine's one-minute load average `load` (`None` if unknown);
+/// `None` to take the sector engine. It needs two threads and two sectors, a scene the
+/// windows can split, a thin halo, and cores to itself (two threads that meet at a barrier
+/// every window wait for whichever one another process has descheduled: at load 7 on 2
+/// cores the sector engine ran at 0.4–0.6×).
 pub fn auto_sequential_reason(
     system: &System,
-    threads: usize,
+    opts: &SectorOptions,
     load: Option<f64>,
 ) -> Option<String> {
+    let threads = opts.threads.unwrap_or_else(devs_sync::default_threads);
     if threads < 2 {
         return Some("one thread".into());
+    }
+    let sectors = opts.sectors.unwrap_or(threads);
+    if sectors < 2 {
+        return Some("one sector".into());
     }
     if let Some(r) = serial_reason(&system.world) {
         return Some(r);
@@ -2251,11 +2257,12 @@ pub fn auto_sequential_reason(
     if !(world.reach > 0.0 && world.reach.is_finite()) {
         return Some(format!("no interaction distance (reach {})", world.reach));
     }
-    let slabs = Slabs::new(world, threads);
-    let share = slabs.halo_share(slabs.halo(world, DEFAULT_DELTA * world.reach));
+    let slabs = Slabs::new(world, sectors);
+    let delta = opts.delta.unwrap_or(DEFAULT_DELTA) * world.reach;
+    let share = slabs.halo_share(slabs.halo(world, delta));
     if share > AUTO_MAX_HALO_SHARE || share.is_nan() {
         return Some(format!(
-            "halo share {share:.2} above {AUTO_MAX_HALO_SHARE}: too few particles for {threads} slabs"
+            "halo share {share:.2} above {AUTO_MAX_HALO_SHARE}: too few particles for {sectors} slabs"
         ));
     }
     let cores = devs_sync::default_threads() as f64;
@@ -2300,8 +2307,7 @@ impl AnyTpsRun {
                 "parallel".into(),
             )),
             "auto" => {
-                let threads = threads.unwrap_or_else(devs_sync::default_threads);
-                let why_not = auto_sequential_reason(system, threads, load_average());
+                let why_not = auto_sequential_reason(system, opts, load_average());
                 match why_not {
                     Some(r) => Ok((seq()?, format!("auto: sequential ({r})"))),
                     None => Ok((
