@@ -2294,7 +2294,6 @@ impl AnyTpsRun {
         opts: &SectorOptions,
         keep_trace: bool,
     ) -> Result<(AnyTpsRun, String), String> {
-        let threads = opts.threads;
         let seq = || -> Result<AnyTpsRun, String> {
             super::run::TpsRun::new(system.build("TPS"), Engine::Sequential, keep_trace)
                 .map(|r| AnyTpsRun::Sequential(Box::new(r)))
