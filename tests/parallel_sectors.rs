@@ -384,5 +384,5 @@ fn auto_takes_the_sector_engine_only_where_it_pays() {
          [[generate]]\nspecies = \"P\"\ncount = 10\nkt = 1.0\n",
     );
     let why = auto_sequential_reason(&points.system, &on(2), Some(0.0)).expect("no reach");
-    assert!(why.contains("no interaction distance"), "{why}");
+    assert!(why.contains("allowance must be positive"), "{why}");
 }

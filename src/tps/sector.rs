@@ -1361,13 +1361,7 @@ impl SectorRun {
             .max(1);
         let sectors = opts.sectors.unwrap_or(threads).max(1);
         let world = &system.world;
-        let delta = opts.delta.unwrap_or(DEFAULT_DELTA) * world.reach;
-        if !(delta > 0.0 && delta.is_finite()) {
-            return Err(format!(
-                "sector engine: the displacement allowance must be positive (reach {}, delta {:?})",
-                world.reach, opts.delta
-            ));
-        }
+        let delta = displacement_allowance(world, opts)?;
         let slabs = Slabs::new(world, sectors);
         let halo = slabs.halo(world, delta);
         let serial_reason = serial_reason(world).or_else(|| {
@@ -1813,7 +1807,7 @@ impl SectorRun {
             let threatened = candidates(by_u, u, range, slabs).any(|w| {
                 let wi = w as usize;
                 let x = owner[wi] as usize;
-                if x == y || specs[x].present[vi] || specs[y].present[wi] {
+                if x == y || specs[x].present[vi] {
                     return false;
                 }
                 world.separation(start[vi], start[wi]).length() <= disp[vi] + disp[wi] + reach
@@ -2224,6 +2218,21 @@ pub enum AnyTpsRun {
     Sectors(Box<SectorRun>),
 }
 
+/// The displacement allowance δ near sector boundaries that `opts` gives, in the world's
+/// units (δ in units of the reach); an error where it is not positive (point particles with
+/// no tethers have no reach, so no halo can be cut for them).
+fn displacement_allowance(world: &World, opts: &SectorOptions) -> Result<f64, String> {
+    let delta = opts.delta.unwrap_or(DEFAULT_DELTA) * world.reach;
+    if delta > 0.0 && delta.is_finite() {
+        Ok(delta)
+    } else {
+        Err(format!(
+            "sector engine: the displacement allowance must be positive (reach {}, delta {:?})",
+            world.reach, opts.delta
+        ))
+    }
+}
+
 /// The largest halo share (estimated as [`Slabs::halo_share`]) at which `--engine auto`
 /// takes the sector engine. Measured on 2 cores, quiet machine, gas at η = 0.40 (session
 /// 8, docs/parallel.md): estimated share 0.28 (N = 10 976) ran 0.95–1.02× the sequential
@@ -2254,11 +2263,11 @@ pub fn auto_sequential_reason(
         return Some(r);
     }
     let world = &system.world;
-    if !(world.reach > 0.0 && world.reach.is_finite()) {
-        return Some(format!("no interaction distance (reach {})", world.reach));
-    }
+    let delta = match displacement_allowance(world, opts) {
+        Ok(d) => d,
+        Err(e) => return Some(e),
+    };
     let slabs = Slabs::new(world, sectors);
-    let delta = opts.delta.unwrap_or(DEFAULT_DELTA) * world.reach;
     let share = slabs.halo_share(slabs.halo(world, delta));
     if share > AUTO_MAX_HALO_SHARE || share.is_nan() {
         return Some(format!(

@@ -375,9 +375,7 @@ fn fine_grid(world: &World, grid: &CellGrid, species_of: &SpeciesOf) -> Option<F
             small_reach = small_reach.max(reach(a, b));
         }
     }
-    // The same margins as the coarse cells' (`Subvolume::new`): relative, and one for
-    // rounding in positions, which scales with the box.
-    let width = small_reach * (1.0 + 1e-9) + 1e-12 * world.space.box_len().max_element();
+    let width = cell_width(world, small_reach);
     let mut k = ((coarse / width).floor() as i64).min(16) as i32;
     let cells = |k: i32| {
         grid.dims
@@ -419,6 +417,13 @@ fn fine_grid(world: &World, grid: &CellGrid, species_of: &SpeciesOf) -> Option<F
         k,
         big,
     })
+}
+
+/// The narrowest cell that holds every partner within `reach` in the 27 around a particle:
+/// `reach` with a relative margin, and one for rounding in positions, which scales with the
+/// box.
+fn cell_width(world: &World, reach: f64) -> f64 {
+    reach * (1.0 + 1e-9) + 1e-12 * world.space.box_len().max_element()
 }
 
 /// The coarse cell a fine cell lies in.
@@ -490,7 +495,7 @@ impl Subvolume {
     ) -> Subvolume {
         let members = members.into_iter();
         let n_particles = species_of.len();
-        let min_cell = world.reach * (1.0 + 1e-9) + 1e-12 * world.space.box_len().max_element();
+        let min_cell = cell_width(&world, world.reach);
         let grid = match region {
             Region::Whole => CellGrid::new(
                 world.space.box_len(),
@@ -743,12 +748,12 @@ impl Subvolume {
 
     fn unfile(&mut self, k: u32) {
         let c = self.cold[k as usize].cell;
+        let next = self.links[k as usize].next;
         let grid = self.grid_of_mut(k);
         let cell = grid.index(c);
         let mut q = grid.head(cell);
-        let next = self.links[k as usize].next;
         if q == k {
-            self.grid_of_mut(k).set_head(cell, next);
+            grid.set_head(cell, next);
             return;
         }
         while self.links[q as usize].next != k {
@@ -906,11 +911,17 @@ impl Subvolume {
             self.predict_over(k, now, &cells[..nc], &fine[..nf]);
         } else {
             let nc = self.grid.neighbours(c, &mut cells);
-            let mut fine = std::mem::take(&mut self.fine_cells);
-            self.fine_inside(c, None, &mut fine);
-            self.predict_over(k, now, &cells[..nc], &fine);
-            self.fine_cells = fine;
+            self.predict_big(k, now, &cells[..nc], None);
         }
+    }
+
+    /// Predicts big slot `k` in coarse cell `c` against the coarse `cells` and the fine
+    /// cells inside the coarse cells around `c` (only the layer `layer` names, if given).
+    fn predict_big(&mut self, k: u32, now: Time, cells: &[usize], layer: Option<(usize, i32)>) {
+        let mut fine = std::mem::take(&mut self.fine_cells);
+        self.fine_inside(self.cold[k as usize].cell, layer, &mut fine);
+        self.predict_over(k, now, cells, &fine);
+        self.fine_cells = fine;
     }
 
     /// The fine cells inside the coarse cells around coarse cell `c` (the 27, or with
@@ -985,21 +996,18 @@ impl Subvolume {
         let me_x0 = me.at(me.t0);
         let me_lag = now.since(me.t0);
         candidates.clear();
-        for &cell in cells {
-            let mut q = self.grid.head(cell);
-            while q != NONE {
-                candidates.push(q);
-                q = self.links[q as usize].next;
-            }
-        }
-        if let Some(f) = &self.fine {
-            for &cell in fine_cells {
-                let mut q = f.grid.head(cell);
+        let mut gather = |grid: &CellGrid, cells: &[usize]| {
+            for &cell in cells {
+                let mut q = grid.head(cell);
                 while q != NONE {
                     candidates.push(q);
                     q = self.links[q as usize].next;
                 }
             }
+        };
+        gather(&self.grid, cells);
+        if let Some(f) = &self.fine {
+            gather(&f.grid, fine_cells);
         }
         // Every candidate's trajectory is touched before any is used: the loads are
         // independent and few instructions apart, so their cache misses (one per candidate
@@ -1485,10 +1493,7 @@ impl Subvolume {
                 .grid
                 .face(c, axis, dir, &mut cells)
                 .expect("a fine grid's coarse wrapped axes have 3 cells or more");
-            let mut fine = std::mem::take(&mut self.fine_cells);
-            self.fine_inside(c, Some((axis, dir)), &mut fine);
-            self.predict_over(k, t, &cells[..nc], &fine);
-            self.fine_cells = fine;
+            self.predict_big(k, t, &cells[..nc], Some((axis, dir)));
         }
     }
 
