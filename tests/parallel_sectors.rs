@@ -263,7 +263,11 @@ fn fast_off_rates_match_sequential_over_seeds() {
         let s = fast_binding(seed);
         let par = check(&s, 15_000, opts(2), &format!("seed {seed}"));
         assert!(par.detachments > 50, "{par:?}");
-        assert_eq!(par.parallel.unwrap().mode, "sectors");
+        let p = par.parallel.unwrap();
+        assert_eq!(p.mode, "sectors");
+        // Halo copies whose tethers went astray were set to their owners' between
+        // windows (not rebuilt), and the trace above is still the sequential one.
+        assert!(p.synced_bonds > 0, "{p:?}");
     }
 }
 

@@ -280,6 +280,7 @@ impl System {
         }
         tps.ic("detector", "collision", "responder", "collision");
         tps.ic("responder", "response", "detector", "response");
+        tps.ic("responder", "resync", "detector", "response");
         tps.eic(tps_port::IN_IMPULSE, "responder", "impulse");
         tps.eic(tps_port::IN_TRANSITION, "responder", "transition");
         tps.eic(tps_port::IN_REMOVE, "responder", "remove");

@@ -172,13 +172,16 @@ pub enum Msg {
     Sync(SyncState),
 }
 
-/// A particle's trajectory, event count and periodic image, as its owner has them.
-#[derive(Clone, Copy, Debug, PartialEq)]
+/// A particle's trajectory, event count, periodic image, tethers and affinity, as its
+/// owner has them.
+#[derive(Clone, Debug, PartialEq)]
 pub struct SyncState {
     pub id: u32,
     pub traj: Trajectory,
     pub counter: u32,
     pub image: [i32; 3],
+    pub links: super::responder::Links,
+    pub affinity: bool,
 }
 
 impl TraceDigest for Msg {

@@ -85,6 +85,10 @@ pub struct SectorStats {
     pub serial_rounds: u64,
     /// Halo copies re-synchronised to their owners' states between windows.
     pub synced_copies: u64,
+    /// Of those, copies whose tethers or affinity were set (the rest differed only in
+    /// their trajectories).
+    #[serde(default)]
+    pub synced_bonds: u64,
     /// failed windows / windows.
     pub validation_failure_rate: Option<f64>,
     /// Physics events simulated on halo copies (redundantly) / committed events.
@@ -155,40 +159,104 @@ pub struct SectorStats {
     pub seconds_join: f64,
 }
 
-/// Slabs along one axis: sector k holds `[lo + k w, lo + (k + 1) w)`.
-#[derive(Clone, Copy, Debug)]
+/// Slabs along one axis: sector k holds `[cuts[k], cuts[k + 1])` of the coordinate
+/// relative to the box's low face (on a periodic axis the last slab wraps round to
+/// `cuts[0] + len`). The cuts split the particles evenly ([`Slabs::balanced`]): where
+/// they cluster, as a nerve terminal's vesicles do near the active zone, slabs of equal
+/// width would leave one sector with almost all the work.
+#[derive(Clone, Debug)]
 struct Slabs {
     axis: usize,
-    lo: f64,
     len: f64,
+    lo: f64,
     periodic: bool,
     count: usize,
+    /// `count + 1` ascending bounds; on a walled axis the outer two are 0 and `len`, on a
+    /// periodic one the last is the first plus `len`.
+    cuts: Arc<[f64]>,
 }
 
 impl Slabs {
-    fn new(world: &World, count: usize) -> Slabs {
+    /// Equal-width slabs along the longest axis (the last of equals): what a uniform
+    /// scene would be cut into, for estimates made before there is a state.
+    fn longest(world: &World, count: usize) -> Slabs {
         let l = world.space.box_len();
         let axis = (0..3)
-            .max_by(|&a, &b| l[a].partial_cmp(&l[b]).expect("finite box"))
+            .max_by(|&a, &b| l[a].total_cmp(&l[b]))
             .expect("three axes");
+        Slabs::uniform(world, axis, count)
+    }
+
+    /// Equal-width slabs along `axis`.
+    fn uniform(world: &World, axis: usize, count: usize) -> Slabs {
+        let count = count.max(1);
+        let len = world.space.box_len()[axis];
+        let cuts = (0..=count).map(|k| len * k as f64 / count as f64).collect();
         Slabs {
             axis,
+            len,
             lo: world.space.lo()[axis],
-            len: l[axis],
             periodic: world.space.periodic()[axis],
-            count: count.max(1),
+            count,
+            cuts,
         }
     }
 
-    fn width(&self) -> f64 {
-        self.len / self.count as f64
+    /// The slabs the sector engine uses for `state`: along each axis, cuts at the
+    /// quantiles of the present particles' coordinates (equal counts per slab), and of
+    /// the three axes the one whose cuts have the fewest particles within `halo` of them
+    /// (the least redundant work); ties go to the longest axis, then the last. The
+    /// partition decides only who simulates what, never the trace.
+    fn balanced(world: &World, state: &TpsState, count: usize, halo: f64) -> Slabs {
+        let count = count.max(1);
+        let l = world.space.box_len();
+        let mut best: Option<(usize, f64, Slabs)> = None;
+        for axis in 0..3 {
+            let mut s = Slabs::uniform(world, axis, count);
+            let mut us: Vec<f64> = state
+                .particles
+                .iter()
+                .filter(|p| p.present)
+                .map(|p| s.coord(p.traj.at(state.t)))
+                .collect();
+            us.sort_by(f64::total_cmp);
+            if count > 1 && !us.is_empty() {
+                let mut cuts = s.cuts.to_vec();
+                for (k, c) in cuts.iter_mut().enumerate().take(count).skip(1) {
+                    // Half-way between the two particles either side of the quantile, so
+                    // that neither lies on the cut.
+                    let j = (k * us.len() / count).clamp(1, us.len() - 1);
+                    *c = 0.5 * (us[j - 1] + us[j]);
+                }
+                if cuts.windows(2).all(|w| w[0] < w[1]) {
+                    s.cuts = cuts.into();
+                }
+            }
+            let in_halo = us.iter().filter(|&&u| s.near_cut(u, halo)).count();
+            let better = match &best {
+                None => true,
+                Some((n, len, _)) => in_halo < *n || (in_halo == *n && l[axis] >= *len),
+            };
+            if better {
+                best = Some((in_halo, l[axis], s));
+            }
+        }
+        best.expect("three axes").2
+    }
+
+    /// Whether coordinate `u` lies within `halo` of a cut that has a sector on its far
+    /// side.
+    fn near_cut(&self, u: f64, halo: f64) -> bool {
+        let k = self.owner(u);
+        self.count > 1 && self.depth(u, k) <= halo
     }
 
     /// The halo every sector simulates beyond its slab for a displacement allowance
     /// `delta`: a little more than reach + 2δ, so rounding in the checks cannot eat the
     /// margin.
-    fn halo(&self, world: &World, delta: f64) -> f64 {
-        world.reach + 2.0 * delta * (1.0 + 1e-9) + 1e-12 * self.len
+    fn halo(world: &World, delta: f64) -> f64 {
+        let l = world.space.box_len();
+        world.reach + 2.0 * delta * (1.0 + 1e-9) + 1e-12 * l.x.max(l.y).max(l.z)
     }
 
     /// The work the halo copies add, as a share of the whole, in a uniform scene: each
@@ -213,8 +281,22 @@ impl Slabs {
         }
     }
 
+    /// `u` in the cuts' range: on a periodic axis, shifted by `len` below the first cut.
+    fn unwrapped(&self, u: f64) -> f64 {
+        if self.periodic && u < self.cuts[0] {
+            u + self.len
+        } else {
+            u
+        }
+    }
+
     fn owner(&self, u: f64) -> usize {
-        ((u / self.width()).floor().max(0.0) as usize).min(self.count - 1)
+        let u = self.unwrapped(u);
+        // The first slab whose upper bound lies above `u`; walled axes send everything
+        // outside the box to the outer slabs.
+        self.cuts[1..self.count]
+            .partition_point(|&c| c <= u)
+            .min(self.count - 1)
     }
 
     /// Distance from `u` (inside slab `k`) to the nearest boundary that has a neighbour.
@@ -222,7 +304,8 @@ impl Slabs {
         if self.count == 1 {
             return f64::INFINITY;
         }
-        let (a, b) = (k as f64 * self.width(), (k + 1) as f64 * self.width());
+        let u = self.unwrapped(u);
+        let (a, b) = (self.cuts[k], self.cuts[k + 1]);
         let lower = if self.periodic || k > 0 {
             u - a
         } else {
@@ -238,10 +321,10 @@ impl Slabs {
 
     /// Distance from `u` to slab `k` (0 inside).
     fn distance_to(&self, u: f64, k: usize) -> f64 {
-        let (a, b) = (k as f64 * self.width(), (k + 1) as f64 * self.width());
-        if u >= a && u < b {
+        if self.owner(u) == k {
             return 0.0;
         }
+        let (a, b) = (self.cuts[k], self.cuts[k + 1]);
         if self.periodic {
             (a - u)
                 .rem_euclid(self.len)
@@ -274,7 +357,7 @@ struct Plan {
 /// Sector `k`'s part of a round from the committed state: its own particles (by their
 /// positions at the boundary) with their displacement allowances, its halo and what a
 /// fresh build holds.
-fn plan_sector(state: &TpsState, s: Slabs, delta: f64, halo: f64, k: usize) -> Plan {
+fn plan_sector(state: &TpsState, s: &Slabs, delta: f64, halo: f64, k: usize) -> Plan {
     let n = state.particles.len();
     let t_w = state.t;
     let mut plan = Plan {
@@ -334,14 +417,17 @@ struct Recorder {
 }
 
 impl Observer<Msg> for Recorder {
-    fn on_output(&mut self, t: Time, model: u32, _port: PortId, msg: &Msg) {
+    fn on_output(&mut self, t: Time, model: u32, port: PortId, msg: &Msg) {
         if model != self.responder {
             return;
         }
         match msg {
             Msg::Physics(r) => self.records.push((t, *r)),
             Msg::Response(r) => self.updates.push((r.id, t, r.traj, r.present)),
-            Msg::Tether(c) => bonds::log(&mut self.links, t, c),
+            // A re-synchronisation's tether notices are the engine's, not history.
+            Msg::Tether(c) if port != super::responder::port::RESYNC => {
+                bonds::log(&mut self.links, t, c)
+            }
             _ => {}
         }
     }
@@ -357,6 +443,8 @@ struct SectorSim {
     /// engine's, not physics, and stay out of the histories.
     synced: Vec<u32>,
     synced_at: Time,
+    /// How many of `synced` had their tethers or affinity set.
+    synced_bonds: usize,
     /// Transitions and stale predictions already added to the run's totals: kept models
     /// carry their kernel's running counts from window to window.
     counted: (u64, u64),
@@ -422,6 +510,7 @@ impl SectorSim {
             },
             synced: Vec::new(),
             synced_at: Time::INFINITY,
+            synced_bonds: 0,
             counted: (0, 0),
             touched: Vec::new(),
             spare: None,
@@ -449,6 +538,7 @@ impl SectorSim {
             },
             synced: self.synced.clone(),
             synced_at: self.synced_at,
+            synced_bonds: self.synced_bonds,
             counted: self.counted,
             touched: self.touched.clone(),
             spare: None,
@@ -475,6 +565,7 @@ impl SectorSim {
         dst.rec.links.clone_from(&self.rec.links);
         dst.synced.clone_from(&self.synced);
         dst.synced_at = self.synced_at;
+        dst.synced_bonds = self.synced_bonds;
         dst.counted = self.counted;
         dst.touched.clone_from(&self.touched);
         dst.matched = self.matched;
@@ -624,12 +715,19 @@ impl SectorSim {
             None => Box::new(all),
         };
         let mut msgs = Vec::new();
+        // Copies at the far end of a tether that changed: they changed too, and must be
+        // in the same bag (the responder gives one notice per tether).
+        let mut partners = Vec::new();
+        let mut bonds_set = 0;
         for i in ids {
             let (mine, truth) = (&parts[i as usize], &state.particles[i as usize]);
-            if !bonds::same_bonds(mine, truth) {
-                return Ok(false);
+            let same_bonds = bonds::same_bonds(mine, truth);
+            if !same_bonds {
+                partners.extend(bonds::partners_of_changes(mine, truth));
+                bonds_set += 1;
             }
-            let same = mine.counter == truth.counter
+            let same = same_bonds
+                && mine.counter == truth.counter
                 && mine.image == truth.image
                 && same_trajectory(&mine.traj, &truth.traj);
             if !same {
@@ -638,10 +736,22 @@ impl SectorSim {
                     traj: truth.traj,
                     counter: truth.counter,
                     image: truth.image,
+                    links: truth.links.clone(),
+                    affinity: truth.affinity,
                 });
             }
         }
+        msgs.sort_unstable_by_key(|m| m.id);
+        let synced = |j: u32| msgs.binary_search_by_key(&j, |m| m.id).is_ok();
+        if partners
+            .iter()
+            .any(|&j| parts[j as usize].present && !synced(j))
+        {
+            // A tether's two ends disagree about it: not a state a sync can mend.
+            return Ok(false);
+        }
         self.synced = msgs.iter().map(|m| m.id).collect();
+        self.synced_bonds = bonds_set;
         self.synced_at = state.t;
         for m in msgs {
             self.sim
@@ -812,12 +922,12 @@ fn displacement_failure(
 
 /// Particles of `by_u` (sorted by slab coordinate) within `range` of `u` along the axis,
 /// periodic images included.
-fn candidates(
-    by_u: &[(f64, u32)],
+fn candidates<'a>(
+    by_u: &'a [(f64, u32)],
     u: f64,
     range: f64,
-    slabs: Slabs,
-) -> impl Iterator<Item = u32> + '_ {
+    slabs: &Slabs,
+) -> impl Iterator<Item = u32> + 'a {
     let span = |lo: f64, hi: f64| {
         let a = by_u.partition_point(|e| e.0 < lo);
         let b = by_u.partition_point(|e| e.0 <= hi);
@@ -869,8 +979,9 @@ struct Speculation {
     first: Vec<u32>,
     /// Tether changes, by particle.
     links: bonds::LinkIndex,
-    /// Halo copies re-synchronised at the window's start.
-    synced: usize,
+    /// Halo copies re-synchronised at the window's start, and of them those whose tethers
+    /// or affinity were set.
+    synced: (usize, usize),
     /// CPU seconds the sector's thread spent on the window, and of them on running it.
     cpu: f64,
     cpu_run: f64,
@@ -1080,7 +1191,7 @@ impl SectorTask {
         let planned = round
             .plans
             .is_none()
-            .then(|| plan_sector(state, round.slabs, round.delta, round.halo, self.k));
+            .then(|| plan_sector(state, &round.slabs, round.delta, round.halo, self.k));
         let planning = clock.elapsed().as_secs_f64();
         let plan = match (&planned, &round.plans) {
             (Some(p), _) => p,
@@ -1142,10 +1253,10 @@ impl SectorTask {
         };
         let (mut sim, rebuilt, synced) = match kept {
             Some(sim) => {
-                let synced = sim.synced.len();
+                let synced = (sim.synced.len(), sim.synced_bonds);
                 (sim, false, synced)
             }
-            None => (SectorSim::build(system, state, Some(mask))?, true, 0),
+            None => (SectorSim::build(system, state, Some(mask))?, true, (0, 0)),
         };
         // What the last commit left is for the synchronisation just done, or for none.
         sim.committed_own = None;
@@ -1362,8 +1473,8 @@ impl SectorRun {
         let sectors = opts.sectors.unwrap_or(threads).max(1);
         let world = &system.world;
         let delta = displacement_allowance(world, opts)?;
-        let slabs = Slabs::new(world, sectors);
-        let halo = slabs.halo(world, delta);
+        let halo = Slabs::halo(world, delta);
+        let slabs = Slabs::balanced(world, &state, sectors, halo);
         let serial_reason = serial_reason(world).or_else(|| {
             state
                 .responder
@@ -1773,7 +1884,7 @@ impl SectorRun {
             .map(|p| p.traj.at(t_w))
             .collect();
         // Particles by their coordinate along the slab axis, for a range search.
-        let slabs = self.slabs;
+        let slabs = &self.slabs;
         let mut by_u: Vec<(f64, u32)> = (0..n)
             .filter(|&i| owner[i] != NONE)
             .map(|i| (slabs.coord(start[i]), i as u32))
@@ -1883,7 +1994,7 @@ impl SectorRun {
             system: Arc::clone(&self.system),
             state: Arc::clone(&self.state),
             plans: plans.cloned(),
-            slabs: self.slabs,
+            slabs: self.slabs.clone(),
             delta: self.delta,
             halo: self.halo,
             changed: Arc::clone(&self.changed),
@@ -1916,7 +2027,8 @@ impl SectorRun {
             .collect(number)
             .map_err(|k| format!("sector engine: sector {k} returned no result"))?;
         let specs: Vec<Speculation> = results.into_iter().collect::<Result<_, _>>()?;
-        self.stats.synced_copies += specs.iter().map(|s| s.synced as u64).sum::<u64>();
+        self.stats.synced_copies += specs.iter().map(|s| s.synced.0 as u64).sum::<u64>();
+        self.stats.synced_bonds += specs.iter().map(|s| s.synced.1 as u64).sum::<u64>();
         self.stats.seconds_build += specs.iter().map(|s| s.built).sum::<f64>();
         self.stats.seconds_run += specs.iter().map(|s| s.ran).sum::<f64>();
         self.stats.seconds_fork += specs.iter().map(|s| s.forked).sum::<f64>();
@@ -2267,8 +2379,7 @@ pub fn auto_sequential_reason(
         Ok(d) => d,
         Err(e) => return Some(e),
     };
-    let slabs = Slabs::new(world, sectors);
-    let share = slabs.halo_share(slabs.halo(world, delta));
+    let share = Slabs::longest(world, sectors).halo_share(Slabs::halo(world, delta));
     if share > AUTO_MAX_HALO_SHARE || share.is_nan() {
         return Some(format!(
             "halo share {share:.2} above {AUTO_MAX_HALO_SHARE}: too few particles for {sectors} slabs"
@@ -2547,5 +2658,150 @@ fn serial_reason(world: &World) -> Option<String> {
         Some("the TC model (per-particle collision times)".to_string())
     } else {
         None
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::scene::parse_scene;
+
+    fn system(text: &str) -> System {
+        parse_scene(text, "test.toml").expect("scene").system
+    }
+
+    fn owners(s: &Slabs, state: &TpsState) -> Vec<usize> {
+        let mut n = vec![0; s.count];
+        for p in &state.particles {
+            n[s.owner(s.coord(p.traj.at(state.t)))] += 1;
+        }
+        n
+    }
+
+    /// A cluster in the low third of a walled box: equal-width slabs would leave the
+    /// second sector nothing, the balanced cuts split it in half.
+    #[test]
+    fn balanced_slabs_split_a_cluster_evenly() {
+        let sys = system(
+            "seed = 3\n[space]\nbox = [120.0, 40.0, 40.0]\n\n\
+             [[species]]\nname = \"A\"\nradius = 0.5\nmass = 1.0\n\n\
+             [[generate]]\nspecies = \"A\"\ncount = 400\nkt = 1.0\n\
+             within = { center = [20.0, 20.0, 20.0], radius = 15.0 }\n",
+        );
+        let state = sys.initial_state();
+        let halo = Slabs::halo(&sys.world, 0.35);
+        let uniform = Slabs::longest(&sys.world, 2);
+        assert_eq!(owners(&uniform, &state), vec![400, 0]);
+        for count in [2, 3, 4] {
+            let s = Slabs::balanced(&sys.world, &state, count, halo);
+            let n = owners(&s, &state);
+            let (lo, hi) = (n.iter().min().unwrap(), n.iter().max().unwrap());
+            assert!(hi - lo <= 1, "{count} slabs along axis {}: {n:?}", s.axis);
+        }
+    }
+
+    /// A flat layer of particles in a cube: a cut along the layer's normal would put every
+    /// particle in the halo, so the cuts go across the layer instead.
+    #[test]
+    fn balanced_slabs_cut_across_a_layer() {
+        let mut text = String::from(
+            "seed = 1\n[space]\nbox = [40.0, 40.0, 40.0]\nperiodic = [true, true, true]\n\n\
+             [[species]]\nname = \"A\"\nradius = 0.5\nmass = 1.0\n\n",
+        );
+        for i in 0..20 {
+            for j in 0..20 {
+                let (x, y) = (1.0 + 2.0 * i as f64, 1.0 + 2.0 * j as f64);
+                text += &format!(
+                    "[[particles]]\nspecies = \"A\"\nposition = [{x:?}, {y:?}, 20.0]\n\
+                     velocity = [0.0, 0.0, 0.0]\n\n"
+                );
+            }
+        }
+        let sys = system(&text);
+        let state = sys.initial_state();
+        let s = Slabs::balanced(&sys.world, &state, 2, Slabs::halo(&sys.world, 0.35));
+        assert_ne!(s.axis, 2, "not along the layer's normal");
+        assert_eq!(owners(&s, &state), vec![200, 200]);
+        assert!(s.cuts.windows(2).all(|w| w[0] < w[1]), "{:?}", s.cuts);
+    }
+
+    /// Depth and distance on a periodic axis whose cuts are not equally spaced.
+    #[test]
+    fn unequal_periodic_slabs_measure_depth_and_distance() {
+        let sys = system(
+            "seed = 1\n[space]\nbox = [10.0, 10.0, 10.0]\nperiodic = [true, true, true]\n\n\
+             [[species]]\nname = \"A\"\nradius = 0.1\nmass = 1.0\n",
+        );
+        let mut s = Slabs::uniform(&sys.world, 2, 2);
+        s.cuts = vec![0.0, 3.0, 10.0].into();
+        assert_eq!((s.owner(1.0), s.owner(3.0), s.owner(9.9)), (0, 1, 1));
+        assert_eq!(s.depth(1.0, 0), 1.0);
+        assert_eq!(s.depth(2.5, 0), 0.5);
+        assert_eq!(s.depth(9.0, 1), 1.0, "across the periodic face");
+        assert_eq!(s.distance_to(9.0, 0), 1.0);
+        assert_eq!(s.distance_to(4.0, 0), 1.0);
+        assert_eq!(s.distance_to(2.0, 1), 1.0);
+        assert_eq!(s.distance_to(6.0, 1), 0.0);
+    }
+
+    /// The tethers each subvolume of `sim` knows, per particle, in a canonical order.
+    fn detector_tethers(sim: &SectorSim) -> Vec<Vec<(u32, u64)>> {
+        let n = sim.responder().particles().len();
+        let subs: Vec<&Subvolume> = (0..16).filter_map(|i| sim.sim.model(i)).collect();
+        assert!(!subs.is_empty());
+        (0..n as u32)
+            .map(|id| {
+                let mut ts: Vec<(u32, u64)> = subs
+                    .iter()
+                    .filter_map(|s| s.tethers(id))
+                    .flatten()
+                    .map(|t| match t.other {
+                        super::super::msg::TetherEnd::Particle(j) => (j, t.length.to_bits()),
+                        super::super::msg::TetherEnd::Anchor(x) => (NONE, x.x.to_bits()),
+                    })
+                    .collect();
+                ts.sort_unstable();
+                ts
+            })
+            .collect()
+    }
+
+    /// A kept model re-synchronised to a state whose tethers differ (another seed's run of
+    /// the same terminal) tells its detector: the subvolume then knows exactly the tethers
+    /// a fresh build over that state knows, and the responder holds the state's links.
+    #[test]
+    fn a_tether_sync_reaches_the_detector() {
+        let path = concat!(env!("CARGO_MANIFEST_DIR"), "/scenes/pnt-default.toml");
+        let text = std::fs::read_to_string(path).unwrap();
+        let (ours, theirs) = (system(&text), system(&text.replace("seed = 1", "seed = 2")));
+        let t1 = Time::new(40.0).unwrap();
+        let run = |sys: &System| {
+            let mut sim = SectorSim::build(sys, &sys.initial_state(), None).unwrap();
+            sim.run_before(t1).unwrap();
+            sim
+        };
+        let truth = run(&theirs).export(t1);
+        let mut kept = run(&ours);
+        assert!(kept.sync_to(&truth, &None).unwrap());
+        assert!(
+            kept.synced_bonds > 50,
+            "{} copies re-tethered",
+            kept.synced_bonds
+        );
+        // The sync and its notices: steps at the boundary, nothing after it.
+        while kept.sim.next_time() <= t1 {
+            kept.step().unwrap();
+        }
+        assert_eq!(kept.sim.now(), t1);
+        let fresh = SectorSim::build(&ours, &truth, None).unwrap();
+        let (a, b) = (detector_tethers(&kept), detector_tethers(&fresh));
+        let tethered = b.iter().filter(|t| !t.is_empty()).count();
+        assert!(tethered > 100, "{tethered} tethered particles");
+        for (id, (x, y)) in a.iter().zip(&b).enumerate() {
+            assert_eq!(x, y, "particle {id}: the detector's tethers after the sync");
+        }
+        for (p, q) in kept.responder().particles().iter().zip(&truth.particles) {
+            assert!(bonds::same_bonds(p, q));
+        }
     }
 }

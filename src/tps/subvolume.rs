@@ -637,6 +637,12 @@ impl Subvolume {
             .is_infinite()
     }
 
+    /// The tethers this subvolume knows particle `id` by, if it holds the particle.
+    pub fn tethers(&self, id: u32) -> Option<&[Tether]> {
+        let k = *self.local.get(id as usize)?;
+        (k != NONE).then(|| self.tethers_of(k))
+    }
+
     #[inline]
     fn tethers_of(&self, k: u32) -> &[Tether] {
         self.tethers.get(k as usize).map_or(&[], |t| t.as_slice())

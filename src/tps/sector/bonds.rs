@@ -69,8 +69,24 @@ impl LinkIndex {
     }
 }
 
-/// Whether a copy agrees with its owner's state in what a re-synchronisation cannot set:
-/// tethers (with their breaks) and affinity. Kept models whose copies differ are rebuilt.
+/// Whether a copy agrees with its owner's state in its tethers (with their breaks) and
+/// affinity.
 pub(super) fn same_bonds(copy: &Particle, truth: &Particle) -> bool {
     copy.affinity == truth.affinity && copy.links == truth.links
+}
+
+/// The particles at the far end of the tethers that a copy has and its owner has not, or
+/// the other way round.
+pub(super) fn partners_of_changes<'a>(
+    copy: &'a Particle,
+    truth: &'a Particle,
+) -> impl Iterator<Item = u32> + 'a {
+    let only_in =
+        |a: &'a Particle, b: &'a Particle| a.links.iter().filter(move |l| !b.links.contains(l));
+    only_in(copy, truth)
+        .chain(only_in(truth, copy))
+        .filter_map(|l| match l.tether.other {
+            TetherEnd::Particle(j) => Some(j),
+            TetherEnd::Anchor(_) => None,
+        })
 }
