@@ -456,6 +456,9 @@ struct SectorSim {
     spare: Option<Box<SectorSim>>,
     /// A fork waiting to be re-run to this boundary, where a failed window committed up to.
     catch_up: Option<Time>,
+    /// Models that ran past the committed boundary and are not to be kept: the next
+    /// window rebuilds, into their buffers, on the sector's own thread.
+    spent: bool,
     /// A spent model set (a failed or re-run window's models) whose buffers the next fork
     /// writes into.
     reuse: Option<Box<SectorSim>>,
@@ -515,6 +518,7 @@ impl SectorSim {
             touched: Vec::new(),
             spare: None,
             catch_up: None,
+            spent: false,
             reuse: None,
             matched: None,
             dirty: Vec::new(),
@@ -543,6 +547,7 @@ impl SectorSim {
             touched: self.touched.clone(),
             spare: None,
             catch_up: None,
+            spent: false,
             reuse: None,
             matched: self.matched,
             dirty: self.dirty.clone(),
@@ -574,6 +579,7 @@ impl SectorSim {
         dst.present.clone_from(&self.present);
         dst.spare = None;
         dst.catch_up = None;
+        dst.spent = false;
         dst.reuse = None;
         Ok(())
     }
@@ -1237,6 +1243,10 @@ impl SectorTask {
         // where the fork was taken: synchronised already.
         let mut sync = 0.0;
         let kept = match live {
+            Some(sim) if sim.spent => {
+                reuse = reuse.or(Some(Box::new(sim)));
+                None
+            }
             Some(sim) if matches!(round.replay, Some(Replay::Forks)) => Some(sim),
             Some(mut sim) => {
                 let clock = std::time::Instant::now();
@@ -1426,6 +1436,9 @@ pub struct SectorRun {
     adaptive: bool,
     /// Whether sectors fork their models at each window's start.
     forks: bool,
+    /// Wall seconds of the slowest sector's last rebuild: what a failure costs that
+    /// rebuilds instead of re-running forks.
+    rebuild_seconds: Option<f64>,
     pool: devs_sync::Pool<SectorJob>,
     threads: usize,
     /// Why the scene runs in serial rounds only, if it does.
@@ -1517,6 +1530,7 @@ impl SectorRun {
             horizon_mean: f64::INFINITY,
             adaptive: opts.window.is_none(),
             forks: opts.forks.unwrap_or(true),
+            rebuild_seconds: None,
             pool,
             threads,
             stats: SectorStats {
@@ -1782,14 +1796,32 @@ impl SectorRun {
                 self.adapt(t_w, t_star, t_e, speculated);
                 let clock = std::time::Instant::now();
                 let mut specs = specs;
-                let forks = self.forks_to_resume(&mut specs, t_w, b)?;
-                let sims = self.commit(&plans, &owner, specs, b, Some(k));
-                self.live = forks.map(|mut forks| {
-                    // The failed models are freed on their sectors' threads.
-                    for (f, s) in forks.iter_mut().zip(sims) {
-                        f.spare = Some(Box::new(s));
+                // Re-running the forks to b costs about the failed run's time up to b; a
+                // rebuild at b costs what the last one did. The cheaper goes on.
+                let catch_up = specs
+                    .iter()
+                    .map(|s| s.ran * b.since(t_w) / t_e.since(t_w))
+                    .fold(0.0, f64::max);
+                let forks = if self.rebuild_seconds.is_some_and(|r| r < catch_up) {
+                    None
+                } else {
+                    self.forks_to_resume(&mut specs, t_w, b)?
+                };
+                let mut sims = self.commit(&plans, &owner, specs, b, Some(k));
+                self.live = Some(match forks {
+                    Some(mut forks) => {
+                        // The failed models are freed on their sectors' threads.
+                        for (f, s) in forks.iter_mut().zip(sims) {
+                            f.spare = Some(Box::new(s));
+                        }
+                        forks
                     }
-                    forks
+                    None => {
+                        for s in &mut sims {
+                            s.spent = true;
+                        }
+                        sims
+                    }
                 });
                 self.stats.seconds_commit += clock.elapsed().as_secs_f64();
                 return Ok(true);
@@ -2057,6 +2089,9 @@ impl SectorRun {
             })
             .sum::<u64>();
         self.stats.rebuilds += specs.iter().any(|s| s.rebuilt) as u64;
+        if specs.iter().all(|s| s.rebuilt) {
+            self.rebuild_seconds = Some(specs.iter().map(|s| s.built).fold(0.0, f64::max));
+        }
         let longest_task = specs.iter().map(|s| s.task).fold(0.0, f64::max);
         self.stats.seconds_join += clock.elapsed().as_secs_f64() - longest_task;
         Ok(specs)
@@ -2180,9 +2215,11 @@ impl SectorRun {
     /// next window.)
     fn keep(&mut self, sims: Vec<SectorSim>) -> Result<(), String> {
         let b = self.state.t;
+        let mut sims = sims;
         if sims.iter().any(|s| s.sim.next_time() <= b) {
-            self.live = None;
-            return Ok(());
+            for s in &mut sims {
+                s.spent = true;
+            }
         }
         self.live = Some(sims);
         Ok(())
