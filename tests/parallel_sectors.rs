@@ -343,6 +343,28 @@ fn wrong_valence_of_halo_copies_is_caught() {
     assert!(p.halo_failures > 0, "{p:?}");
 }
 
+/// Thin halos over four slabs, in models kept for many windows: a sector's copy of q and
+/// q's sector's copy of p can both go wrong before p and q meet, so that neither sector
+/// sees the meeting and no halo check fires. Only the mutual-divergence check catches it
+/// (without it these traces differ from the sequential ones).
+#[test]
+fn meetings_both_sectors_missed_are_caught() {
+    let s = gas(4000, 0.3, 3, Lattice::Random, None);
+    for window in [0.05, 0.2] {
+        let thin = SectorOptions {
+            threads: Some(2),
+            sectors: Some(4),
+            delta: Some(0.02),
+            window: Some(window),
+            forks: None,
+        };
+        let par = check(&s, 100_000, thin, &format!("window {window}"));
+        let p = par.parallel.unwrap();
+        assert!(p.failed_windows > 100, "{p:?}");
+        assert!(p.joined_copies > 0, "{p:?}");
+    }
+}
+
 /// `--engine auto` takes the sector engine only with two threads, a thin halo and an idle
 /// machine. The halo share is 2 · cuts · (reach + 2δ) / L with two periodic slabs: a dilute
 /// gas of 4,000 at η = 0.02 has L = 47.1 and share 0.144 (under the 0.17 bound), the same

@@ -277,6 +277,7 @@ impl System {
             tps.ic("RI", "impulse", "responder", "impulse");
             tps.eic(tps_port::IN_REMOVE, "RI", "stop");
             tps.eic(tps_port::IN_INSERT, "RI", "start");
+            tps.eic(tps_port::IN_SYNC, "RI", "sync");
         }
         tps.ic("detector", "collision", "responder", "collision");
         tps.ic("responder", "response", "detector", "response");

@@ -168,12 +168,18 @@ pub enum Msg {
     },
     Physics(PhysicsRecord),
     Signal(Signal),
-    /// Set a halo copy to its owner's trajectory (sector engine, at a window boundary).
+    /// Set a halo copy to its owner's state, or take the owner's particle in (sector
+    /// engine, at a window boundary).
     Sync(SyncState),
+    /// A particle's tethers, as a whole (responder -> detector, after a `Sync`).
+    Tethers {
+        id: u32,
+        tethers: Vec<Tether>,
+    },
 }
 
 /// A particle's trajectory, event count, periodic image, tethers and affinity, as its
-/// owner has them.
+/// owner has them; for a particle the models take in, its random-impulse stream too.
 #[derive(Clone, Debug, PartialEq)]
 pub struct SyncState {
     pub id: u32,
@@ -182,6 +188,7 @@ pub struct SyncState {
     pub image: [i32; 3],
     pub links: super::responder::Links,
     pub affinity: bool,
+    pub ri: Option<super::ri::RiStream>,
 }
 
 impl TraceDigest for Msg {
@@ -236,6 +243,11 @@ impl TraceDigest for Msg {
                 write_vec(h, s.traj.x0);
                 write_vec(h, s.traj.v);
                 h.write_time(s.traj.t0);
+            }
+            Msg::Tethers { id, tethers } => {
+                h.write_u8(10);
+                h.write_u32(*id);
+                h.write_u32(tethers.len() as u32);
             }
             Msg::Signal(s) => {
                 h.write_u8(7);

@@ -30,8 +30,8 @@ pub mod port {
     pub const LOADING: PortId = 6;
     pub const RESTITUTION: PortId = 7;
     pub const INSERTION: PortId = 8;
-    /// Tether notices of a re-synchronisation (to the detector, like responses): the
-    /// engine's, not physics, so they leave apart from the tethers physics makes.
+    /// A re-synchronised particle's tethers, as a whole (to the detector, like responses):
+    /// the engine's, not physics.
     pub const RESYNC: PortId = 9;
     pub const NAMES: [&str; 10] = [
         "response",
@@ -553,52 +553,41 @@ impl Responder {
         );
     }
 
-    /// Sets a halo copy to its owner's state (the sector engine, between windows) and tells
-    /// the detector of every tether that changed. Both ends of a tether between two copies
-    /// are synchronised in one bag (the engine sees to it), and the end with the lower id
-    /// gives the notice, so the detector hears of each tether once.
+    /// Sets a halo copy to its owner's state, or takes in a particle these models did not
+    /// hold (the sector engine, between windows), and gives the detector its tethers
+    /// where they changed. The models then stand as models built over the owner's state.
     fn sync(&mut self, s: &SyncState) {
         let i = s.id;
         let p = &mut self.parts[i as usize];
-        if !p.present {
-            return;
-        }
+        let joins = !p.present;
+        p.present = true;
         p.traj = s.traj;
         p.counter = s.counter;
         p.image = s.image;
         p.affinity = s.affinity;
-        if p.links != s.links {
+        let relink = joins || p.links != s.links;
+        if relink {
+            // A particle taken in had no breaks scheduled here (see `restore`).
             let old = std::mem::replace(&mut p.links, s.links.clone());
-            let parts = &self.parts;
-            let gives_notice = |l: &Link| match l.tether.other {
-                TetherEnd::Particle(j) => i < j || !parts[j as usize].present,
-                TetherEnd::Anchor(_) => true,
-            };
-            let new = &parts[i as usize].links;
-            let gone = old.iter().filter(|l| !new.contains(l));
-            let made = new.iter().filter(|l| !old.contains(l));
-            let notices: Vec<TetherChange> = gone
-                .map(|l| (l, false))
-                .chain(made.map(|l| (l, true)))
-                .filter(|(l, _)| gives_notice(l))
-                .map(|(l, attached)| TetherChange {
-                    a: i,
-                    tether: l.tether,
-                    attached,
-                })
-                .collect();
-            for l in new.iter().filter(|l| !old.contains(l)) {
-                if let Some(at) = l.breaks_at {
-                    // A break the copy lacked; one it had and lost finds no tether and
-                    // does nothing, as any break of a tether already gone.
+            let scheduled: &[Link] = if joins { &[] } else { &old };
+            for l in self.parts[i as usize].links.iter() {
+                if let (Some(at), false) = (l.breaks_at, scheduled.contains(l)) {
+                    // A break these models had and lost finds no tether and does nothing,
+                    // as any break of a tether already gone.
                     self.breaks.push(Reverse((at, i, l.serial)));
                 }
             }
-            for n in notices {
-                self.out.push(port::RESYNC, Msg::Tether(n));
-            }
         }
+        // The response first: a particle taken in joins the detector before its tethers.
         self.announce(i);
+        if relink {
+            let tethers = self.parts[i as usize]
+                .links
+                .iter()
+                .map(|l| l.tether)
+                .collect();
+            self.out.push(port::RESYNC, Msg::Tethers { id: i, tethers });
+        }
     }
 
     fn record(&mut self, port: PortId, kind: EventKind, a: u32, b: u32) {

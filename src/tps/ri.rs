@@ -151,7 +151,7 @@ impl RandomImpulseGenerator {
 
 impl Atomic<Msg> for RandomImpulseGenerator {
     fn input_ports(&self) -> Vec<String> {
-        vec!["stop".into(), "start".into()]
+        vec!["stop".into(), "start".into(), "sync".into()]
     }
 
     fn fork(&self) -> Option<Box<dyn Atomic<Msg>>> {
@@ -201,6 +201,18 @@ impl Atomic<Msg> for RandomImpulseGenerator {
                     self.active[*id as usize] = true;
                     self.gen[*id as usize] = self.gen[*id as usize].wrapping_add(1);
                     self.schedule(*id, t);
+                }
+                // A particle the sector engine's models take in: its owner's stream.
+                Msg::Sync(s) => {
+                    if let Some(st) = s.ri {
+                        let i = s.id as usize;
+                        self.counts[i] = st.count;
+                        self.active[i] = st.active;
+                        self.gen[i] = self.gen[i].wrapping_add(1);
+                        if let (true, Some(at)) = (st.active, st.next) {
+                            self.fel.push(Reverse((at, s.id, self.gen[i])));
+                        }
+                    }
                 }
                 _ => {}
             }

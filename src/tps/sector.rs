@@ -89,6 +89,10 @@ pub struct SectorStats {
     /// their trajectories).
     #[serde(default)]
     pub synced_bonds: u64,
+    /// Particles taken into kept models that lacked them (drifted in from beyond the
+    /// build's margin); each would otherwise have cost a rebuild.
+    #[serde(default)]
+    pub joined_copies: u64,
     /// failed windows / windows.
     pub validation_failure_rate: Option<f64>,
     /// Physics events simulated on halo copies (redundantly) / committed events.
@@ -220,7 +224,7 @@ impl Slabs {
                 .map(|p| s.coord(p.traj.at(state.t)))
                 .collect();
             us.sort_by(f64::total_cmp);
-            if count > 1 && !us.is_empty() {
+            if count > 1 && us.len() >= 2 {
                 let mut cuts = s.cuts.to_vec();
                 for (k, c) in cuts.iter_mut().enumerate().take(count).skip(1) {
                     // Half-way between the two particles either side of the quantile, so
@@ -417,17 +421,14 @@ struct Recorder {
 }
 
 impl Observer<Msg> for Recorder {
-    fn on_output(&mut self, t: Time, model: u32, port: PortId, msg: &Msg) {
+    fn on_output(&mut self, t: Time, model: u32, _port: PortId, msg: &Msg) {
         if model != self.responder {
             return;
         }
         match msg {
             Msg::Physics(r) => self.records.push((t, *r)),
             Msg::Response(r) => self.updates.push((r.id, t, r.traj, r.present)),
-            // A re-synchronisation's tether notices are the engine's, not history.
-            Msg::Tether(c) if port != super::responder::port::RESYNC => {
-                bonds::log(&mut self.links, t, c)
-            }
+            Msg::Tether(c) => bonds::log(&mut self.links, t, c),
             _ => {}
         }
     }
@@ -443,8 +444,9 @@ struct SectorSim {
     /// engine's, not physics, and stay out of the histories.
     synced: Vec<u32>,
     synced_at: Time,
-    /// How many of `synced` had their tethers or affinity set.
+    /// How many of `synced` had their tethers or affinity set, and how many were taken in.
     synced_bonds: usize,
+    joined: usize,
     /// Transitions and stale predictions already added to the run's totals: kept models
     /// carry their kernel's running counts from window to window.
     counted: (u64, u64),
@@ -514,6 +516,7 @@ impl SectorSim {
             synced: Vec::new(),
             synced_at: Time::INFINITY,
             synced_bonds: 0,
+            joined: 0,
             counted: (0, 0),
             touched: Vec::new(),
             spare: None,
@@ -543,6 +546,7 @@ impl SectorSim {
             synced: self.synced.clone(),
             synced_at: self.synced_at,
             synced_bonds: self.synced_bonds,
+            joined: self.joined,
             counted: self.counted,
             touched: self.touched.clone(),
             spare: None,
@@ -571,6 +575,7 @@ impl SectorSim {
         dst.synced.clone_from(&self.synced);
         dst.synced_at = self.synced_at;
         dst.synced_bonds = self.synced_bonds;
+        dst.joined = self.joined;
         dst.counted = self.counted;
         dst.touched.clone_from(&self.touched);
         dst.matched = self.matched;
@@ -654,11 +659,6 @@ impl SectorSim {
         }
     }
 
-    /// Whether every particle `mask` marks is in these models.
-    fn holds(&self, mask: &[bool]) -> bool {
-        mask.iter().zip(&self.present).all(|(&m, &p)| !m || p)
-    }
-
     /// The particles these models changed in their last run, added to `dirty`, and who
     /// they hold now.
     fn note_dirty(&mut self) {
@@ -683,8 +683,10 @@ impl SectorSim {
         self.dirty.extend(self.touched.iter().copied());
     }
 
-    /// Sets every present copy that differs from `state` to it, at boundary `state.t`.
-    /// False (nothing done) if a copy's tethers or affinity differ: those need a rebuild.
+    /// Sets every present copy that differs from `state` to it, and takes in every
+    /// particle `mask` names that these models lack, at boundary `state.t`; the models
+    /// then stand as models built there over the particles they hold. False (nothing done)
+    /// if a copy's tethers disagree with its partner's, which no sync mends.
     /// `changed` is the last commit's: the boundary it started from and the particles it
     /// changed. If the models matched the state at that boundary, only those particles and
     /// the models' own changes since can differ, and only they are compared; else all.
@@ -692,6 +694,7 @@ impl SectorSim {
         &mut self,
         state: &TpsState,
         changed: &Option<(Time, Vec<u32>)>,
+        mask: &[bool],
     ) -> Result<bool, String> {
         // Only present copies can differ, and of those not the own particles of a window
         // committed whole from these models.
@@ -722,7 +725,7 @@ impl SectorSim {
         };
         let mut msgs = Vec::new();
         // Copies at the far end of a tether that changed: they changed too, and must be
-        // in the same bag (the responder gives one notice per tether).
+        // set in the same bag, or the two ends would disagree.
         let mut partners = Vec::new();
         let mut bonds_set = 0;
         for i in ids {
@@ -744,6 +747,24 @@ impl SectorSim {
                     image: truth.image,
                     links: truth.links.clone(),
                     affinity: truth.affinity,
+                    ri: None,
+                });
+            }
+        }
+        // Particles the plan needs and these models lack (drifted in from beyond the
+        // build's margin) join with their owners' states and impulse streams.
+        let mut joined = Vec::new();
+        for (i, truth) in state.particles.iter().enumerate() {
+            if mask[i] && !self.present[i] && truth.present {
+                joined.push(i as u32);
+                msgs.push(super::msg::SyncState {
+                    id: i as u32,
+                    traj: truth.traj,
+                    counter: truth.counter,
+                    image: truth.image,
+                    links: truth.links.clone(),
+                    affinity: truth.affinity,
+                    ri: state.ri.get(i).copied(),
                 });
             }
         }
@@ -756,8 +777,12 @@ impl SectorSim {
             // A tether's two ends disagree about it: not a state a sync can mend.
             return Ok(false);
         }
+        for &j in &joined {
+            self.present[j as usize] = true;
+        }
         self.synced = msgs.iter().map(|m| m.id).collect();
         self.synced_bonds = bonds_set;
+        self.joined = joined.len();
         self.synced_at = state.t;
         for m in msgs {
             self.sim
@@ -985,9 +1010,9 @@ struct Speculation {
     first: Vec<u32>,
     /// Tether changes, by particle.
     links: bonds::LinkIndex,
-    /// Halo copies re-synchronised at the window's start, and of them those whose tethers
-    /// or affinity were set.
-    synced: (usize, usize),
+    /// Halo copies re-synchronised at the window's start, of them those whose tethers or
+    /// affinity were set, and those taken in.
+    synced: (usize, usize, usize),
     /// CPU seconds the sector's thread spent on the window, and of them on running it.
     cpu: f64,
     cpu_run: f64,
@@ -1111,6 +1136,25 @@ fn divergence(a: &[Update], b: &[Update]) -> Time {
         }
     }
     Time::INFINITY
+}
+
+/// Each own particle's largest displacement in the window (the sectors' displacement
+/// checks, or where a sector skipped them, its bound), by particle; 0 for the rest.
+fn own_displacements(specs: &[Speculation], owner: &[u32]) -> Vec<f64> {
+    let mut disp = vec![0.0f64; owner.len()];
+    for (k, s) in specs.iter().enumerate() {
+        for &(i, d) in &s.disp {
+            disp[i as usize] = d;
+        }
+        if let Some(b) = s.disp_bound {
+            for (d, &o) in disp.iter_mut().zip(owner) {
+                if o as usize == k {
+                    *d = b;
+                }
+            }
+        }
+    }
+    disp
 }
 
 /// What every sector of a window shares: the committed state at the window's start (the
@@ -1238,9 +1282,9 @@ impl SectorTask {
         let caught = clock.elapsed().as_secs_f64();
         let clock = std::time::Instant::now();
         // Kept models: every halo copy that differs from its owner's committed state is set
-        // to it at the boundary (the commit of the last window, published in `round`); a
-        // copy whose tethers or affinity differ needs new models. A re-run in a fork starts
-        // where the fork was taken: synchronised already.
+        // to it at the boundary (the commit of the last window, published in `round`), and
+        // the plan's particles they lack are taken in. A re-run in a fork starts where the
+        // fork was taken: synchronised already.
         let mut sync = 0.0;
         let kept = match live {
             Some(sim) if sim.spent => {
@@ -1250,7 +1294,7 @@ impl SectorTask {
             Some(sim) if matches!(round.replay, Some(Replay::Forks)) => Some(sim),
             Some(mut sim) => {
                 let clock = std::time::Instant::now();
-                let ok = sim.holds(&plan.mask) && sim.sync_to(state, &round.changed)?;
+                let ok = sim.sync_to(state, &round.changed, &plan.mask)?;
                 sync = clock.elapsed().as_secs_f64();
                 if ok {
                     Some(sim)
@@ -1263,10 +1307,14 @@ impl SectorTask {
         };
         let (mut sim, rebuilt, synced) = match kept {
             Some(sim) => {
-                let synced = (sim.synced.len(), sim.synced_bonds);
+                let synced = (sim.synced.len(), sim.synced_bonds, sim.joined);
                 (sim, false, synced)
             }
-            None => (SectorSim::build(system, state, Some(mask))?, true, (0, 0)),
+            None => (
+                SectorSim::build(system, state, Some(mask))?,
+                true,
+                (0, 0, 0),
+            ),
         };
         // What the last commit left is for the synchronisation just done, or for none.
         sim.committed_own = None;
@@ -1436,9 +1484,6 @@ pub struct SectorRun {
     adaptive: bool,
     /// Whether sectors fork their models at each window's start.
     forks: bool,
-    /// Wall seconds of the slowest sector's last rebuild: what a failure costs that
-    /// rebuilds instead of re-running forks.
-    rebuild_seconds: Option<f64>,
     pool: devs_sync::Pool<SectorJob>,
     threads: usize,
     /// Why the scene runs in serial rounds only, if it does.
@@ -1530,7 +1575,6 @@ impl SectorRun {
             horizon_mean: f64::INFINITY,
             adaptive: opts.window.is_none(),
             forks: opts.forks.unwrap_or(true),
-            rebuild_seconds: None,
             pool,
             threads,
             stats: SectorStats {
@@ -1743,6 +1787,7 @@ impl SectorRun {
                 }
             }
         }
+        t_star = t_star.min(self.mutual_divergence(&specs, &owner, t_star));
         // A target event count ends the commit at the instant that reaches it.
         if let Some(target) = target {
             let mut times: Vec<Time> = Vec::new();
@@ -1796,13 +1841,19 @@ impl SectorRun {
                 self.adapt(t_w, t_star, t_e, speculated);
                 let clock = std::time::Instant::now();
                 let mut specs = specs;
-                // Re-running the forks to b costs about the failed run's time up to b; a
-                // rebuild at b costs what the last one did. The cheaper goes on.
-                let catch_up = specs
-                    .iter()
-                    .map(|s| s.ran * b.since(t_w) / t_e.since(t_w))
-                    .fold(0.0, f64::max);
-                let forks = if self.rebuild_seconds.is_some_and(|r| r < catch_up) {
+                // Re-running the forks to b costs the failed run's events before b; a rebuild
+                // at b, about half an event per particle built (measured: 0.35 in a gas of
+                // 97 556, 0.55 in pnt-large). The cheaper goes on, judged from counts, not
+                // clocks, so that a run's path does not depend on the machine's load.
+                let rerun = |s: &Speculation| {
+                    let events = s.sim.rec.records.iter().filter(|r| r.0 < b).count();
+                    let built = s.present.iter().filter(|&&p| p).count() / 2;
+                    (events, built)
+                };
+                let costs: Vec<(usize, usize)> = specs.iter().map(rerun).collect();
+                let catch_up = costs.iter().map(|c| c.0).max().unwrap_or(0);
+                let rebuild = costs.iter().map(|c| c.1).max().unwrap_or(0);
+                let forks = if rebuild < catch_up {
                     None
                 } else {
                     self.forks_to_resume(&mut specs, t_w, b)?
@@ -1893,28 +1944,10 @@ impl SectorRun {
             return t_fail;
         }
         let world = &self.system.world;
-        let t_w = self.state.t;
         let n = self.state.particles.len();
-        let mut disp = vec![0.0f64; n];
-        for (k, s) in specs.iter().enumerate() {
-            for &(i, d) in &s.disp {
-                disp[i as usize] = d;
-            }
-            if let Some(b) = s.disp_bound {
-                for (d, &o) in disp.iter_mut().zip(owner) {
-                    if o as usize == k {
-                        *d = b;
-                    }
-                }
-            }
-        }
+        let disp = own_displacements(specs, owner);
         let d_max = disp.iter().copied().fold(0.0, f64::max);
-        let start: Vec<DVec3> = self
-            .state
-            .particles
-            .iter()
-            .map(|p| p.traj.at(t_w))
-            .collect();
+        let start = self.start_positions();
         // Particles by their coordinate along the slab axis, for a range search.
         let slabs = &self.slabs;
         let mut by_u: Vec<(f64, u32)> = (0..n)
@@ -1957,6 +1990,99 @@ impl SectorRun {
             });
             if threatened {
                 t_fail = tv;
+            }
+        }
+        t_fail
+    }
+
+    /// Every particle's position at the window's start.
+    fn start_positions(&self) -> Vec<DVec3> {
+        let t_w = self.state.t;
+        self.state
+            .particles
+            .iter()
+            .map(|p| p.traj.at(t_w))
+            .collect()
+    }
+
+    /// The earliest time two own particles of different sectors may have met with neither
+    /// sector seeing it: each sector's copy of the other's particle had left its owner's
+    /// history by then. A sector that misses a meeting of its own particle p with a wrong
+    /// copy of q is caught by q's owner, which sees the meeting with its copy of p, but
+    /// only if that copy is exact; this check fails the window wherever both copies were
+    /// wrong and the two particles could have come within reach (their start distance
+    /// within their largest displacements plus the reach), at the later divergence.
+    fn mutual_divergence(&self, specs: &[Speculation], owner: &[u32], t_e: Time) -> Time {
+        // Only a particle with a trajectory or tether change somewhere can have a copy that
+        // left its owner's history.
+        let mut ids: Vec<u32> = specs
+            .iter()
+            .flat_map(|s| s.by_particle.iter().map(|u| u.0).chain(s.links.particles()))
+            .collect();
+        ids.sort_unstable();
+        ids.dedup();
+        // Per sector: the copies it holds of other sectors' particles that left their
+        // owner's history before t_e, with the time they did, in id order.
+        let mut diverged: Vec<Vec<(u32, Time)>> = vec![Vec::new(); specs.len()];
+        for i in ids {
+            let o = owner[i as usize];
+            if o == NONE {
+                continue;
+            }
+            let truth = &specs[o as usize];
+            for (k, s) in specs.iter().enumerate() {
+                if k == o as usize || !s.present[i as usize] {
+                    continue;
+                }
+                let div = divergence(s.history(i), truth.history(i))
+                    .min(s.links.divergence(&truth.links, i));
+                if div < t_e {
+                    diverged[k].push((i, div));
+                }
+            }
+        }
+        if diverged.iter().all(Vec::is_empty) {
+            return t_e;
+        }
+        let world = &self.system.world;
+        let disp = own_displacements(specs, owner);
+        let start = self.start_positions();
+        let slabs = &self.slabs;
+        let mut t_fail = t_e;
+        for (y, in_y) in diverged.iter().enumerate() {
+            // Copies in y of x's particles, against copies in x of y's particles.
+            for (x, in_x) in diverged.iter().enumerate() {
+                let mut q: Vec<(f64, u32)> = in_x
+                    .iter()
+                    .filter(|&&(j, _)| owner[j as usize] as usize == y)
+                    .map(|&(j, _)| (slabs.coord(start[j as usize]), j))
+                    .collect();
+                if x == y || q.is_empty() {
+                    continue;
+                }
+                q.sort_by(|a, b| a.0.total_cmp(&b.0));
+                let q_max = q.iter().map(|&(_, j)| disp[j as usize]).fold(0.0, f64::max);
+                let div_in_x = |j: u32| {
+                    in_x.binary_search_by_key(&j, |e| e.0)
+                        .map_or(Time::INFINITY, |k| in_x[k].1)
+                };
+                for &(p, tp) in in_y
+                    .iter()
+                    .filter(|&&(p, _)| owner[p as usize] as usize == x)
+                {
+                    if tp >= t_fail {
+                        continue;
+                    }
+                    let pi = p as usize;
+                    let range = disp[pi] + q_max + world.reach;
+                    for j in candidates(&q, slabs.coord(start[pi]), range, slabs) {
+                        let ji = j as usize;
+                        let apart = world.separation(start[pi], start[ji]).length();
+                        if apart <= disp[pi] + disp[ji] + world.reach {
+                            t_fail = t_fail.min(tp.max(div_in_x(j)));
+                        }
+                    }
+                }
             }
         }
         t_fail
@@ -2061,6 +2187,7 @@ impl SectorRun {
         let specs: Vec<Speculation> = results.into_iter().collect::<Result<_, _>>()?;
         self.stats.synced_copies += specs.iter().map(|s| s.synced.0 as u64).sum::<u64>();
         self.stats.synced_bonds += specs.iter().map(|s| s.synced.1 as u64).sum::<u64>();
+        self.stats.joined_copies += specs.iter().map(|s| s.synced.2 as u64).sum::<u64>();
         self.stats.seconds_build += specs.iter().map(|s| s.built).sum::<f64>();
         self.stats.seconds_run += specs.iter().map(|s| s.ran).sum::<f64>();
         self.stats.seconds_fork += specs.iter().map(|s| s.forked).sum::<f64>();
@@ -2089,9 +2216,6 @@ impl SectorRun {
             })
             .sum::<u64>();
         self.stats.rebuilds += specs.iter().any(|s| s.rebuilt) as u64;
-        if specs.iter().all(|s| s.rebuilt) {
-            self.rebuild_seconds = Some(specs.iter().map(|s| s.built).fold(0.0, f64::max));
-        }
         let longest_task = specs.iter().map(|s| s.task).fold(0.0, f64::max);
         self.stats.seconds_join += clock.elapsed().as_secs_f64() - longest_task;
         Ok(specs)
@@ -2762,6 +2886,22 @@ mod tests {
         assert!(s.cuts.windows(2).all(|w| w[0] < w[1]), "{:?}", s.cuts);
     }
 
+    /// Fewer particles than slabs (one, or none present): equal-width slabs, no panic.
+    #[test]
+    fn balanced_slabs_of_a_lone_particle_are_uniform() {
+        let sys = system(
+            "seed = 1\n[space]\nbox = [10.0, 10.0, 10.0]\n\n\
+             [[species]]\nname = \"A\"\nradius = 0.5\nmass = 1.0\n\n\
+             [[particles]]\nspecies = \"A\"\nposition = [2.0, 2.0, 2.0]\nvelocity = [1.0, 0.0, 0.0]\n",
+        );
+        let mut state = sys.initial_state();
+        for present in [true, false] {
+            state.particles[0].present = present;
+            let s = Slabs::balanced(&sys.world, &state, 3, 1.0);
+            assert_eq!(&s.cuts[..], &Slabs::uniform(&sys.world, s.axis, 3).cuts[..]);
+        }
+    }
+
     /// Depth and distance on a periodic axis whose cuts are not equally spaced.
     #[test]
     fn unequal_periodic_slabs_measure_depth_and_distance() {
@@ -2803,42 +2943,74 @@ mod tests {
             .collect()
     }
 
-    /// A kept model re-synchronised to a state whose tethers differ (another seed's run of
-    /// the same terminal) tells its detector: the subvolume then knows exactly the tethers
-    /// a fresh build over that state knows, and the responder holds the state's links.
+    /// Models of two thirds of a terminal's particles, re-synchronised to the whole
+    /// terminal's state (where the missing third changed every trajectory and tether) and
+    /// taking that third in, stand as models built over that state: the detector knows the
+    /// same tethers, and from there the two make the same records and reach the same state,
+    /// bit for bit.
     #[test]
-    fn a_tether_sync_reaches_the_detector() {
+    fn a_synchronised_model_runs_as_a_fresh_build() {
         let path = concat!(env!("CARGO_MANIFEST_DIR"), "/scenes/pnt-default.toml");
         let text = std::fs::read_to_string(path).unwrap();
-        let (ours, theirs) = (system(&text), system(&text.replace("seed = 1", "seed = 2")));
-        let t1 = Time::new(40.0).unwrap();
-        let run = |sys: &System| {
-            let mut sim = SectorSim::build(sys, &sys.initial_state(), None).unwrap();
-            sim.run_before(t1).unwrap();
-            sim
-        };
-        let truth = run(&theirs).export(t1);
-        let mut kept = run(&ours);
-        assert!(kept.sync_to(&truth, &None).unwrap());
+        // Fast off-rates: tethers made and broken all the time, breaks scheduled on both.
+        let ours = system(&text.replace("off_rate = 0.0005", "off_rate = 0.2"));
+        let n = ours.initial_state().particles.len();
+        let t = |x: f64| Time::new(x).unwrap();
+        let (t0, t1, t2) = (t(35.0), t(40.0), t(60.0));
+        let all = vec![true; n];
+        let mut whole = SectorSim::build(&ours, &ours.initial_state(), None).unwrap();
+        whole.run_before(t0).unwrap();
+        // Two thirds from t0: the rest keep the tethers they had there, unscheduled.
+        let two_thirds: Vec<bool> = (0..n).map(|i| i % 3 != 0).collect();
+        let mut kept = SectorSim::build(&ours, &whole.export(t0), Some(&two_thirds)).unwrap();
+        kept.run_before(t1).unwrap();
+        whole.run_before(t1).unwrap();
+        let mut truth = whole.export(t1);
+        // Affinity lost by some particles (as an action potential's kinase would take it).
+        for p in truth.particles.iter_mut().step_by(5) {
+            p.affinity = false;
+        }
+        assert!(kept.sync_to(&truth, &None, &all).unwrap());
+        assert!(kept.joined > 200, "{} taken in", kept.joined);
         assert!(
             kept.synced_bonds > 50,
             "{} copies re-tethered",
             kept.synced_bonds
         );
-        // The sync and its notices: steps at the boundary, nothing after it.
+        // The sync and its messages: steps at the boundary, nothing after it.
         while kept.sim.next_time() <= t1 {
             kept.step().unwrap();
         }
         assert_eq!(kept.sim.now(), t1);
-        let fresh = SectorSim::build(&ours, &truth, None).unwrap();
+        let mut fresh = SectorSim::build(&ours, &truth, None).unwrap();
         let (a, b) = (detector_tethers(&kept), detector_tethers(&fresh));
         let tethered = b.iter().filter(|t| !t.is_empty()).count();
         assert!(tethered > 100, "{tethered} tethered particles");
         for (id, (x, y)) in a.iter().zip(&b).enumerate() {
             assert_eq!(x, y, "particle {id}: the detector's tethers after the sync");
         }
-        for (p, q) in kept.responder().particles().iter().zip(&truth.particles) {
-            assert!(bonds::same_bonds(p, q));
+        kept.rec.records.clear();
+        kept.run_before(t2).unwrap();
+        fresh.run_before(t2).unwrap();
+        assert!(
+            fresh.rec.records.len() > 10_000,
+            "{}",
+            fresh.rec.records.len()
+        );
+        assert!(
+            kept.rec.records == fresh.rec.records,
+            "the records after the sync"
+        );
+        let (x, y) = (kept.export(t2), fresh.export(t2));
+        assert_eq!(x.ri, y.ri, "impulse streams");
+        for (i, (p, q)) in x.particles.iter().zip(&y.particles).enumerate() {
+            assert!(
+                p.present == q.present
+                    && p.counter == q.counter
+                    && bonds::same_bonds(p, q)
+                    && same_trajectory(&p.traj, &q.traj),
+                "particle {i} at t2"
+            );
         }
     }
 }

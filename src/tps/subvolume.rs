@@ -1693,6 +1693,14 @@ impl Atomic<Msg> for Subvolume {
                     touched.push(response.id);
                 }
                 Msg::Leave { id } => self.leave(*id),
+                Msg::Tethers { id, tethers } => {
+                    let k = self.local[*id as usize];
+                    if k != NONE {
+                        self.set_tethers(k, tethers.clone());
+                        self.clear_events(k);
+                        touched.push(*id);
+                    }
+                }
                 Msg::Tether(tc) => {
                     let ends = match tc.tether.other {
                         TetherEnd::Particle(b) => [tc.a, b],

@@ -394,6 +394,9 @@ impl Tracker {
                     self.out.push(0, msg.clone());
                 }
             }
+            Msg::Tethers { id, .. } if self.present[*id as usize] => {
+                self.out.push(0, msg.clone());
+            }
             _ => {}
         }
     }
@@ -450,6 +453,12 @@ impl Tracker {
                     self.out.push(k as PortId, msg.clone());
                 }
                 self.scratch = to;
+            }
+            Msg::Tethers { id, tethers } => {
+                self.tracks[*id as usize].tethers = tethers.clone();
+                for &k in &self.tracks[*id as usize].members {
+                    self.out.push(k as PortId, msg.clone());
+                }
             }
             _ => {}
         }

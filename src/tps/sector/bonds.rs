@@ -46,6 +46,11 @@ impl LinkIndex {
         LinkIndex { log, first }
     }
 
+    /// The particles with a tether change here (with repeats).
+    pub(super) fn particles(&self) -> impl Iterator<Item = u32> + '_ {
+        self.log.iter().map(|u| u.0)
+    }
+
     fn history(&self, i: u32) -> &[LinkUpdate] {
         if self.first.is_empty() {
             return &[];
