@@ -2,10 +2,11 @@
 //! times in distant regions run at once on worker threads, and the run commits exactly the
 //! physics trace the sequential simulator commits.
 //!
-//! Space is cut into slabs along the longest axis, one sector each. A *round* starts from the
-//! committed state at boundary `t_w` and speculates a window `[t_w, t_e)`: every sector builds
-//! the TPS models (responder, tracker, subvolumes, RI) over its own particles plus a halo of
-//! its neighbours', and runs them on its own thread. Then each sector validates what it relied
+//! Space is cut into slabs along one axis, as many particles in each, one sector each (see
+//! [`Slabs::balanced`]). A *round* starts from the committed state at boundary `t_w` and
+//! speculates a window `[t_w, t_e)`: every sector builds the TPS models (responder, tracker,
+//! subvolumes, RI) over its own particles plus a halo of its neighbours', and runs them on
+//! its own thread. Then each sector validates what it relied
 //! on; `t*`, the earliest failure over all sectors, bounds the commit: every event before `t*`
 //! is committed, by the sector owning its lowest particle id, in the trace's canonical order,
 //! and the state at `t*` is assembled from each sector's own particles. `docs/parallel.md`
@@ -22,6 +23,10 @@
 //!   sector at the exact time it happens.
 //!
 //! - **Tethers.** A halo copy's tether history must equal its owner's too (`bonds`).
+//! - **Meetings both sectors missed.** Where a sector's copy of q and q's sector's copy of p
+//!   have both left their owners' histories, and p and q could have come within reach,
+//!   neither may have seen them meet: the window fails at the later divergence
+//!   (`mutual_divergence`).
 //!
 //! What the windows cannot split (loaded groups) runs in serial rounds, and the stats say
 //! so. The upper hierarchy of a PNT drives a sector run through `upper`.
