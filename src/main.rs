@@ -299,6 +299,7 @@ impl SectorCli {
             delta: self.sector_delta,
             window: self.sector_window,
             forks: Some(!self.sector_no_forks),
+            take_in: None,
         }
     }
 }

@@ -142,6 +142,7 @@ fn forced_validation_failures_keep_the_trace() {
         delta: Some(0.02),
         window: Some(0.5),
         forks,
+        take_in: None,
     };
     let seq = sequential(&s, 5_000);
     let par = sectors(&s, 5_000, forced(None));
@@ -337,16 +338,19 @@ fn wrong_valence_of_halo_copies_is_caught() {
         delta: Some(0.02),
         window: Some(0.1),
         forks: None,
+        take_in: None,
     };
     let par = check(&s, 40_000, thin, "thin halos");
     let p = par.parallel.unwrap();
     assert!(p.halo_failures > 0, "{p:?}");
 }
 
-/// Thin halos over four slabs, in models kept for many windows: a sector's copy of q and
-/// q's sector's copy of p can both go wrong before p and q meet, so that neither sector
-/// sees the meeting and no halo check fires. Only the mutual-divergence check catches it
-/// (without it these traces differ from the sequential ones).
+/// Thin halos over four slabs, in models that take particles in and so are kept for many
+/// windows: a sector's copy of q and q's sector's copy of p can both go wrong before p and
+/// q meet, so that neither sector sees the meeting and no halo check fires. Only the
+/// mutual-divergence check catches it (without it these traces differ from the sequential
+/// ones). Taking particles in is off by default (`TAKE_IN_MISSING`), on here: the hole is
+/// the engine's, taking in only makes it show.
 #[test]
 fn meetings_both_sectors_missed_are_caught() {
     let s = gas(4000, 0.3, 3, Lattice::Random, None);
@@ -357,6 +361,7 @@ fn meetings_both_sectors_missed_are_caught() {
             delta: Some(0.02),
             window: Some(window),
             forks: None,
+            take_in: Some(true),
         };
         let par = check(&s, 100_000, thin, &format!("window {window}"));
         let p = par.parallel.unwrap();

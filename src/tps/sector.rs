@@ -67,6 +67,9 @@ pub struct SectorOptions {
     /// the fork is re-run to the commit point and continues there instead of a rebuild
     /// (default: yes). Off only to measure what the forks save.
     pub forks: Option<bool>,
+    /// Whether kept models take in the particles a plan needs that they lack, instead of
+    /// being rebuilt (default: no, see [`TAKE_IN_MISSING`]).
+    pub take_in: Option<bool>,
 }
 
 /// The sector engine's own figures, reported in stats beside the physics.
@@ -700,6 +703,7 @@ impl SectorSim {
         state: &TpsState,
         changed: &Option<(Time, Vec<u32>)>,
         mask: &[bool],
+        take_in: bool,
     ) -> Result<bool, String> {
         // Only present copies can differ, and of those not the own particles of a window
         // committed whole from these models.
@@ -761,6 +765,9 @@ impl SectorSim {
         let mut joined = Vec::new();
         for (i, truth) in state.particles.iter().enumerate() {
             if mask[i] && !self.present[i] && truth.present {
+                if !take_in {
+                    return Ok(false);
+                }
                 joined.push(i as u32);
                 msgs.push(super::msg::SyncState {
                     id: i as u32,
@@ -1065,6 +1072,14 @@ const WINDOW_GROWTH: f64 = 1.02;
 /// 1.23, 1.25, 1.29 M events in 81, 74, 60 windows, discarding 4%, 7%, 11% of the run.
 const WINDOW_AIM: f64 = 0.4;
 
+/// Whether kept models take in the particles a plan needs that they lack (else they are
+/// rebuilt), unless [`SectorOptions::take_in`] says. Off: with it on, the long PNT set (`tests/parallel_pnt.rs`, `--ignored`,
+/// seed 27 at 4 threads) commits a trace that differs from the sequential one, and the
+/// cause is not yet found (models kept that long also fire tether breaks a fresh build
+/// over the same particles would not: see the session 9 note). The machinery is tested
+/// on its own (`a_synchronised_model_runs_as_a_fresh_build`).
+pub const TAKE_IN_MISSING: bool = false;
+
 /// How far beyond its halo a fresh build of a sector's models reaches, in halo widths.
 /// The margin lets kept models (and forks) serve later windows while particles drift, and
 /// it delays the error front from the models' edge, so windows last longer: at N = 97 556,
@@ -1183,6 +1198,8 @@ struct RoundInput {
     check: bool,
     /// Whether each sector forks its models at the window's start.
     fork: bool,
+    /// Whether kept models take in the particles the plan needs that they lack.
+    take_in: bool,
 }
 
 /// How a window that failed before its first snapshot is run again to its t*.
@@ -1299,7 +1316,7 @@ impl SectorTask {
             Some(sim) if matches!(round.replay, Some(Replay::Forks)) => Some(sim),
             Some(mut sim) => {
                 let clock = std::time::Instant::now();
-                let ok = sim.sync_to(state, &round.changed, &plan.mask)?;
+                let ok = sim.sync_to(state, &round.changed, &plan.mask, round.take_in)?;
                 sync = clock.elapsed().as_secs_f64();
                 if ok {
                     Some(sim)
@@ -1489,6 +1506,7 @@ pub struct SectorRun {
     adaptive: bool,
     /// Whether sectors fork their models at each window's start.
     forks: bool,
+    take_in: bool,
     pool: devs_sync::Pool<SectorJob>,
     threads: usize,
     /// Why the scene runs in serial rounds only, if it does.
@@ -1580,6 +1598,7 @@ impl SectorRun {
             horizon_mean: f64::INFINITY,
             adaptive: opts.window.is_none(),
             forks: opts.forks.unwrap_or(true),
+            take_in: opts.take_in.unwrap_or(TAKE_IN_MISSING),
             pool,
             threads,
             stats: SectorStats {
@@ -2166,6 +2185,7 @@ impl SectorRun {
             t_e,
             check,
             fork,
+            take_in: self.take_in,
         });
         let sectors = self.slabs.count;
         let mut live: Vec<Option<SectorSim>> = match live {
@@ -2975,7 +2995,7 @@ mod tests {
         for p in truth.particles.iter_mut().step_by(5) {
             p.affinity = false;
         }
-        assert!(kept.sync_to(&truth, &None, &all).unwrap());
+        assert!(kept.sync_to(&truth, &None, &all, true).unwrap());
         assert!(kept.joined > 200, "{} taken in", kept.joined);
         assert!(
             kept.synced_bonds > 50,
