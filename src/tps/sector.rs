@@ -1158,6 +1158,43 @@ fn divergence(a: &[Update], b: &[Update]) -> Time {
     Time::INFINITY
 }
 
+/// Per sector, the copies it holds of other sectors' particles whose trajectory or tether
+/// history left their owner's before `t_e`, with the time they did, in id order. Only a
+/// particle with a change somewhere can have such a copy.
+fn diverged_copies(specs: &[Speculation], owner: &[u32], t_e: Time) -> Vec<Vec<(u32, Time)>> {
+    let mut ids: Vec<u32> = specs
+        .iter()
+        .flat_map(|s| s.by_particle.iter().map(|u| u.0).chain(s.links.particles()))
+        .collect();
+    ids.sort_unstable();
+    ids.dedup();
+    let mut diverged = vec![Vec::new(); specs.len()];
+    for i in ids {
+        let o = owner[i as usize];
+        if o == NONE {
+            continue;
+        }
+        let truth = &specs[o as usize];
+        for (k, s) in specs.iter().enumerate() {
+            if k == o as usize || !s.present[i as usize] {
+                continue;
+            }
+            let div =
+                divergence(s.history(i), truth.history(i)).min(s.links.divergence(&truth.links, i));
+            if div < t_e {
+                diverged[k].push((i, div));
+            }
+        }
+    }
+    diverged
+}
+
+/// When copy `i` left its owner's history, from one sector's [`diverged_copies`] list.
+fn divergence_of(list: &[(u32, Time)], i: u32) -> Time {
+    list.binary_search_by_key(&i, |e| e.0)
+        .map_or(Time::INFINITY, |k| list[k].1)
+}
+
 /// Each own particle's largest displacement in the window (the sectors' displacement
 /// checks, or where a sector skipped them, its bound), by particle; 0 for the rest.
 fn own_displacements(specs: &[Speculation], owner: &[u32]) -> Vec<f64> {
@@ -1782,9 +1819,9 @@ impl SectorRun {
         let t_disp = self.reach_failure(&specs, &owner, t_stop.unwrap_or(t_e));
         let mut t_star = t_disp.min(t_stop.unwrap_or(t_e));
         // Dependencies on halo copies, against their owners.
+        let diverged = diverged_copies(&specs, &owner, t_star);
         for (k, spec) in specs.iter().enumerate() {
             let plan = &plans[k];
-            let mut div_cache: std::collections::HashMap<u32, Time> = Default::default();
             for &(t, rec) in &spec.sim.rec.records {
                 if t >= t_star {
                     break;
@@ -1800,18 +1837,13 @@ impl SectorRun {
                     _ => continue,
                 };
                 debug_assert!(plan.mask[halo as usize]);
-                let div = *div_cache.entry(halo).or_insert_with(|| {
-                    let o = owner[halo as usize] as usize;
-                    divergence(spec.history(halo), specs[o].history(halo))
-                        .min(spec.links.divergence(&specs[o].links, halo))
-                });
-                if div <= t {
+                if divergence_of(&diverged[k], halo) <= t {
                     t_star = t_star.min(t);
                     break;
                 }
             }
         }
-        t_star = t_star.min(self.mutual_divergence(&specs, &owner, t_star));
+        t_star = t_star.min(self.mutual_divergence(&owner, &diverged, &specs, t_star));
         // A target event count ends the commit at the instant that reaches it.
         if let Some(target) = target {
             let mut times: Vec<Time> = Vec::new();
@@ -1866,8 +1898,9 @@ impl SectorRun {
                 let clock = std::time::Instant::now();
                 let mut specs = specs;
                 // Re-running the forks to b costs the failed run's events before b; a rebuild
-                // at b, about half an event per particle built (measured: 0.35 in a gas of
-                // 97 556, 0.55 in pnt-large). The cheaper goes on, judged from counts, not
+                // at b, about half an event per particle built (session 9, `bench`'s
+                // seconds_build against its event rate: 0.35 in a gas of 97 556, 0.55 in
+                // pnt-large). The cheaper goes on, judged from counts, not
                 // clocks, so that a run's path does not depend on the machine's load.
                 let rerun = |s: &Speculation| {
                     let events = s.sim.rec.records.iter().filter(|r| r.0 < b).count();
@@ -2036,35 +2069,13 @@ impl SectorRun {
     /// only if that copy is exact; this check fails the window wherever both copies were
     /// wrong and the two particles could have come within reach (their start distance
     /// within their largest displacements plus the reach), at the later divergence.
-    fn mutual_divergence(&self, specs: &[Speculation], owner: &[u32], t_e: Time) -> Time {
-        // Only a particle with a trajectory or tether change somewhere can have a copy that
-        // left its owner's history.
-        let mut ids: Vec<u32> = specs
-            .iter()
-            .flat_map(|s| s.by_particle.iter().map(|u| u.0).chain(s.links.particles()))
-            .collect();
-        ids.sort_unstable();
-        ids.dedup();
-        // Per sector: the copies it holds of other sectors' particles that left their
-        // owner's history before t_e, with the time they did, in id order.
-        let mut diverged: Vec<Vec<(u32, Time)>> = vec![Vec::new(); specs.len()];
-        for i in ids {
-            let o = owner[i as usize];
-            if o == NONE {
-                continue;
-            }
-            let truth = &specs[o as usize];
-            for (k, s) in specs.iter().enumerate() {
-                if k == o as usize || !s.present[i as usize] {
-                    continue;
-                }
-                let div = divergence(s.history(i), truth.history(i))
-                    .min(s.links.divergence(&truth.links, i));
-                if div < t_e {
-                    diverged[k].push((i, div));
-                }
-            }
-        }
+    fn mutual_divergence(
+        &self,
+        owner: &[u32],
+        diverged: &[Vec<(u32, Time)>],
+        specs: &[Speculation],
+        t_e: Time,
+    ) -> Time {
         if diverged.iter().all(Vec::is_empty) {
             return t_e;
         }
@@ -2086,10 +2097,6 @@ impl SectorRun {
                 }
                 q.sort_by(|a, b| a.0.total_cmp(&b.0));
                 let q_max = q.iter().map(|&(_, j)| disp[j as usize]).fold(0.0, f64::max);
-                let div_in_x = |j: u32| {
-                    in_x.binary_search_by_key(&j, |e| e.0)
-                        .map_or(Time::INFINITY, |k| in_x[k].1)
-                };
                 for &(p, tp) in in_y
                     .iter()
                     .filter(|&&(p, _)| owner[p as usize] as usize == x)
@@ -2103,7 +2110,7 @@ impl SectorRun {
                         let ji = j as usize;
                         let apart = world.separation(start[pi], start[ji]).length();
                         if apart <= disp[pi] + disp[ji] + world.reach {
-                            t_fail = t_fail.min(tp.max(div_in_x(j)));
+                            t_fail = t_fail.min(tp.max(divergence_of(in_x, j)));
                         }
                     }
                 }
