@@ -148,6 +148,7 @@ fn run_loaded(scene: Scene, text: &str, args: &RunArgs) -> AppResult<RunEnd> {
             checkpoint_dir: checkpoint_dir(args.checkpoint.as_deref(), &args.out),
             out: Some(args.out.clone()),
             stats: args.stats.clone(),
+            trace: args.trace.clone(),
         };
         let options = PntRunOptions {
             engine: eng,
@@ -159,6 +160,7 @@ fn run_loaded(scene: Scene, text: &str, args: &RunArgs) -> AppResult<RunEnd> {
             stop: args.stop.clone(),
             checkpoints: Some(plan),
             sectors,
+            trace: args.trace.clone(),
         };
         let res = run_pnt(&pnt, &options)?;
         return finish_pnt(res, args.stats.as_deref(), args.quiet);
@@ -501,6 +503,7 @@ fn resume_pnt_file(
         xyz_every: plan.xyz_every,
         stop: args.stop.clone(),
         checkpoints: Some(plan.clone()),
+        trace: plan.trace.clone(),
     };
     let res = resume_pnt(&pnt, ck, from.as_deref(), &options)?;
     finish_pnt(res, plan.stats.as_deref(), args.quiet)

@@ -153,6 +153,33 @@ fn pnt_over_seeds_matches_sequential() {
     }
 }
 
+/// A kept model can hold a tether break from a halo copy's discarded history. Serials are
+/// the maker's event counter, which re-synchronisation sets back, so the committed history
+/// can make a tether of that serial again with another break time; the stale break must
+/// not break it. With particles taken into kept models (so models are kept long), seed 27
+/// at 4 threads did: a synapsin–vesicle tether broke 0.005 early at t = 108.88.
+#[test]
+fn a_stale_break_does_not_break_a_tether_made_again() {
+    let pnt = small_pnt(27, 60, 300, 120.0);
+    let seq = sequential(&pnt);
+    let par = run_pnt(
+        &pnt,
+        &PntRunOptions {
+            engine_name: "parallel".into(),
+            sectors: Some(SectorOptions {
+                threads: Some(4),
+                take_in: Some(true),
+                ..SectorOptions::default()
+            }),
+            ..PntRunOptions::default()
+        },
+    )
+    .unwrap();
+    let p = par.stats.parallel.as_ref().unwrap();
+    assert!(p.joined_copies > 0, "no particle was taken in: {p:?}");
+    assert_same(&seq, &par, "seed 27, 4 threads, taking particles in");
+}
+
 /// Kinase recoveries are taken inside windows, without a whole-model instant; action
 /// potentials and fusions are whole-model instants.
 #[test]
@@ -164,6 +191,7 @@ fn upper_events_take_the_path_they_need() {
             threads: Some(2),
             ..SectorOptions::default()
         },
+        false,
     )
     .unwrap();
     run.run_until(Time::new(45.0).unwrap()).unwrap();

@@ -349,8 +349,8 @@ fn wrong_valence_of_halo_copies_is_caught() {
 /// windows: a sector's copy of q and q's sector's copy of p can both go wrong before p and
 /// q meet, so that neither sector sees the meeting and no halo check fires. Only the
 /// mutual-divergence check catches it (without it these traces differ from the sequential
-/// ones). Taking particles in is off by default (`TAKE_IN_MISSING`), on here: the hole is
-/// the engine's, taking in only makes it show.
+/// ones). Taking particles in is on here whatever the default (`TAKE_IN_MISSING`): the
+/// hole is the engine's, taking in only makes it show.
 #[test]
 fn meetings_both_sectors_missed_are_caught() {
     let s = gas(4000, 0.3, 3, Lattice::Random, None);

@@ -198,7 +198,17 @@ fn the_sector_engine_resumes_a_nerve_terminal_to_the_sequential_trace() {
     let dir = scratch("par");
     let scene = short_scene(&dir);
     let (seq, par) = (dir.join("seq"), dir.join("par"));
-    cli(&["run", path(&scene), "--out", path(&seq), "--quiet"]);
+    let trace = |name: &str| dir.join(name);
+    let seq_trace = trace("seq.trace");
+    cli(&[
+        "run",
+        path(&scene),
+        "--out",
+        path(&seq),
+        "--trace",
+        path(&seq_trace),
+        "--quiet",
+    ]);
     cli(&[
         "run",
         path(&scene),
@@ -210,12 +220,27 @@ fn the_sector_engine_resumes_a_nerve_terminal_to_the_sequential_trace() {
         "3",
         "--checkpoint-every",
         "45",
+        "--trace",
+        path(&trace("par.trace")),
         "--quiet",
     ]);
     let files = list_checkpoints(&par.join("checkpoints")).unwrap();
     let out = dir.join("resumed");
+    std::fs::remove_file(trace("par.trace")).unwrap();
     cli(&["resume", path(&files[0].1), "--out", path(&out), "--quiet"]);
     assert_eq!(physics(&seq), physics(&out));
+    // The trace file: one 73-byte record per physics record (tps::observe), the same bytes
+    // on both engines, and written whole again by the resumed run (its checkpoint kept the
+    // bytes so far and the file's name).
+    let bytes = std::fs::read(&seq_trace).unwrap();
+    let events = json(&seq.join("stats.json"))["events"].as_u64().unwrap();
+    assert_eq!(bytes.len() % 73, 0);
+    assert!(
+        bytes.len() as u64 / 73 >= events && events > 0,
+        "{}",
+        bytes.len()
+    );
+    assert!(std::fs::read(trace("par.trace")).unwrap() == bytes);
     let (whole, resumed) = (json(&par.join("stats.json")), json(&out.join("stats.json")));
     assert_eq!(resumed["threads"], 3);
     // The sector engine's own figures cover the whole run, not only the resumed part.

@@ -232,6 +232,9 @@ pub struct PntRunOptions {
     pub checkpoints: Option<PntPlan>,
     /// Run on the sector engine with these options (`engine` is then not used).
     pub sectors: Option<crate::tps::sector::SectorOptions>,
+    /// Write the physics trace (binary, documented in [`crate::tps::observe`]) here, whole
+    /// at the end of the run.
+    pub trace: Option<PathBuf>,
 }
 
 impl Default for PntRunOptions {
@@ -246,6 +249,7 @@ impl Default for PntRunOptions {
             stop: None,
             checkpoints: None,
             sectors: None,
+            trace: None,
         }
     }
 }
@@ -254,7 +258,7 @@ impl Default for PntRunOptions {
 /// `out` if given.
 pub fn run_pnt(pnt: &Pnt, o: &PntRunOptions) -> Result<PntResult, Box<dyn std::error::Error>> {
     if let Some(so) = &o.sectors {
-        let run = super::parallel::PntSectorRun::new(pnt, so)?;
+        let run = super::parallel::PntSectorRun::new(pnt, so, o.trace.is_some())?;
         let driver = Driver::Sectors(Box::new(run));
         return drive(pnt, driver, Observed::default(), None, o);
     }
@@ -508,7 +512,7 @@ pub fn run_pnt_model(
     model: crate::devs::Coupled<Msg>,
     o: &PntRunOptions,
 ) -> Result<PntResult, Box<dyn std::error::Error>> {
-    let run = TpsRun::new(model, o.engine, false)?;
+    let run = TpsRun::new(model, o.engine, o.trace.is_some())?;
     drive(
         pnt,
         Driver::kernel(run, EventCounter::default()),
@@ -689,6 +693,12 @@ fn drive(
         if let Some(w) = xyz {
             files.push(w.finish()?);
         }
+    }
+    if let Some(path) = &o.trace {
+        let mut bytes = Vec::new();
+        run.trace().clone().write_bytes(&mut bytes)?;
+        output::write_atomic_bytes(path, &bytes)?;
+        files.push(path.clone());
     }
     Ok(PntResult {
         samples: observed.samples,

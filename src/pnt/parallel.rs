@@ -75,8 +75,9 @@ pub struct PntSectorRun {
 }
 
 impl PntSectorRun {
-    pub fn new(pnt: &Pnt, opts: &SectorOptions) -> Result<PntSectorRun, String> {
-        let mut tps = SectorRun::new(&pnt.scene.system, opts, false)?;
+    /// A run from the scene's start; `keep_trace` keeps the trace bytes (for a trace file).
+    pub fn new(pnt: &Pnt, opts: &SectorOptions, keep_trace: bool) -> Result<PntSectorRun, String> {
+        let mut tps = SectorRun::new(&pnt.scene.system, opts, keep_trace)?;
         tps.listen_upward();
         let upper = Self::upper_sim(pnt, pnt.uppers(), tps.state().t)?;
         Ok(PntSectorRun {

@@ -86,9 +86,11 @@ pub struct PntPlan {
     pub every: Option<f64>,
     pub next: u64,
     pub checkpoint_dir: PathBuf,
-    /// Output folder and stats copy of the run.
+    /// Output folder, stats copy and trace file of the run.
     pub out: Option<PathBuf>,
     pub stats: Option<PathBuf>,
+    #[serde(default)]
+    pub trace: Option<PathBuf>,
 }
 
 impl PntPlan {

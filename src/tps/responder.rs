@@ -1359,7 +1359,14 @@ impl Atomic<Msg> for Responder {
                 break;
             }
             self.breaks.pop();
-            self.detach(i, serial);
+            // Only the tether this break was drawn for: a serial names its maker and the
+            // maker's event counter, and a kept sector model can hold a break from a halo
+            // copy's discarded history whose serial the committed history, set back by
+            // re-synchronisation, makes again with another break time.
+            let drawn = |l: &Link| l.serial == serial && l.breaks_at == Some(at);
+            if self.parts[i as usize].links.iter().any(drawn) {
+                self.detach(i, serial);
+            }
         }
         while let Some(&Reverse((at, g, serial))) = self.restitutions.peek() {
             if at > t {

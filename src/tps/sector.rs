@@ -68,7 +68,7 @@ pub struct SectorOptions {
     /// (default: yes). Off only to measure what the forks save.
     pub forks: Option<bool>,
     /// Whether kept models take in the particles a plan needs that they lack, instead of
-    /// being rebuilt (default: no, see [`TAKE_IN_MISSING`]).
+    /// being rebuilt (default: yes, see [`TAKE_IN_MISSING`]).
     pub take_in: Option<bool>,
 }
 
@@ -1073,12 +1073,13 @@ const WINDOW_GROWTH: f64 = 1.02;
 const WINDOW_AIM: f64 = 0.4;
 
 /// Whether kept models take in the particles a plan needs that they lack (else they are
-/// rebuilt), unless [`SectorOptions::take_in`] says. Off: with it on, the long PNT set (`tests/parallel_pnt.rs`, `--ignored`,
-/// seed 27 at 4 threads) commits a trace that differs from the sequential one, and the
-/// cause is not yet found (models kept that long also fire tether breaks a fresh build
-/// over the same particles would not: see the session 9 note). The machinery is tested
-/// on its own (`a_synchronised_model_runs_as_a_fresh_build`).
-pub const TAKE_IN_MISSING: bool = false;
+/// rebuilt), unless [`SectorOptions::take_in`] says. On: it spares pnt-large nearly all its
+/// rebuilds. (It was off in session 9 because the long PNT set differed at seed 27, 4
+/// threads: a stale tether break of a halo copy's discarded history, whose serial the
+/// committed history made again, broke the new tether; a break now fires only for the
+/// tether it was drawn for, see `Responder::internal`.) The machinery is tested on its own
+/// too (`a_synchronised_model_runs_as_a_fresh_build`).
+pub const TAKE_IN_MISSING: bool = true;
 
 /// How far beyond its halo a fresh build of a sector's models reaches, in halo widths.
 /// The margin lets kept models (and forks) serve later windows while particles drift, and
