@@ -133,6 +133,13 @@ fn run_loaded(scene: Scene, text: &str, args: &RunArgs) -> AppResult<RunEnd> {
             )
             .into());
         }
+        if args.warmup > 0 {
+            return Err(format!(
+                "{}: --warmup: a nerve-terminal run starts at t = 0 on its action-potential schedule and has no warm-up (its series start there)",
+                scene.file
+            )
+            .into());
+        }
         let seed = args.seed;
         let pnt = Pnt::from_scene(scene)?;
         let plan = PntPlan {
@@ -462,7 +469,11 @@ fn resume_pnt_file(
     args: &ResumeArgs,
 ) -> AppResult<RunEnd> {
     if args.events.is_some() {
-        return Err("--events: a nerve-terminal run goes to a time (give --until)".into());
+        return Err(format!(
+            "{}: --events: a nerve-terminal run goes to a time (give --until)",
+            path.display()
+        )
+        .into());
     }
     let pnt = Pnt::from_scene(scene)?;
     let n = pnt.scene.system.particles.len();

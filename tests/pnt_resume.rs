@@ -377,3 +377,25 @@ fn a_nerve_terminal_stopped_by_sigint_resumes_to_the_uninterrupted_end() {
     }
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// Options a nerve-terminal run cannot honour are refused, naming the scene and the
+/// option, before anything is written.
+#[test]
+fn options_a_nerve_terminal_run_cannot_honour_are_refused() {
+    let dir = scratch("refused");
+    let scene = short_scene(&dir);
+    for (option, value) in [("--events", "100"), ("--warmup", "100")] {
+        let out = dir.join(option.trim_start_matches('-'));
+        let o = Command::new(BIN)
+            .args(["run", path(&scene), "--quiet", "--out", path(&out)])
+            .args([option, value])
+            .output()
+            .unwrap();
+        assert!(!o.status.success(), "{option} was accepted");
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(err.contains(option), "{option}: {err}");
+        assert!(err.contains("pnt-short.toml"), "{option}: {err}");
+        assert!(!out.exists(), "{option}: an output folder was written");
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -169,8 +169,9 @@ pub enum Msg {
     Physics(PhysicsRecord),
     Signal(Signal),
     /// Set a halo copy to its owner's state, or take the owner's particle in (sector
-    /// engine, at a window boundary).
-    Sync(SyncState),
+    /// engine, at a window boundary). Boxed: it is rare and the largest message, and every
+    /// message is moved through the kernel's bags at the size of the largest.
+    Sync(Box<SyncState>),
     /// A particle's tethers, as a whole (responder -> detector, after a `Sync`).
     Tethers {
         id: u32,

@@ -798,7 +798,11 @@ impl SectorSim {
         self.synced_at = state.t;
         for m in msgs {
             self.sim
-                .inject(state.t, super::build::tps_port::IN_SYNC_PORT, Msg::Sync(m))
+                .inject(
+                    state.t,
+                    super::build::tps_port::IN_SYNC_PORT,
+                    Msg::Sync(Box::new(m)),
+                )
                 .map_err(|e| e.to_string())?;
         }
         Ok(true)
