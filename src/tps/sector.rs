@@ -820,8 +820,9 @@ impl SectorSim {
     }
 
     /// This window's part of the commit if the whole window is committed (see
-    /// [`CommitPart`]): `first` indexes the window's trajectory updates by particle.
-    fn commit_part(&self, plan: &Plan, first: &[u32]) -> CommitPart {
+    /// [`CommitPart`]): `by_particle` is the window's trajectory updates grouped by
+    /// particle, `first` its index ([`index_updates`]).
+    fn commit_part(&self, plan: &Plan, by_particle: &[Update], first: &[u32]) -> CommitPart {
         let mut part = CommitPart::default();
         // Particles a record names (a tether made or broken changes no trajectory), and
         // those the window's inputs changed.
@@ -842,7 +843,7 @@ impl SectorSim {
         ids.retain(|&i| plan.is_own[i as usize] && !updated(i));
         ids.sort_unstable();
         ids.dedup();
-        ids.extend(plan.own.iter().copied().filter(|&i| updated(i)));
+        ids.extend(updated_particles(by_particle).filter(|&i| plan.is_own[i as usize]));
         let parts = self.responder().particles();
         let streams = super::state::ri_streams(&self.sim, self.ri);
         part.changed = ids
@@ -1142,6 +1143,15 @@ fn index_updates(n: usize, log: Vec<Update>) -> (Vec<Update>, Vec<u32>) {
     (out, first)
 }
 
+/// The particles of an update log grouped by particle ([`index_updates`]), each once.
+fn updated_particles(by_particle: &[Update]) -> impl Iterator<Item = u32> + '_ {
+    by_particle
+        .iter()
+        .enumerate()
+        .filter(|&(k, u)| k == 0 || by_particle[k - 1].0 != u.0)
+        .map(|(_, u)| u.0)
+}
+
 /// Bit-for-bit equality of two trajectories.
 fn same_trajectory(a: &Trajectory, b: &Trajectory) -> bool {
     a.t0 == b.t0
@@ -1169,7 +1179,7 @@ fn divergence(a: &[Update], b: &[Update]) -> Time {
 fn diverged_copies(specs: &[Speculation], owner: &[u32], t_e: Time) -> Vec<Vec<(u32, Time)>> {
     let mut ids: Vec<u32> = specs
         .iter()
-        .flat_map(|s| s.by_particle.iter().map(|u| u.0).chain(s.links.particles()))
+        .flat_map(|s| updated_particles(&s.by_particle).chain(s.links.particles()))
         .collect();
     ids.sort_unstable();
     ids.dedup();
@@ -1217,6 +1227,21 @@ fn own_displacements(specs: &[Speculation], owner: &[u32]) -> Vec<f64> {
         }
     }
     disp
+}
+
+/// One particle's entry of [`own_displacements`], without the pass over every particle
+/// (a sector's `disp` lists its own particles in id order).
+fn own_displacement(specs: &[Speculation], owner: &[u32], i: u32) -> f64 {
+    let o = owner[i as usize];
+    if o == NONE {
+        return 0.0;
+    }
+    let s = &specs[o as usize];
+    s.disp_bound.unwrap_or_else(|| {
+        s.disp
+            .binary_search_by_key(&i, |e| e.0)
+            .map_or(0.0, |k| s.disp[k].1)
+    })
 }
 
 /// What every sector of a window shares: the committed state at the window's start (the
@@ -1454,7 +1479,7 @@ impl SectorTask {
         let links = bonds::LinkIndex::new(n, std::mem::take(&mut sim.rec.links));
         // This sector's part of committing the whole window, prepared here in parallel
         // with the other sectors: the coordinator only merges and hashes.
-        let part = sim.commit_part(plan, &first);
+        let part = sim.commit_part(plan, &by_particle, &first);
         let mut spec = Speculation {
             sim,
             by_particle,
@@ -2059,12 +2084,13 @@ impl SectorRun {
 
     /// Every particle's position at the window's start.
     fn start_positions(&self) -> Vec<DVec3> {
-        let t_w = self.state.t;
-        self.state
-            .particles
-            .iter()
-            .map(|p| p.traj.at(t_w))
+        (0..self.state.particles.len() as u32)
+            .map(|i| self.start_position(i))
             .collect()
+    }
+
+    fn start_position(&self, i: u32) -> DVec3 {
+        self.state.particles[i as usize].traj.at(self.state.t)
     }
 
     /// The earliest time two own particles of different sectors may have met with neither
@@ -2085,8 +2111,9 @@ impl SectorRun {
             return t_e;
         }
         let world = &self.system.world;
-        let disp = own_displacements(specs, owner);
-        let start = self.start_positions();
+        // Only diverged copies' particles are looked at: no pass over every particle.
+        let disp = |i: u32| own_displacement(specs, owner, i);
+        let start = |i: u32| self.start_position(i);
         let slabs = &self.slabs;
         let mut t_fail = t_e;
         for (y, in_y) in diverged.iter().enumerate() {
@@ -2095,13 +2122,13 @@ impl SectorRun {
                 let mut q: Vec<(f64, u32)> = in_x
                     .iter()
                     .filter(|&&(j, _)| owner[j as usize] as usize == y)
-                    .map(|&(j, _)| (slabs.coord(start[j as usize]), j))
+                    .map(|&(j, _)| (slabs.coord(start(j)), j))
                     .collect();
                 if x == y || q.is_empty() {
                     continue;
                 }
                 q.sort_by(|a, b| a.0.total_cmp(&b.0));
-                let q_max = q.iter().map(|&(_, j)| disp[j as usize]).fold(0.0, f64::max);
+                let q_max = q.iter().map(|&(_, j)| disp(j)).fold(0.0, f64::max);
                 for &(p, tp) in in_y
                     .iter()
                     .filter(|&&(p, _)| owner[p as usize] as usize == x)
@@ -2109,12 +2136,11 @@ impl SectorRun {
                     if tp >= t_fail {
                         continue;
                     }
-                    let pi = p as usize;
-                    let range = disp[pi] + q_max + world.reach;
-                    for j in candidates(&q, slabs.coord(start[pi]), range, slabs) {
-                        let ji = j as usize;
-                        let apart = world.separation(start[pi], start[ji]).length();
-                        if apart <= disp[pi] + disp[ji] + world.reach {
+                    let (x_p, d_p) = (start(p), disp(p));
+                    let range = d_p + q_max + world.reach;
+                    for j in candidates(&q, slabs.coord(x_p), range, slabs) {
+                        let apart = world.separation(x_p, start(j)).length();
+                        if apart <= d_p + disp(j) + world.reach {
                             t_fail = t_fail.min(tp.max(divergence_of(in_x, j)));
                         }
                     }
