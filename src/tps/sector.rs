@@ -287,7 +287,7 @@ impl Slabs {
     fn coord(&self, x: DVec3) -> f64 {
         let u = x[self.axis] - self.lo;
         if self.periodic {
-            u.rem_euclid(self.len)
+            wrap_periodic(u, self.len)
         } else {
             u
         }
@@ -338,14 +338,29 @@ impl Slabs {
         }
         let (a, b) = (self.cuts[k], self.cuts[k + 1]);
         if self.periodic {
-            (a - u)
-                .rem_euclid(self.len)
-                .min((u - b).rem_euclid(self.len))
+            wrap_periodic(a - u, self.len).min(wrap_periodic(u - b, self.len))
         } else if u < a {
             a - u
         } else {
             u - b
         }
+    }
+}
+
+/// `x.rem_euclid(len)`, bit for bit, without the division where `x` is less than one
+/// period outside `[0, len)`, as every coordinate a plan reads is (`fmod` was most of a
+/// plan's pass over the particles). Below 0 `rem_euclid` adds `len` to `x % len = x`; from
+/// `len` to `2 len`, `x - len` is exact (Sterbenz), as `fmod` is.
+#[inline]
+fn wrap_periodic(x: f64, len: f64) -> f64 {
+    if (0.0..len).contains(&x) {
+        x
+    } else if x < 0.0 && x > -len {
+        x + len
+    } else if x >= len && x < 2.0 * len {
+        x - len
+    } else {
+        x.rem_euclid(len)
     }
 }
 
@@ -2889,6 +2904,30 @@ fn serial_reason(world: &World) -> Option<String> {
 mod tests {
     use super::*;
     use crate::scene::parse_scene;
+
+    /// The fast wrap is `rem_euclid`, bit for bit, inside its fast ranges, at their edges
+    /// and beyond them.
+    #[test]
+    fn wrap_periodic_is_rem_euclid() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_xoshiro::Xoshiro256PlusPlus::seed_from_u64(7);
+        for len in [1.0f64, 50.4, 0.3, 1e3 / 7.0] {
+            let mut xs = vec![0.0, -0.0, len, -len, 2.0 * len, -2.0 * len, 3.5 * len];
+            for edge in [0.0f64, len, -len, 2.0 * len] {
+                xs.push(f64::from_bits(edge.to_bits().wrapping_add(1)));
+                xs.push(f64::from_bits(edge.to_bits().wrapping_sub(1)));
+                xs.push(edge + len * 1e-17);
+                xs.push(edge - len * 1e-13);
+            }
+            for _ in 0..10_000 {
+                xs.push((rng.gen::<f64>() * 5.0 - 2.5) * len);
+            }
+            for x in xs {
+                let (fast, slow) = (wrap_periodic(x, len), x.rem_euclid(len));
+                assert_eq!(fast.to_bits(), slow.to_bits(), "x = {x:e}, len = {len}");
+            }
+        }
+    }
 
     fn system(text: &str) -> System {
         parse_scene(text, "test.toml").expect("scene").system
