@@ -559,6 +559,14 @@ impl Responder {
     fn sync(&mut self, s: &SyncState) {
         let i = s.id;
         let p = &mut self.parts[i as usize];
+        if !s.present {
+            // Let go: the detector forgets it as it forgets a removed particle, with no
+            // record. Only untethered copies are let go, so no tether or break is left.
+            debug_assert!(p.links.is_empty() && p.present);
+            p.present = false;
+            self.announce(i);
+            return;
+        }
         let joins = !p.present;
         p.present = true;
         p.traj = s.traj;

@@ -203,6 +203,7 @@ impl Atomic<Msg> for RandomImpulseGenerator {
                     self.schedule(*id, t);
                 }
                 // A particle the sector engine's models take in: its owner's stream.
+                Msg::Sync(s) if !s.present => self.stop(s.id),
                 Msg::Sync(s) => {
                     if let Some(st) = s.ri {
                         let i = s.id as usize;

@@ -101,6 +101,9 @@ pub struct SectorStats {
     /// build's margin); each would otherwise have cost a rebuild.
     #[serde(default)]
     pub joined_copies: u64,
+    /// Untethered copies kept models let go of, no longer in what a fresh build holds.
+    #[serde(default)]
+    pub dropped_copies: u64,
     /// failed windows / windows.
     pub validation_failure_rate: Option<f64>,
     /// Physics events simulated on halo copies (redundantly) / committed events.
@@ -467,9 +470,11 @@ struct SectorSim {
     /// engine's, not physics, and stay out of the histories.
     synced: Vec<u32>,
     synced_at: Time,
-    /// How many of `synced` had their tethers or affinity set, and how many were taken in.
+    /// How many of `synced` had their tethers or affinity set, how many were taken in,
+    /// and how many let go.
     synced_bonds: usize,
     joined: usize,
+    dropped: usize,
     /// Transitions and stale predictions already added to the run's totals: kept models
     /// carry their kernel's running counts from window to window.
     counted: (u64, u64),
@@ -540,6 +545,7 @@ impl SectorSim {
             synced_at: Time::INFINITY,
             synced_bonds: 0,
             joined: 0,
+            dropped: 0,
             counted: (0, 0),
             touched: Vec::new(),
             spare: None,
@@ -570,6 +576,7 @@ impl SectorSim {
             synced_at: self.synced_at,
             synced_bonds: self.synced_bonds,
             joined: self.joined,
+            dropped: self.dropped,
             counted: self.counted,
             touched: self.touched.clone(),
             spare: None,
@@ -599,6 +606,7 @@ impl SectorSim {
         dst.synced_at = self.synced_at;
         dst.synced_bonds = self.synced_bonds;
         dst.joined = self.joined;
+        dst.dropped = self.dropped;
         dst.counted = self.counted;
         dst.touched.clone_from(&self.touched);
         dst.matched = self.matched;
@@ -706,8 +714,10 @@ impl SectorSim {
         self.dirty.extend(self.touched.iter().copied());
     }
 
-    /// Sets every present copy that differs from `state` to it, and takes in every
-    /// particle `mask` names that these models lack, at boundary `state.t`; the models
+    /// Sets every present copy that differs from `state` to it, takes in every particle
+    /// the plan's halo or build set names that these models lack and lets go of the
+    /// untethered copies neither names (without `take_in`, neither: a missing halo
+    /// particle returns false), at boundary `state.t`; the models
     /// then stand as models built there over the particles they hold. False (nothing done)
     /// if a copy's tethers disagree with its partner's, which no sync mends.
     /// `changed` is the last commit's: the boundary it started from and the particles it
@@ -717,7 +727,7 @@ impl SectorSim {
         &mut self,
         state: &TpsState,
         changed: &Option<(Time, Vec<u32>)>,
-        mask: &[bool],
+        plan: &Plan,
         take_in: bool,
     ) -> Result<bool, String> {
         // Only present copies can differ, and of those not the own particles of a window
@@ -766,6 +776,7 @@ impl SectorSim {
             if !same {
                 msgs.push(super::msg::SyncState {
                     id: i,
+                    present: true,
                     traj: truth.traj,
                     counter: truth.counter,
                     image: truth.image,
@@ -776,16 +787,34 @@ impl SectorSim {
             }
         }
         // Particles the plan needs and these models lack (drifted in from beyond the
-        // build's margin) join with their owners' states and impulse streams.
+        // build's margin) join with their owners' states and impulse streams, and so do
+        // those a fresh build would hold beyond the halo: the margin is what keeps the
+        // error front from the models' edge off the halo copies, and kept models whose
+        // margin wore thin as particles drifted failed their windows sooner. Untethered
+        // copies a fresh build would not hold are let go, so the models hold what a fresh
+        // build would and no more (every tethered particle stays, with its partners).
         let mut joined = Vec::new();
+        let mut dropped = Vec::new();
         for (i, truth) in state.particles.iter().enumerate() {
-            if mask[i] && !self.present[i] && truth.present {
+            let wanted = plan.mask[i] || plan.build_mask[i];
+            if self.present[i] && !wanted && take_in {
+                let mine = &parts[i];
+                if mine.links.is_empty() && truth.links.is_empty() {
+                    dropped.push(i as u32);
+                }
+                continue;
+            }
+            if wanted && !self.present[i] && truth.present {
                 if !take_in {
-                    return Ok(false);
+                    if plan.mask[i] {
+                        return Ok(false);
+                    }
+                    continue;
                 }
                 joined.push(i as u32);
                 msgs.push(super::msg::SyncState {
                     id: i as u32,
+                    present: true,
                     traj: truth.traj,
                     counter: truth.counter,
                     image: truth.image,
@@ -804,12 +833,33 @@ impl SectorSim {
             // A tether's two ends disagree about it: not a state a sync can mend.
             return Ok(false);
         }
+        if !dropped.is_empty() {
+            msgs.retain(|m| dropped.binary_search(&m.id).is_err());
+            for &i in &dropped {
+                let p = &parts[i as usize];
+                msgs.push(super::msg::SyncState {
+                    id: i,
+                    present: false,
+                    traj: p.traj,
+                    counter: p.counter,
+                    image: p.image,
+                    links: Default::default(),
+                    affinity: p.affinity,
+                    ri: None,
+                });
+            }
+            msgs.sort_unstable_by_key(|m| m.id);
+        }
         for &j in &joined {
             self.present[j as usize] = true;
+        }
+        for &j in &dropped {
+            self.present[j as usize] = false;
         }
         self.synced = msgs.iter().map(|m| m.id).collect();
         self.synced_bonds = bonds_set;
         self.joined = joined.len();
+        self.dropped = dropped.len();
         self.synced_at = state.t;
         for m in msgs {
             self.sim
@@ -1044,7 +1094,7 @@ struct Speculation {
     links: bonds::LinkIndex,
     /// Halo copies re-synchronised at the window's start, of them those whose tethers or
     /// affinity were set, and those taken in.
-    synced: (usize, usize, usize),
+    synced: (usize, usize, usize, usize),
     /// CPU seconds the sector's thread spent on the window, and of them on running it.
     cpu: f64,
     cpu_run: f64,
@@ -1398,7 +1448,7 @@ impl SectorTask {
             Some(sim) if matches!(round.replay, Some(Replay::Forks)) => Some(sim),
             Some(mut sim) => {
                 let clock = std::time::Instant::now();
-                let ok = sim.sync_to(state, &round.changed, &plan.mask, round.take_in)?;
+                let ok = sim.sync_to(state, &round.changed, plan, round.take_in)?;
                 sync = clock.elapsed().as_secs_f64();
                 if ok {
                     Some(sim)
@@ -1411,13 +1461,18 @@ impl SectorTask {
         };
         let (mut sim, rebuilt, synced) = match kept {
             Some(sim) => {
-                let synced = (sim.synced.len(), sim.synced_bonds, sim.joined);
+                let synced = (
+                    sim.synced.len() - sim.dropped,
+                    sim.synced_bonds,
+                    sim.joined,
+                    sim.dropped,
+                );
                 (sim, false, synced)
             }
             None => (
                 SectorSim::build(system, state, Some(mask))?,
                 true,
-                (0, 0, 0),
+                (0, 0, 0, 0),
             ),
         };
         // What the last commit left is for the synchronisation just done, or for none.
@@ -2266,6 +2321,7 @@ impl SectorRun {
         self.stats.synced_copies += specs.iter().map(|s| s.synced.0 as u64).sum::<u64>();
         self.stats.synced_bonds += specs.iter().map(|s| s.synced.1 as u64).sum::<u64>();
         self.stats.joined_copies += specs.iter().map(|s| s.synced.2 as u64).sum::<u64>();
+        self.stats.dropped_copies += specs.iter().map(|s| s.synced.3 as u64).sum::<u64>();
         self.stats.seconds_build += specs.iter().map(|s| s.built).sum::<f64>();
         self.stats.seconds_run += specs.iter().map(|s| s.ran).sum::<f64>();
         self.stats.seconds_fork += specs.iter().map(|s| s.forked).sum::<f64>();
@@ -3072,7 +3128,15 @@ mod tests {
         for p in truth.particles.iter_mut().step_by(5) {
             p.affinity = false;
         }
-        assert!(kept.sync_to(&truth, &None, &all, true).unwrap());
+        let plan = Plan {
+            own: Vec::new(),
+            is_own: vec![false; n],
+            mask: all.clone(),
+            build_mask: all.clone(),
+            allowance: Vec::new(),
+            speed_max: 0.0,
+        };
+        assert!(kept.sync_to(&truth, &None, &plan, true).unwrap());
         assert!(kept.joined > 200, "{} taken in", kept.joined);
         assert!(
             kept.synced_bonds > 50,
@@ -3113,6 +3177,69 @@ mod tests {
                     && same_trajectory(&p.traj, &q.traj),
                 "particle {i} at t2"
             );
+        }
+    }
+
+    /// A model that lets go of the untethered copies a plan no longer names stands as a
+    /// fresh build over what it keeps: same records, same end state, bit for bit. The
+    /// whole terminal runs to t1, then a plan names three quarters of it; the other
+    /// quarter's untethered particles are let go, its tethered ones stay.
+    #[test]
+    fn a_model_that_lets_copies_go_runs_as_a_fresh_build() {
+        let path = concat!(env!("CARGO_MANIFEST_DIR"), "/scenes/pnt-default.toml");
+        let text = std::fs::read_to_string(path).unwrap();
+        let ours = system(&text.replace("off_rate = 0.0005", "off_rate = 0.2"));
+        let n = ours.initial_state().particles.len();
+        let t = |x: f64| Time::new(x).unwrap();
+        let (t1, t2) = (t(40.0), t(60.0));
+        let mut kept = SectorSim::build(&ours, &ours.initial_state(), None).unwrap();
+        kept.run_before(t1).unwrap();
+        let truth = kept.export(t1);
+        let wanted: Vec<bool> = (0..n).map(|i| i % 4 != 0).collect();
+        let plan = Plan {
+            own: Vec::new(),
+            is_own: vec![false; n],
+            mask: wanted.clone(),
+            build_mask: wanted.clone(),
+            allowance: Vec::new(),
+            speed_max: 0.0,
+        };
+        assert!(kept.sync_to(&truth, &None, &plan, true).unwrap());
+        let held: Vec<bool> = (0..n)
+            .map(|i| wanted[i] || !truth.particles[i].links.is_empty())
+            .collect();
+        let stays = (0..n).filter(|&i| !wanted[i] && held[i]).count();
+        assert!(kept.dropped > 100, "{} let go", kept.dropped);
+        assert!(stays > 10, "{stays} tethered particles stay");
+        assert_eq!(kept.dropped + stays, (0..n).filter(|&i| !wanted[i]).count());
+        assert_eq!(kept.present, held, "who the models hold");
+        while kept.sim.next_time() <= t1 {
+            kept.step().unwrap();
+        }
+        let mut fresh = SectorSim::build(&ours, &truth, Some(&held)).unwrap();
+        kept.rec.records.clear();
+        kept.run_before(t2).unwrap();
+        fresh.run_before(t2).unwrap();
+        assert!(
+            fresh.rec.records.len() > 5_000,
+            "{}",
+            fresh.rec.records.len()
+        );
+        assert!(
+            kept.rec.records == fresh.rec.records,
+            "the records after letting go"
+        );
+        let (x, y) = (kept.export(t2), fresh.export(t2));
+        for i in (0..n).filter(|&i| held[i]) {
+            let (p, q) = (&x.particles[i], &y.particles[i]);
+            assert!(
+                p.present == q.present
+                    && p.counter == q.counter
+                    && bonds::same_bonds(p, q)
+                    && same_trajectory(&p.traj, &q.traj),
+                "particle {i} at t2"
+            );
+            assert_eq!(x.ri.get(i), y.ri.get(i), "impulse stream of {i}");
         }
     }
 }
