@@ -561,9 +561,12 @@ impl Responder {
         let p = &mut self.parts[i as usize];
         if !s.present {
             // Let go: the detector forgets it as it forgets a removed particle, with no
-            // record. Only untethered copies are let go, so no tether or break is left.
-            debug_assert!(p.links.is_empty() && p.present);
+            // record. A model built without it would hold its partners' ends of their
+            // tethers and schedule none of its own breaks: its links go, so the breaks it
+            // made find no tether (see `internal`); a take-in brings them back.
+            debug_assert!(p.present);
             p.present = false;
+            p.links = Links::default();
             self.announce(i);
             return;
         }

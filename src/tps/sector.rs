@@ -716,7 +716,7 @@ impl SectorSim {
 
     /// Sets every present copy that differs from `state` to it, takes in every particle
     /// the plan's halo or build set names that these models lack and lets go of the
-    /// untethered copies neither names (without `take_in`, neither: a missing halo
+    /// copies neither names (without `take_in`, neither: a missing halo
     /// particle returns false), at boundary `state.t`; the models
     /// then stand as models built there over the particles they hold. False (nothing done)
     /// if a copy's tethers disagree with its partner's, which no sync mends.
@@ -790,18 +790,15 @@ impl SectorSim {
         // build's margin) join with their owners' states and impulse streams, and so do
         // those a fresh build would hold beyond the halo: the margin is what keeps the
         // error front from the models' edge off the halo copies, and kept models whose
-        // margin wore thin as particles drifted failed their windows sooner. Untethered
-        // copies a fresh build would not hold are let go, so the models hold what a fresh
-        // build would and no more (every tethered particle stays, with its partners).
+        // margin wore thin as particles drifted failed their windows sooner. Copies a
+        // fresh build would not hold are let go, so the models hold what a fresh build
+        // would and no more (an own particle's tether partners are in the halo).
         let mut joined = Vec::new();
         let mut dropped = Vec::new();
         for (i, truth) in state.particles.iter().enumerate() {
             let wanted = plan.mask[i] || plan.build_mask[i];
             if self.present[i] && !wanted && take_in {
-                let mine = &parts[i];
-                if mine.links.is_empty() && truth.links.is_empty() {
-                    dropped.push(i as u32);
-                }
+                dropped.push(i as u32);
                 continue;
             }
             if wanted && !self.present[i] && truth.present {
@@ -3180,10 +3177,11 @@ mod tests {
         }
     }
 
-    /// A model that lets go of the untethered copies a plan no longer names stands as a
-    /// fresh build over what it keeps: same records, same end state, bit for bit. The
-    /// whole terminal runs to t1, then a plan names three quarters of it; the other
-    /// quarter's untethered particles are let go, its tethered ones stay.
+    /// A model that lets go of the copies a plan no longer names stands as a fresh build
+    /// over what it keeps: same records, same end state, bit for bit. The whole terminal
+    /// runs to t1 with fast off-rates, then a plan names three quarters of it and the
+    /// other quarter is let go, tethered particles among them (their partners that stay
+    /// keep their ends, and the breaks the let-go particles made must not fire).
     #[test]
     fn a_model_that_lets_copies_go_runs_as_a_fresh_build() {
         let path = concat!(env!("CARGO_MANIFEST_DIR"), "/scenes/pnt-default.toml");
@@ -3205,13 +3203,12 @@ mod tests {
             speed_max: 0.0,
         };
         assert!(kept.sync_to(&truth, &None, &plan, true).unwrap());
-        let held: Vec<bool> = (0..n)
-            .map(|i| wanted[i] || !truth.particles[i].links.is_empty())
-            .collect();
-        let stays = (0..n).filter(|&i| !wanted[i] && held[i]).count();
-        assert!(kept.dropped > 100, "{} let go", kept.dropped);
-        assert!(stays > 10, "{stays} tethered particles stay");
-        assert_eq!(kept.dropped + stays, (0..n).filter(|&i| !wanted[i]).count());
+        let held = wanted.clone();
+        let tethered = (0..n)
+            .filter(|&i| !held[i] && !truth.particles[i].links.is_empty())
+            .count();
+        assert_eq!(kept.dropped, (0..n).filter(|&i| !held[i]).count());
+        assert!(tethered > 10, "{tethered} tethered particles let go");
         assert_eq!(kept.present, held, "who the models hold");
         while kept.sim.next_time() <= t1 {
             kept.step().unwrap();
