@@ -181,7 +181,7 @@ pub enum Msg {
 
 /// A particle's trajectory, event count, periodic image, tethers and affinity, as its
 /// owner has them; for a particle the models take in, its random-impulse stream too. With
-/// `present` false, the models let go of an untethered copy they no longer need.
+/// `present` false, the models let go of a copy they no longer need.
 #[derive(Clone, Debug, PartialEq)]
 pub struct SyncState {
     pub id: u32,
