@@ -31,7 +31,7 @@ use crate::output::{self, OutputError};
 /// First bytes of every checkpoint file.
 pub const MAGIC: [u8; 8] = *b"TPSCKPT\0";
 /// The container layout this build writes and reads.
-pub const FORMAT_VERSION: u32 = 2;
+pub const FORMAT_VERSION: u32 = 3;
 /// The crate version recorded in, and required of, every checkpoint.
 pub const CRATE_VERSION: &str = env!("CARGO_PKG_VERSION");
 /// Longest crate version string a header may hold.

@@ -139,10 +139,13 @@ fn refusals_name_the_file_and_the_reason() {
         (
             {
                 let mut b = good.clone();
-                b[8..12].copy_from_slice(&3u32.to_le_bytes());
+                b[8..12].copy_from_slice(&(FORMAT_VERSION + 1).to_le_bytes());
                 b
             },
-            format!("format version 3, this build reads {FORMAT_VERSION}"),
+            format!(
+                "format version {}, this build reads {FORMAT_VERSION}",
+                FORMAT_VERSION + 1
+            ),
         ),
         (
             good[..good.len() - 100].to_vec(),

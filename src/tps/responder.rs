@@ -474,8 +474,10 @@ impl Responder {
     /// A responder continuing from an exported state.
     pub fn restore(world: Arc<World>, parts: Vec<Particle>, s: ResponderState) -> Responder {
         let mut r = Responder::new(world, parts);
-        // Older states list the breaks beside the particles; newer ones carry them on the
-        // links. A break of a particle these models do not hold is not theirs to make.
+        // Breaks ride on the links (`Link::breaks_at`; `s.breaks` is empty in every state
+        // this build exports, and a listed break fires only where its link carries its
+        // time, see `internal`). A break of a particle these models do not hold is not
+        // theirs to make.
         let mut breaks: Vec<(Time, u32, u64)> = s.breaks;
         for (i, p) in r.parts.iter().enumerate() {
             if !p.present {

@@ -764,6 +764,14 @@ impl SectorSim {
         let mut bonds_set = 0;
         for i in ids {
             let (mine, truth) = (&parts[i as usize], &state.particles[i as usize]);
+            if !truth.present {
+                // It left the system (an escape) in its owner's history, not in this
+                // copy's: only letting it go mends that (below).
+                if !take_in {
+                    return Ok(false);
+                }
+                continue;
+            }
             let same_bonds = bonds::same_bonds(mine, truth);
             if !same_bonds {
                 partners.extend(bonds::partners_of_changes(mine, truth));
