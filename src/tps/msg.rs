@@ -243,6 +243,7 @@ impl TraceDigest for Msg {
             Msg::Sync(s) => {
                 h.write_u8(9);
                 h.write_u32(s.id);
+                h.write_u8(s.present as u8);
                 write_vec(h, s.traj.x0);
                 write_vec(h, s.traj.v);
                 h.write_time(s.traj.t0);

@@ -202,7 +202,8 @@ impl Atomic<Msg> for RandomImpulseGenerator {
                     self.gen[*id as usize] = self.gen[*id as usize].wrapping_add(1);
                     self.schedule(*id, t);
                 }
-                // A particle the sector engine's models take in: its owner's stream.
+                // A copy the sector engine's models let go of, or one they take in with
+                // its owner's stream.
                 Msg::Sync(s) if !s.present => self.stop(s.id),
                 Msg::Sync(s) => {
                     if let Some(st) = s.ri {

@@ -101,7 +101,7 @@ pub struct SectorStats {
     /// build's margin); each would otherwise have cost a rebuild.
     #[serde(default)]
     pub joined_copies: u64,
-    /// Untethered copies kept models let go of, no longer in what a fresh build holds.
+    /// Copies kept models let go of, no longer in what a fresh build holds.
     #[serde(default)]
     pub dropped_copies: u64,
     /// failed windows / windows.
@@ -782,16 +782,7 @@ impl SectorSim {
                 && mine.image == truth.image
                 && same_trajectory(&mine.traj, &truth.traj);
             if !same {
-                msgs.push(super::msg::SyncState {
-                    id: i,
-                    present: true,
-                    traj: truth.traj,
-                    counter: truth.counter,
-                    image: truth.image,
-                    links: truth.links.clone(),
-                    affinity: truth.affinity,
-                    ri: None,
-                });
+                msgs.push(sync_state(i, truth, true, None));
             }
         }
         // Particles the plan needs and these models lack (drifted in from beyond the
@@ -817,16 +808,7 @@ impl SectorSim {
                     continue;
                 }
                 joined.push(i as u32);
-                msgs.push(super::msg::SyncState {
-                    id: i as u32,
-                    present: true,
-                    traj: truth.traj,
-                    counter: truth.counter,
-                    image: truth.image,
-                    links: truth.links.clone(),
-                    affinity: truth.affinity,
-                    ri: state.ri.get(i).copied(),
-                });
+                msgs.push(sync_state(i as u32, truth, true, state.ri.get(i).copied()));
             }
         }
         msgs.sort_unstable_by_key(|m| m.id);
@@ -841,17 +823,7 @@ impl SectorSim {
         if !dropped.is_empty() {
             msgs.retain(|m| dropped.binary_search(&m.id).is_err());
             for &i in &dropped {
-                let p = &parts[i as usize];
-                msgs.push(super::msg::SyncState {
-                    id: i,
-                    present: false,
-                    traj: p.traj,
-                    counter: p.counter,
-                    image: p.image,
-                    links: Default::default(),
-                    affinity: p.affinity,
-                    ri: None,
-                });
+                msgs.push(sync_state(i, &parts[i as usize], false, None));
             }
             msgs.sort_unstable_by_key(|m| m.id);
         }
@@ -1098,7 +1070,7 @@ struct Speculation {
     /// Tether changes, by particle.
     links: bonds::LinkIndex,
     /// Halo copies re-synchronised at the window's start, of them those whose tethers or
-    /// affinity were set, and those taken in.
+    /// affinity were set, and those taken in and those let go.
     synced: (usize, usize, usize, usize),
     /// CPU seconds the sector's thread spent on the window, and of them on running it.
     cpu: f64,
@@ -1211,6 +1183,30 @@ fn index_updates(n: usize, log: Vec<Update>) -> (Vec<Update>, Vec<u32>) {
         *slot += 1;
     }
     (out, first)
+}
+
+/// The `sync` input that sets particle `id` to state `p` (with its impulse stream `ri`
+/// when it is taken in), or, with `present` false, lets the copy go (its links with it).
+fn sync_state(
+    id: u32,
+    p: &super::responder::Particle,
+    present: bool,
+    ri: Option<super::ri::RiStream>,
+) -> super::msg::SyncState {
+    super::msg::SyncState {
+        id,
+        present,
+        traj: p.traj,
+        counter: p.counter,
+        image: p.image,
+        links: if present {
+            p.links.clone()
+        } else {
+            Default::default()
+        },
+        affinity: p.affinity,
+        ri,
+    }
 }
 
 /// The particles of an update log grouped by particle ([`index_updates`]), each once.
@@ -3106,6 +3102,61 @@ mod tests {
             .collect()
     }
 
+    /// The default terminal with fast off-rates: tethers made and broken all the time,
+    /// breaks scheduled on both ends' models.
+    fn fast_binding_terminal() -> System {
+        let path = concat!(env!("CARGO_MANIFEST_DIR"), "/scenes/pnt-default.toml");
+        let text = std::fs::read_to_string(path).unwrap();
+        system(&text.replace("off_rate = 0.0005", "off_rate = 0.2"))
+    }
+
+    /// A plan that names `held` as halo and build set, and owns nothing.
+    fn plan_naming(held: &[bool]) -> Plan {
+        Plan {
+            own: Vec::new(),
+            is_own: vec![false; held.len()],
+            mask: held.to_vec(),
+            build_mask: held.to_vec(),
+            allowance: Vec::new(),
+            speed_max: 0.0,
+        }
+    }
+
+    /// Runs `kept` (standing at a boundary after a sync) and `fresh` (built there) to `t2`
+    /// and checks they make the same records, at least `min` of them, and leave every
+    /// particle `held` names in the same state with the same impulse stream.
+    fn assert_runs_alike(
+        mut kept: SectorSim,
+        mut fresh: SectorSim,
+        t2: Time,
+        min: usize,
+        held: &[bool],
+        what: &str,
+    ) {
+        kept.rec.records.clear();
+        kept.run_before(t2).unwrap();
+        fresh.run_before(t2).unwrap();
+        assert!(
+            fresh.rec.records.len() > min,
+            "{what}: {}",
+            fresh.rec.records.len()
+        );
+        assert!(kept.rec.records == fresh.rec.records, "{what}: the records");
+        let (x, y) = (kept.export(t2), fresh.export(t2));
+        assert_eq!(x.ri.len(), y.ri.len(), "{what}: impulse streams");
+        for i in (0..held.len()).filter(|&i| held[i]) {
+            let (p, q) = (&x.particles[i], &y.particles[i]);
+            assert!(
+                p.present == q.present
+                    && p.counter == q.counter
+                    && bonds::same_bonds(p, q)
+                    && same_trajectory(&p.traj, &q.traj),
+                "{what}: particle {i} at t2"
+            );
+            assert_eq!(x.ri.get(i), y.ri.get(i), "{what}: impulse stream of {i}");
+        }
+    }
+
     /// Models of two thirds of a terminal's particles, re-synchronised to the whole
     /// terminal's state (where the missing third changed every trajectory and tether) and
     /// taking that third in, stand as models built over that state: the detector knows the
@@ -3113,10 +3164,7 @@ mod tests {
     /// bit for bit.
     #[test]
     fn a_synchronised_model_runs_as_a_fresh_build() {
-        let path = concat!(env!("CARGO_MANIFEST_DIR"), "/scenes/pnt-default.toml");
-        let text = std::fs::read_to_string(path).unwrap();
-        // Fast off-rates: tethers made and broken all the time, breaks scheduled on both.
-        let ours = system(&text.replace("off_rate = 0.0005", "off_rate = 0.2"));
+        let ours = fast_binding_terminal();
         let n = ours.initial_state().particles.len();
         let t = |x: f64| Time::new(x).unwrap();
         let (t0, t1, t2) = (t(35.0), t(40.0), t(60.0));
@@ -3133,15 +3181,9 @@ mod tests {
         for p in truth.particles.iter_mut().step_by(5) {
             p.affinity = false;
         }
-        let plan = Plan {
-            own: Vec::new(),
-            is_own: vec![false; n],
-            mask: all.clone(),
-            build_mask: all.clone(),
-            allowance: Vec::new(),
-            speed_max: 0.0,
-        };
-        assert!(kept.sync_to(&truth, &None, &plan, true).unwrap());
+        assert!(kept
+            .sync_to(&truth, &None, &plan_naming(&all), true)
+            .unwrap());
         assert!(kept.joined > 200, "{} taken in", kept.joined);
         assert!(
             kept.synced_bonds > 50,
@@ -3153,36 +3195,14 @@ mod tests {
             kept.step().unwrap();
         }
         assert_eq!(kept.sim.now(), t1);
-        let mut fresh = SectorSim::build(&ours, &truth, None).unwrap();
+        let fresh = SectorSim::build(&ours, &truth, None).unwrap();
         let (a, b) = (detector_tethers(&kept), detector_tethers(&fresh));
         let tethered = b.iter().filter(|t| !t.is_empty()).count();
         assert!(tethered > 100, "{tethered} tethered particles");
         for (id, (x, y)) in a.iter().zip(&b).enumerate() {
             assert_eq!(x, y, "particle {id}: the detector's tethers after the sync");
         }
-        kept.rec.records.clear();
-        kept.run_before(t2).unwrap();
-        fresh.run_before(t2).unwrap();
-        assert!(
-            fresh.rec.records.len() > 10_000,
-            "{}",
-            fresh.rec.records.len()
-        );
-        assert!(
-            kept.rec.records == fresh.rec.records,
-            "the records after the sync"
-        );
-        let (x, y) = (kept.export(t2), fresh.export(t2));
-        assert_eq!(x.ri, y.ri, "impulse streams");
-        for (i, (p, q)) in x.particles.iter().zip(&y.particles).enumerate() {
-            assert!(
-                p.present == q.present
-                    && p.counter == q.counter
-                    && bonds::same_bonds(p, q)
-                    && same_trajectory(&p.traj, &q.traj),
-                "particle {i} at t2"
-            );
-        }
+        assert_runs_alike(kept, fresh, t2, 10_000, &all, "after the sync");
     }
 
     /// A model that lets go of the copies a plan no longer names stands as a fresh build
@@ -3192,26 +3212,17 @@ mod tests {
     /// keep their ends, and the breaks the let-go particles made must not fire).
     #[test]
     fn a_model_that_lets_copies_go_runs_as_a_fresh_build() {
-        let path = concat!(env!("CARGO_MANIFEST_DIR"), "/scenes/pnt-default.toml");
-        let text = std::fs::read_to_string(path).unwrap();
-        let ours = system(&text.replace("off_rate = 0.0005", "off_rate = 0.2"));
+        let ours = fast_binding_terminal();
         let n = ours.initial_state().particles.len();
         let t = |x: f64| Time::new(x).unwrap();
         let (t1, t2) = (t(40.0), t(60.0));
         let mut kept = SectorSim::build(&ours, &ours.initial_state(), None).unwrap();
         kept.run_before(t1).unwrap();
         let truth = kept.export(t1);
-        let wanted: Vec<bool> = (0..n).map(|i| i % 4 != 0).collect();
-        let plan = Plan {
-            own: Vec::new(),
-            is_own: vec![false; n],
-            mask: wanted.clone(),
-            build_mask: wanted.clone(),
-            allowance: Vec::new(),
-            speed_max: 0.0,
-        };
-        assert!(kept.sync_to(&truth, &None, &plan, true).unwrap());
-        let held = wanted.clone();
+        let held: Vec<bool> = (0..n).map(|i| i % 4 != 0).collect();
+        assert!(kept
+            .sync_to(&truth, &None, &plan_naming(&held), true)
+            .unwrap());
         let tethered = (0..n)
             .filter(|&i| !held[i] && !truth.particles[i].links.is_empty())
             .count();
@@ -3221,30 +3232,7 @@ mod tests {
         while kept.sim.next_time() <= t1 {
             kept.step().unwrap();
         }
-        let mut fresh = SectorSim::build(&ours, &truth, Some(&held)).unwrap();
-        kept.rec.records.clear();
-        kept.run_before(t2).unwrap();
-        fresh.run_before(t2).unwrap();
-        assert!(
-            fresh.rec.records.len() > 5_000,
-            "{}",
-            fresh.rec.records.len()
-        );
-        assert!(
-            kept.rec.records == fresh.rec.records,
-            "the records after letting go"
-        );
-        let (x, y) = (kept.export(t2), fresh.export(t2));
-        for i in (0..n).filter(|&i| held[i]) {
-            let (p, q) = (&x.particles[i], &y.particles[i]);
-            assert!(
-                p.present == q.present
-                    && p.counter == q.counter
-                    && bonds::same_bonds(p, q)
-                    && same_trajectory(&p.traj, &q.traj),
-                "particle {i} at t2"
-            );
-            assert_eq!(x.ri.get(i), y.ri.get(i), "impulse stream of {i}");
-        }
+        let fresh = SectorSim::build(&ours, &truth, Some(&held)).unwrap();
+        assert_runs_alike(kept, fresh, t2, 5_000, &held, "after letting go");
     }
 }
