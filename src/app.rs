@@ -543,10 +543,12 @@ pub fn bench_gas(
     events: u64,
     engine_name: &str,
     sector: &SectorOptions,
+    repeats: usize,
 ) -> AppResult<String> {
+    check_repeats(engine_name, repeats)?;
     let scene = parse_scene(&gas_scene(o)?, "<gas>")?;
     if engine_name == "both" {
-        return bench_both(&scene, events, sector);
+        return bench_both(&scene, events, sector, repeats);
     }
     // What is resident before the models exist: the scene, not the parse's high-water mark
     // (a 10^6-particle scene's text and TOML tree peak far above what stays).
@@ -577,23 +579,92 @@ pub fn bench_gas(
     .to_string())
 }
 
-/// Sequential, then the sector engine, on the same scene from the same warmed-up state.
-fn bench_both(scene: &Scene, events: u64, opts: &SectorOptions) -> AppResult<String> {
+/// `--repeat` compares the engines, so it needs both of them, and at least one run each.
+fn check_repeats(engine_name: &str, repeats: usize) -> AppResult<()> {
+    if repeats == 0 {
+        return Err("bench: --repeat must be at least 1".into());
+    }
+    if repeats > 1 && engine_name != "both" {
+        return Err(format!(
+            "bench: --repeat {repeats} compares the two engines and needs --engine both, not \
+             --engine {engine_name}"
+        )
+        .into());
+    }
+    Ok(())
+}
+
+/// The sequential engine and the sector engine on the same scene from the same warmed-up
+/// state, each timed `repeats` times.
+fn bench_both(
+    scene: &Scene,
+    events: u64,
+    opts: &SectorOptions,
+    repeats: usize,
+) -> AppResult<String> {
     let warm = scene.system.n() as u64;
     let mut seq = TpsRun::new(scene.system.build("TPS"), Engine::Sequential, false)?;
     seq.run_events(warm, |_| {})?;
     let t = seq.now().next_up();
     seq.run_before(t)?;
     let state = seq.export_state(t);
-    // Both traces cover the same events: those after warm-up.
-    seq.trace = crate::tps::observe::PhysicsTrace::new(seq.responder, false);
-    seq.begin_window();
-    seq.run_events(events, |_| {})?;
-    let s = seq.stats(Provenance::default());
-    let mut par = SectorRun::from_state(&scene.system, state, opts, false)?;
-    par.run_events(events, |_| {})?;
-    let p = par.stats(Provenance::default());
-    Ok(comparison(&s, &p).to_string())
+    drop(seq);
+    // Each timed run starts from `state`, so both engines cover the same events: those
+    // after warm-up. The sequential one is built from it as a resumed run is, which
+    // commits the trace the warmed-up models would have.
+    let sequential = || -> AppResult<RunStats> {
+        let root = scene
+            .system
+            .build_from_state("TPS", [1, 1, 1], &state, None)?;
+        let mut seq = TpsRun::new(root, Engine::Sequential, false)?;
+        seq.begin_window();
+        seq.run_events(events, |_| {})?;
+        Ok(seq.stats(Provenance::default()))
+    };
+    let parallel = || -> AppResult<RunStats> {
+        let mut par = SectorRun::from_state(&scene.system, state.clone(), opts, false)?;
+        par.run_events(events, |_| {})?;
+        Ok(par.stats(Provenance::default()))
+    };
+    Ok(compare_repeated(repeats, sequential, parallel)?.to_string())
+}
+
+/// Times `sequential` and `parallel` `repeats` times each, in alternating order (the
+/// sequential one first on even repeats), so that a shared machine's slow spells fall on
+/// both engines alike, and compares them as the median repeat (by its own ratio: an even
+/// count takes the upper of the two middle ones) with every repeat's speed-up beside it;
+/// `hashes_match` says whether every run's trace matched.
+fn compare_repeated(
+    repeats: usize,
+    mut sequential: impl FnMut() -> AppResult<RunStats>,
+    mut parallel: impl FnMut() -> AppResult<RunStats>,
+) -> AppResult<serde_json::Value> {
+    let mut pairs = Vec::with_capacity(repeats);
+    for r in 0..repeats {
+        let pair = if r % 2 == 0 {
+            let s = sequential()?;
+            (s, parallel()?)
+        } else {
+            let p = parallel()?;
+            (sequential()?, p)
+        };
+        pairs.push(pair);
+    }
+    let speedup = |(s, p): &(RunStats, RunStats)| s.wall_seconds / p.wall_seconds;
+    let mut order: Vec<usize> = (0..pairs.len()).collect();
+    order.sort_by(|&a, &b| speedup(&pairs[a]).total_cmp(&speedup(&pairs[b])));
+    let (s, p) = &pairs[order[order.len() / 2]];
+    let mut v = comparison(s, p);
+    let matched = pairs.iter().all(|(s2, p2)| {
+        s2.trace_hash == s.trace_hash
+            && p2.trace_hash == s.trace_hash
+            && s2.events == s.events
+            && p2.events == s.events
+    });
+    v["hashes_match"] = json!(matched);
+    v["repeats"] = json!(repeats);
+    v["speedups"] = json!(pairs.iter().map(speedup).collect::<Vec<_>>());
+    Ok(v)
 }
 
 /// The line `bench ... --engine both` prints: a sequential run's stats `s` against the
@@ -630,30 +701,32 @@ pub fn bench_pnt(
     engine_name: &str,
     sector: &SectorOptions,
     until: Option<f64>,
+    repeats: usize,
 ) -> AppResult<String> {
+    check_repeats(engine_name, repeats)?;
     let scene = match scene {
         Some(p) => load_scene(p)?,
         None => parse_scene(DEFAULT_SCENE, "<default PNT scene>")?,
     };
     let pnt = Pnt::from_scene(scene)?;
     if engine_name == "both" {
-        let seq = run_pnt(
-            &pnt,
-            &PntRunOptions {
+        let sequential = || -> AppResult<RunStats> {
+            let opts = PntRunOptions {
                 until,
                 ..PntRunOptions::default()
-            },
-        )?;
-        let par = run_pnt(
-            &pnt,
-            &PntRunOptions {
+            };
+            Ok(run_pnt(&pnt, &opts)?.stats)
+        };
+        let parallel = || -> AppResult<RunStats> {
+            let opts = PntRunOptions {
                 until,
                 engine_name: "parallel".into(),
                 sectors: pnt_engine_with("parallel", sector)?.1,
                 ..PntRunOptions::default()
-            },
-        )?;
-        return Ok(comparison(&seq.stats, &par.stats).to_string());
+            };
+            Ok(run_pnt(&pnt, &opts)?.stats)
+        };
+        return Ok(compare_repeated(repeats, sequential, parallel)?.to_string());
     }
     let (engine, sectors) = pnt_engine_with(engine_name, sector)?;
     let res = run_pnt(

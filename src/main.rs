@@ -253,6 +253,10 @@ enum BenchCmd {
         engine: String,
         #[arg(long)]
         threads: Option<usize>,
+        /// With --engine both: time each engine this many times, alternating, and report
+        /// the median speed-up (a shared machine's speed drifts between runs).
+        #[arg(long, default_value_t = 1)]
+        repeat: usize,
         #[command(flatten)]
         sector: SectorCli,
     },
@@ -268,6 +272,10 @@ enum BenchCmd {
         /// Simulated time to run to (default: the scene's `pnt.until`).
         #[arg(long)]
         until: Option<f64>,
+        /// With --engine both: time each engine this many times, alternating, and report
+        /// the median speed-up.
+        #[arg(long, default_value_t = 1)]
+        repeat: usize,
         #[command(flatten)]
         sector: SectorCli,
     },
@@ -395,11 +403,13 @@ fn run(command: Option<Command>) -> Result<ExitCode, Box<dyn std::error::Error>>
             events,
             engine,
             threads,
+            repeat,
             sector,
         })) => {
+            let sector = sector.options(threads);
             println!(
                 "{}",
-                app::bench_gas(&gas.options()?, events, &engine, &sector.options(threads))?
+                app::bench_gas(&gas.options()?, events, &engine, &sector, repeat)?
             )
         }
         Some(Command::Bench(BenchCmd::Pnt {
@@ -407,11 +417,13 @@ fn run(command: Option<Command>) -> Result<ExitCode, Box<dyn std::error::Error>>
             engine,
             threads,
             until,
+            repeat,
             sector,
         })) => {
+            let sector = sector.options(threads);
             println!(
                 "{}",
-                app::bench_pnt(scene.as_deref(), &engine, &sector.options(threads), until)?
+                app::bench_pnt(scene.as_deref(), &engine, &sector, until, repeat)?
             )
         }
         Some(Command::Accuracy(a)) => app::accuracy(&a.suite, &a.out, a.quick, a.quiet)?,

@@ -6,14 +6,18 @@ use std::process::Command;
 
 use serde_json::Value;
 
-fn bench(args: &[&str]) -> Value {
-    let o = Command::new(env!("CARGO_BIN_EXE_tps-devs"))
+fn bench_output(args: &[&str]) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_tps-devs"))
         .args([
             "bench", "gas", "--n", "500", "--eta", "0.2", "--events", "20000",
         ])
         .args(args)
         .output()
-        .unwrap();
+        .unwrap()
+}
+
+fn bench(args: &[&str]) -> Value {
+    let o = bench_output(args);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let line = String::from_utf8(o.stdout).unwrap();
     assert_eq!(line.trim().lines().count(), 1, "not one line: {line}");
@@ -60,4 +64,53 @@ fn sector_knobs_reach_a_compared_bench() {
     let v = bench(&[&["--engine", "both"][..], &KNOBS].concat());
     assert_eq!(v["hashes_match"], Value::Bool(true), "{v}");
     assert_knobs_reached(&v["sector_stats"], "--engine both");
+}
+
+/// Repeats alternate the engines from one warmed-up state: every run commits the same trace,
+/// and the line is the median repeat's, with each repeat's speed-up listed.
+#[test]
+fn a_repeated_comparison_reports_its_median_repeat() {
+    let v = bench(&["--engine", "both", "--threads", "2", "--repeat", "3"]);
+    assert_eq!(v["hashes_match"], Value::Bool(true), "{v}");
+    assert_eq!(v["repeats"].as_u64(), Some(3));
+    let mut ups: Vec<f64> = v["speedups"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|x| x.as_f64().unwrap())
+        .collect();
+    assert_eq!(ups.len(), 3, "{v}");
+    ups.sort_by(f64::total_cmp);
+    assert_eq!(v["speedup"].as_f64(), Some(ups[1]), "not the median: {v}");
+    // The median repeat's own rates give its speed-up (same events, so the time ratio).
+    let (s, p) = (
+        v["sequential_events_per_second"].as_f64().unwrap(),
+        v["parallel_events_per_second"].as_f64().unwrap(),
+    );
+    assert!((p / s / ups[1] - 1.0).abs() < 1e-9, "{v}");
+    // The trace is the one a single comparison commits.
+    let once = bench(&["--engine", "both", "--threads", "2"]);
+    assert_eq!(v["sequential_trace_hash"], once["parallel_trace_hash"]);
+    assert_eq!(once["repeats"].as_u64(), Some(1));
+}
+
+#[test]
+fn repeats_without_both_engines_are_refused() {
+    for (args, needle) in [
+        (&["--repeat", "2"][..], "--engine both"),
+        (
+            &["--engine", "parallel", "--repeat", "2"][..],
+            "--engine both",
+        ),
+        (&["--engine", "both", "--repeat", "0"][..], "at least 1"),
+    ] {
+        let o = bench_output(args);
+        assert!(!o.status.success(), "{args:?} ran");
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(
+            err.contains("--repeat") && err.contains(needle),
+            "{args:?}: {err}"
+        );
+        assert!(o.stdout.is_empty(), "{args:?} printed a line");
+    }
 }
