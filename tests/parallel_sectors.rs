@@ -1,5 +1,6 @@
-//! The sector-parallel engine commits the sequential trace: same hash, same stats, at every
-//! thread count, for gases, walls, RI and tethers; forced validation failures change nothing.
+//! The sector-parallel engine commits the sequential trace: same hash, same stats, at 1, 2,
+//! 3, 4 and 8 threads, for gases, walls, RI, tethers and loading; forced validation
+//! failures change nothing. A long set over many seeds runs with `--ignored`.
 
 mod tps_support;
 
@@ -114,12 +115,18 @@ fn gases_across_densities_and_thread_counts() {
     }
 }
 
+/// The thread counts every scene kind is checked at.
+const THREAD_COUNTS: [usize; 5] = [1, 2, 3, 4, 8];
+
 #[test]
 fn random_impulses_match_sequential() {
     let s = gas(2000, 0.2, 3, Lattice::Random, Some(5.0));
-    let par = check(&s, 20_000, opts(2), "RI gas");
-    assert!(par.impulses > 1000, "impulses {}", par.impulses);
-    check(&s, 20_000, opts(3), "RI gas, 3 threads");
+    let seq = sequential(&s, 20_000);
+    assert!(seq.impulses > 1000, "impulses {}", seq.impulses);
+    for threads in THREAD_COUNTS {
+        let par = sectors(&s, 20_000, opts(threads));
+        assert_same(&seq, &par, &format!("RI gas, {threads} threads"));
+    }
 }
 
 #[test]
@@ -181,13 +188,10 @@ fn stiff_scenes_match_sequential() {
     ] {
         let path = format!("{dir}/{name}.toml");
         let s = tps_devs::scene::load_scene(std::path::Path::new(&path)).unwrap();
-        for threads in [2, 3] {
-            let par = check(
-                &s,
-                3_000,
-                opts(threads),
-                &format!("{name}, {threads} threads"),
-            );
+        let seq = sequential(&s, 3_000);
+        for threads in THREAD_COUNTS {
+            let par = sectors(&s, 3_000, opts(threads));
+            assert_same(&seq, &par, &format!("{name}, {threads} threads"));
             let p = par.parallel.unwrap();
             if name == "inelastic_loading" {
                 // Loaded groups span sectors: serial rounds, and the stats say so.
@@ -314,16 +318,62 @@ fn valence_gas(seed: u64) -> Scene {
 fn valence_limited_binding_gas_matches_sequential() {
     for seed in [1, 2] {
         let s = valence_gas(seed);
-        for threads in [2, 3] {
-            let par = check(
-                &s,
-                40_000,
-                opts(threads),
-                &format!("seed {seed}, {threads} threads"),
-            );
-            assert!(par.detachments > 1000, "{par:?}");
+        let seq = sequential(&s, 40_000);
+        assert!(seq.detachments > 1000, "{seq:?}");
+        for threads in THREAD_COUNTS {
+            let par = sectors(&s, 40_000, opts(threads));
+            assert_same(&seq, &par, &format!("seed {seed}, {threads} threads"));
         }
     }
+}
+
+/// The long set (`cargo test --release --test parallel_sectors -- --ignored`): every kind
+/// of TPS scene the fast tests check (gases from dilute to dense, random impulses, dynamic
+/// tethers with fast off-rates in a sphere, valence-limited binding) over many seeds, at
+/// every thread count, in longer runs.
+#[test]
+#[ignore]
+fn long_set_matches_sequential() {
+    let mut runs = 0;
+    for seed in 20..32 {
+        let scenes = [
+            (
+                "gas 0.1",
+                gas(1500, 0.1, seed, Lattice::Random, None),
+                40_000,
+            ),
+            (
+                "gas 0.3",
+                gas(2000, 0.3, seed, Lattice::Random, None),
+                40_000,
+            ),
+            (
+                "gas 0.45",
+                gas(2048, 0.45, seed, Lattice::Fcc, None),
+                40_000,
+            ),
+            (
+                "RI gas",
+                gas(2000, 0.2, seed, Lattice::Random, Some(5.0)),
+                40_000,
+            ),
+            ("fast binding", fast_binding(seed), 30_000),
+            ("valence gas", valence_gas(seed), 40_000),
+        ];
+        for (name, s, events) in scenes {
+            let seq = sequential(&s, events);
+            for threads in THREAD_COUNTS {
+                let par = sectors(&s, events, opts(threads));
+                assert_same(
+                    &seq,
+                    &par,
+                    &format!("{name}, seed {seed}, {threads} threads"),
+                );
+                runs += 1;
+            }
+        }
+    }
+    assert_eq!(runs, 12 * 6 * THREAD_COUNTS.len());
 }
 
 /// Thin halos over many sectors: a tethered partner of a halo copy is often outside the
