@@ -32,54 +32,51 @@ fn momentum(r: &Responder) -> (glam::DVec3, f64) {
 
 #[test]
 fn loaded_groups_of_three_and_more_conserve_momentum_and_stay_a_forest() {
-    {
-        let share = "full";
-        let s = parse_scene(&scene(0.05), "loading.toml").unwrap();
-        let mut run = TpsRun::new(s.system.build("TPS"), Engine::Sequential, false).unwrap();
-        // Walls take momentum, so compare only between wall hits: check the pair law by
-        // the momentum change of each step excluding wall collisions. A wall collision's
-        // record is output one step after the responder applied it, so a step's change is
-        // checked once the next step has shown no new wall record either.
-        let mut last_walls = 0;
-        let (mut p0, _) = momentum(run.responder());
-        let mut unchecked: Option<(f64, f64)> = None;
-        for _ in 0..200_000 {
-            run.step().unwrap();
-            let walls = run.trace.tally().wall_collisions;
-            let r = run.responder();
-            let (p, scale) = momentum(r);
-            if walls == last_walls {
-                if let Some((moved, scale)) = unchecked {
-                    assert!(moved <= 1e-10 * scale, "{share}: momentum moved by {moved}");
-                }
-                unchecked = Some(((p - p0).length(), scale));
-            } else {
-                unchecked = None;
+    let s = parse_scene(&scene(0.05), "loading.toml").unwrap();
+    let mut run = TpsRun::new(s.system.build("TPS"), Engine::Sequential, false).unwrap();
+    // Walls take momentum, so compare only between wall hits: check the pair law by
+    // the momentum change of each step excluding wall collisions. A wall collision's
+    // record is output one step after the responder applied it, so a step's change is
+    // checked once the next step has shown no new wall record either.
+    let mut last_walls = 0;
+    let (mut p0, _) = momentum(run.responder());
+    let mut unchecked: Option<(f64, f64)> = None;
+    let mut checked = 0;
+    for _ in 0..200_000 {
+        run.step().unwrap();
+        let walls = run.trace.tally().wall_collisions;
+        let r = run.responder();
+        let (p, scale) = momentum(r);
+        if walls == last_walls {
+            if let Some((moved, scale)) = unchecked {
+                assert!(moved <= 1e-10 * scale, "momentum moved by {moved}");
+                checked += 1;
             }
-            last_walls = walls;
-            p0 = p;
-            for g in r.groups() {
-                // A forest: a connected group of k particles holds exactly k − 1 loads.
-                assert_eq!(
-                    g.edges + 1,
-                    g.members.len(),
-                    "{share}: a merge closed a cycle"
-                );
-                let mut seen = std::collections::HashSet::new();
-                for &m in &g.members {
-                    assert!(seen.insert(m), "{share}: particle {m} twice in a group");
-                }
+            unchecked = Some(((p - p0).length(), scale));
+        } else {
+            unchecked = None;
+        }
+        last_walls = walls;
+        p0 = p;
+        for g in r.groups() {
+            // A forest: a connected group of k particles holds exactly k − 1 loads.
+            assert_eq!(g.edges + 1, g.members.len(), "a merge closed a cycle");
+            let mut seen = std::collections::HashSet::new();
+            for &m in &g.members {
+                assert!(seen.insert(m), "particle {m} twice in a group");
             }
         }
-        let st = run.stats(Provenance::default());
-        assert!(st.max_overlap < 1e-6, "{share}: overlap {}", st.max_overlap);
-        let rs = run.responder().stats();
-        assert!(rs.loads > 100 && rs.restitutions > 10, "{share}: {rs:?}");
-        assert!(
-            rs.max_group_size >= 3,
-            "{share}: no group of three formed: {rs:?}"
-        );
     }
+    // The law was checked on most steps, not only between rare quiet spells.
+    assert!(
+        checked > 100_000,
+        "momentum checked on {checked} of 200000 steps"
+    );
+    let st = run.stats(Provenance::default());
+    assert!(st.max_overlap < 1e-6, "overlap {}", st.max_overlap);
+    let rs = run.responder().stats();
+    assert!(rs.loads > 100 && rs.restitutions > 10, "{rs:?}");
+    assert!(rs.max_group_size >= 3, "no group of three formed: {rs:?}");
 }
 
 #[test]
