@@ -467,3 +467,27 @@ fn auto_takes_the_sector_engine_only_where_it_pays() {
     let why = auto_sequential_reason(&points.system, &on(2), Some(0.0)).expect("no reach");
     assert!(why.contains("allowance must be positive"), "{why}");
 }
+
+/// An event target ends a run inside a window. That cut is no validation failure, and the
+/// windows after it do not shrink as if it were one; the last window ends near the target
+/// instead of far past it. One sector has no halo, so nothing may fail at all (before the
+/// fix this run counted 5 failures in 44 windows and threw away 12% of its events).
+#[test]
+fn an_event_target_is_no_failure() {
+    let s = gas(4000, 0.4, 1, Lattice::Fcc, None);
+    let mut seq = TpsRun::new(s.system.build("TPS"), Engine::Sequential, false).unwrap();
+    let mut par = SectorRun::new(&s.system, &opts(1), false).unwrap();
+    // A warm-up, as `--warmup` runs one, then the run itself.
+    for n in [4_000, 100_000] {
+        seq.run_events(n, |_| {}).unwrap();
+        par.run_events(n, |_| {}).unwrap();
+    }
+    let (seq, par) = (
+        seq.stats(Provenance::default()),
+        par.stats(Provenance::default()),
+    );
+    assert_same(&seq, &par, "one sector, two targets");
+    let p = par.parallel.unwrap();
+    assert_eq!((p.failed_windows, p.halo_failures), (0, 0), "{p:?}");
+    assert!(p.discarded_fraction.unwrap() < 0.02, "{p:?}");
+}

@@ -1119,6 +1119,10 @@ const WINDOW_GROWTH: f64 = 1.02;
 /// 1.23, 1.25, 1.29 M events in 81, 74, 60 windows, discarding 4%, 7%, 11% of the run.
 const WINDOW_AIM: f64 = 0.4;
 
+/// How far past the estimated time of an event target a window may run: a little, so that
+/// the target usually falls inside the window rather than just beyond it.
+const TARGET_REACH: f64 = 1.05;
+
 /// Whether kept models take in the particles a plan needs that they lack (else they are
 /// rebuilt), unless [`SectorOptions::take_in`] says. On: it spares pnt-large nearly all its
 /// rebuilds. (It was off in session 9 because the long PNT set differed at seed 27, 4
@@ -1641,6 +1645,13 @@ pub struct SectorRun {
     window_len: f64,
     /// Running mean of how far into a window failures came (infinite before the first).
     horizon_mean: f64,
+    /// The boundary just after the instant that reached an event target, when a window
+    /// was cut there: windows after it toward the same target end there, so the target is
+    /// met at a window's end instead of by one cut after another.
+    target_boundary: Option<(u64, Time)>,
+    /// Physics events committed per unit of simulated time in the last round toward an
+    /// event target: where the target will fall, so that the last window ends near it.
+    commit_rate: Option<f64>,
     adaptive: bool,
     /// Whether sectors fork their models at each window's start.
     forks: bool,
@@ -1734,6 +1745,8 @@ impl SectorRun {
             halo,
             window_len,
             horizon_mean: f64::INFINITY,
+            target_boundary: None,
+            commit_rate: None,
             adaptive: opts.window.is_none(),
             forks: opts.forks.unwrap_or(true),
             take_in: opts.take_in.unwrap_or(TAKE_IN_MISSING),
@@ -1806,8 +1819,13 @@ impl SectorRun {
                 self.horizon = self.horizon.max(limit);
                 return Ok(false);
             }
+            let (events, t) = (self.physics_events(), self.state.t);
             if self.stop_now() || !self.round(limit, Some(target))? {
                 break;
+            }
+            let span = self.state.t.since(t);
+            if self.physics_events() > events && span > 0.0 {
+                self.commit_rate = Some((self.physics_events() - events) as f64 / span);
             }
             progress(self);
         }
@@ -1888,7 +1906,21 @@ impl SectorRun {
             return self.serial_round(limit, target, true);
         }
         let t_w = self.state.t;
-        let t_e = t_w.plus(self.window_len).min(limit);
+        let mut t_e = t_w.plus(self.window_len).min(limit);
+        if let Some(goal) = target {
+            // A window that would run far past the target throws that part away: end it a
+            // little beyond where the last round's rate puts the target, and where a cut
+            // found the target's instant, there.
+            if let Some(rate) = self.commit_rate.filter(|&r| r > 0.0) {
+                let need = goal.saturating_sub(self.physics_events()) as f64;
+                t_e = t_e.min(t_w.plus(TARGET_REACH * need / rate));
+            }
+            if let Some((g, b)) = self.target_boundary {
+                if g == goal && b > t_w {
+                    t_e = t_e.min(b);
+                }
+            }
+        }
         if t_e <= t_w {
             return Ok(false);
         }
@@ -1945,6 +1977,9 @@ impl SectorRun {
             }
         }
         t_star = t_star.min(self.mutual_divergence(&owner, &diverged, &specs, t_star));
+        // Validated up to here; a cut for the event target below is no failure, so neither
+        // the failure counts nor the window's length (`adapt`) take it for one.
+        let t_valid = t_star;
         // A target event count ends the commit at the instant that reaches it.
         if let Some(target) = target {
             let mut times: Vec<Time> = Vec::new();
@@ -1960,6 +1995,9 @@ impl SectorRun {
             if need > 0 && times.len() >= need {
                 times.sort();
                 t_star = t_star.min(times[need - 1].next_up());
+                if t_star < t_valid {
+                    self.target_boundary = Some((target, t_star));
+                }
             }
         }
         if std::env::var_os("TPS_SECTOR_DEBUG").is_some() {
@@ -1973,7 +2011,7 @@ impl SectorRun {
             );
         }
         self.stats.windows += 1;
-        if t_star < t_disp {
+        if t_valid < t_disp {
             self.stats.halo_failures += 1;
         }
         self.stats.seconds_validate += clock.elapsed().as_secs_f64();
@@ -1983,19 +2021,19 @@ impl SectorRun {
                 .iter()
                 .map(|s| s.sim.rec.records.len() as u64)
                 .sum::<u64>();
-            self.adapt(t_w, t_star, t_e, speculated);
+            self.adapt(t_w, t_valid, t_e, speculated);
             return self.serial_round(limit, target, false);
         }
         if t_star < t_e {
             // The latest snapshot before t*: commit up to it, nothing to run again.
             if let Some(k) = specs[0].snapshots.iter().rposition(|sn| sn.t <= t_star) {
-                self.stats.failed_windows += 1;
+                self.stats.failed_windows += (t_valid < t_e) as u64;
                 let b = specs[0].snapshots[k].t;
                 self.discarded_events += specs
                     .iter()
                     .map(|s| s.sim.rec.records.iter().filter(|r| r.0 >= b).count() as u64)
                     .sum::<u64>();
-                self.adapt(t_w, t_star, t_e, speculated);
+                self.adapt(t_w, t_valid, t_e, speculated);
                 let clock = std::time::Instant::now();
                 let mut specs = specs;
                 // Re-running the forks to b costs the failed run's events before b; a rebuild
@@ -2037,7 +2075,7 @@ impl SectorRun {
             }
         }
         let specs = if t_star < t_e {
-            self.stats.failed_windows += 1;
+            self.stats.failed_windows += (t_valid < t_e) as u64;
             self.discarded_events += specs
                 .iter()
                 .map(|s| s.sim.rec.records.iter().filter(|r| r.0 >= t_star).count() as u64)
@@ -2074,7 +2112,7 @@ impl SectorRun {
         } else {
             specs
         };
-        self.adapt(t_w, t_star, t_e, speculated);
+        self.adapt(t_w, t_valid, t_e, speculated);
         // A halo failure's t* is the time of an event the re-run models have due there,
         // which would stop them being kept (see `keep`). Nothing happens in any sector
         // between its last step and t*, so the boundary just after the last step is the
