@@ -1913,7 +1913,10 @@ impl SectorRun {
             // found the target's instant, there.
             if let Some(rate) = self.commit_rate.filter(|&r| r > 0.0) {
                 let need = goal.saturating_sub(self.physics_events()) as f64;
-                t_e = t_e.min(t_w.plus(TARGET_REACH * need / rate));
+                // Never shorter than a step past t_w, however small the estimate (an empty
+                // window would end the run short of its target).
+                let reach = t_w.plus(TARGET_REACH * need / rate).max(t_w.next_up());
+                t_e = t_e.min(reach);
             }
             if let Some((g, b)) = self.target_boundary {
                 if g == goal && b > t_w {
