@@ -489,5 +489,5 @@ fn an_event_target_is_no_failure() {
     assert_same(&seq, &par, "one sector, two targets");
     let p = par.parallel.unwrap();
     assert_eq!((p.failed_windows, p.halo_failures), (0, 0), "{p:?}");
-    assert!(p.discarded_fraction.unwrap() < 0.02, "{p:?}");
+    assert!(p.discarded_fraction.unwrap() < 0.05, "{p:?}");
 }

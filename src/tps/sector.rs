@@ -1123,6 +1123,10 @@ const WINDOW_AIM: f64 = 0.4;
 /// the target usually falls inside the window rather than just beyond it.
 const TARGET_REACH: f64 = 1.05;
 
+/// The shortest window, as a fraction of the controller's, that the estimate of an event
+/// target's time may make.
+const TARGET_FLOOR: f64 = 0.25;
+
 /// Whether kept models take in the particles a plan needs that they lack (else they are
 /// rebuilt), unless [`SectorOptions::take_in`] says. On: it spares pnt-large nearly all its
 /// rebuilds. (It was off in session 9 because the long PNT set differed at seed 27, 4
@@ -1823,8 +1827,10 @@ impl SectorRun {
             if self.stop_now() || !self.round(limit, Some(target))? {
                 break;
             }
+            // A round that committed nothing says so too (rate 0: no estimate), or windows
+            // sized from an earlier burst would stay tiny over an empty stretch.
             let span = self.state.t.since(t);
-            if self.physics_events() > events && span > 0.0 {
+            if span > 0.0 {
                 self.commit_rate = Some((self.physics_events() - events) as f64 / span);
             }
             progress(self);
@@ -1913,10 +1919,11 @@ impl SectorRun {
             // found the target's instant, there.
             if let Some(rate) = self.commit_rate.filter(|&r| r > 0.0) {
                 let need = goal.saturating_sub(self.physics_events()) as f64;
-                // Never shorter than a step past t_w, however small the estimate (an empty
-                // window would end the run short of its target).
-                let reach = t_w.plus(TARGET_REACH * need / rate).max(t_w.next_up());
-                t_e = t_e.min(reach);
+                // Never below a quarter of the window the controller chose (a rate measured
+                // in a burst, an inelastic collapse say, says little about the next stretch),
+                // nor empty (which would end the run short of its target).
+                let floor = t_w.plus(TARGET_FLOOR * self.window_len).max(t_w.next_up());
+                t_e = t_e.min(t_w.plus(TARGET_REACH * need / rate).max(floor));
             }
             if let Some((g, b)) = self.target_boundary {
                 if g == goal && b > t_w {
