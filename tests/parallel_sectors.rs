@@ -47,6 +47,8 @@ fn assert_same(seq: &RunStats, par: &RunStats, what: &str) {
     assert_eq!(seq.wall_collisions, par.wall_collisions, "{what}: walls");
     assert_eq!(seq.impulses, par.impulses, "{what}: impulses");
     assert_eq!(seq.tether_collisions, par.tether_collisions, "{what}");
+    assert_eq!(seq.attachments, par.attachments, "{what}: attachments");
+    assert_eq!(seq.detachments, par.detachments, "{what}: detachments");
     let bits = |x: Option<f64>| x.map(f64::to_bits);
     assert_eq!(bits(seq.sim_time), bits(par.sim_time), "{what}: sim time");
     assert_eq!(
@@ -334,7 +336,6 @@ fn valence_limited_binding_gas_matches_sequential() {
 #[test]
 #[ignore]
 fn long_set_matches_sequential() {
-    let mut runs = 0;
     for seed in 20..32 {
         let scenes = [
             (
@@ -369,11 +370,9 @@ fn long_set_matches_sequential() {
                     &par,
                     &format!("{name}, seed {seed}, {threads} threads"),
                 );
-                runs += 1;
             }
         }
     }
-    assert_eq!(runs, 12 * 6 * THREAD_COUNTS.len());
 }
 
 /// Thin halos over many sectors: a tethered partner of a halo copy is often outside the
