@@ -90,7 +90,8 @@ pub fn engine(name: &str, threads: Option<usize>) -> AppResult<Engine> {
     }
 }
 
-fn with_seed(text: &str, file: &str, seed: Option<u64>) -> AppResult<Scene> {
+/// The scene `text` (named `file` in errors), with its seed replaced by `seed` if given.
+pub fn with_seed(text: &str, file: &str, seed: Option<u64>) -> AppResult<Scene> {
     let mut scene = parse_scene(text, file)?;
     if let Some(s) = seed {
         let mut spec = scene.spec.clone();
@@ -117,70 +118,71 @@ pub fn run_file(path: &Path, args: &RunArgs) -> AppResult<RunEnd> {
 
 fn run_loaded(scene: Scene, text: &str, args: &RunArgs) -> AppResult<RunEnd> {
     if scene.spec.pnt.is_some() {
-        // `parallel` is the sector engine (upper models sequential, TPS in windows);
-        // `auto` runs the kernel's sequential engine.
-        let engine_name = if args.engine == "auto" {
-            "sequential"
-        } else {
-            &args.engine
-        };
-        let (eng, sectors) = pnt_engine(engine_name, args.threads)?;
-        let every = checkpoint_period(args.checkpoint_every, args.checkpoint.as_deref())?;
-        if args.events.is_some() {
-            return Err(format!(
-                "{}: --events: a nerve-terminal run goes to a time (--until or the scene's pnt.until)",
-                scene.file
-            )
-            .into());
-        }
-        if args.warmup > 0 {
-            return Err(format!(
-                "{}: --warmup: a nerve-terminal run starts at t = 0 on its action-potential schedule and has no warm-up (its series start there)",
-                scene.file
-            )
-            .into());
-        }
-        let seed = args.seed;
-        let pnt = Pnt::from_scene(scene)?;
-        let plan = PntPlan {
-            scene_text: text.to_owned(),
-            scene_file: pnt.scene.file.clone(),
-            seed,
-            engine: engine_name.to_owned(),
-            threads: args.threads,
-            until: args.until.unwrap_or(pnt.spec.until),
-            xyz_every: args.xyz_every,
-            every,
-            next: 1,
-            checkpoint_dir: checkpoint_dir(args.checkpoint.as_deref(), &args.out),
-            out: Some(args.out.clone()),
-            stats: args.stats.clone(),
-            trace: args.trace.clone(),
-        };
-        let options = PntRunOptions {
-            engine: eng,
-            engine_name: args.engine.clone(),
-            out: Some(args.out.clone()),
-            until: args.until,
-            progress: !args.quiet,
-            xyz_every: args.xyz_every,
-            stop: args.stop.clone(),
-            checkpoints: Some(plan),
-            sectors,
-            trace: args.trace.clone(),
-        };
+        let (pnt, options) = pnt_run(scene, text, args)?;
         let res = run_pnt(&pnt, &options)?;
         return finish_pnt(res, args.stats.as_deref(), args.quiet);
     }
-    if args.xyz_every.is_some() {
+    let session = tps_session(&scene, text, args)?;
+    drive_session(session, &scene, args.stop.clone(), args.quiet)
+}
+
+/// The nerve terminal of `scene` (a scene with a `[pnt]` table, whose file holds `text`)
+/// and the options of its run as `args` ask for it, checked: what `run` does before it
+/// starts a PNT run.
+pub fn pnt_run(scene: Scene, text: &str, args: &RunArgs) -> AppResult<(Pnt, PntRunOptions)> {
+    // `parallel` is the sector engine (upper models sequential, TPS in windows);
+    // `auto` runs the kernel's sequential engine.
+    let engine_name = if args.engine == "auto" {
+        "sequential"
+    } else {
+        &args.engine
+    };
+    let (eng, sectors) = pnt_engine(engine_name, args.threads)?;
+    let every = checkpoint_period(args.checkpoint_every, args.checkpoint.as_deref())?;
+    if args.events.is_some() {
         return Err(format!(
-            "{}: --xyz-every: trajectories are written for nerve-terminal scenes (with a [pnt] table)",
+            "{}: --events: a nerve-terminal run goes to a time (--until or the scene's pnt.until)",
             scene.file
         )
         .into());
     }
-    let session = tps_session(&scene, text, args)?;
-    drive_session(session, &scene, args.stop.clone(), args.quiet)
+    if args.warmup > 0 {
+        return Err(format!(
+            "{}: --warmup: a nerve-terminal run starts at t = 0 on its action-potential schedule and has no warm-up (its series start there)",
+            scene.file
+        )
+        .into());
+    }
+    let seed = args.seed;
+    let pnt = Pnt::from_scene(scene)?;
+    let plan = PntPlan {
+        scene_text: text.to_owned(),
+        scene_file: pnt.scene.file.clone(),
+        seed,
+        engine: engine_name.to_owned(),
+        threads: args.threads,
+        until: args.until.unwrap_or(pnt.spec.until),
+        xyz_every: args.xyz_every,
+        every,
+        next: 1,
+        checkpoint_dir: checkpoint_dir(args.checkpoint.as_deref(), &args.out),
+        out: Some(args.out.clone()),
+        stats: args.stats.clone(),
+        trace: args.trace.clone(),
+    };
+    let options = PntRunOptions {
+        engine: eng,
+        engine_name: args.engine.clone(),
+        out: Some(args.out.clone()),
+        until: args.until,
+        progress: !args.quiet,
+        xyz_every: args.xyz_every,
+        stop: args.stop.clone(),
+        checkpoints: Some(plan),
+        sectors,
+        trace: args.trace.clone(),
+    };
+    Ok((pnt, options))
 }
 
 /// The engine a PNT run on `name` uses: the kernel's, or (for `parallel`) the sector
@@ -245,6 +247,13 @@ fn finish_pnt(res: PntResult, stats: Option<&Path>, quiet: bool) -> AppResult<Ru
 /// A TPS run of `scene` (whose file holds `text`) as `args` ask for it, not yet started:
 /// [`Session::drive`] takes it to its end.
 pub fn tps_session(scene: &Scene, text: &str, args: &RunArgs) -> AppResult<Session> {
+    if args.xyz_every.is_some() {
+        return Err(format!(
+            "{}: --xyz-every: trajectories are written for nerve-terminal scenes (with a [pnt] table)",
+            scene.file
+        )
+        .into());
+    }
     let every = checkpoint_period(args.checkpoint_every, args.checkpoint.as_deref())?;
     let goal = match (args.until, args.events) {
         (Some(_), Some(_)) => return Err("give --until or --events, not both".into()),

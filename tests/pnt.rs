@@ -347,8 +347,13 @@ fn sweep_over_synapsin_count_writes_its_table_and_plot() {
             );
         }
     }
-    let runs = read_series_table(&dir.join("sweep_runs.csv")).unwrap();
-    assert_eq!(runs.rows.len(), 4);
+    let (header, runs) = read_csv(&dir.join("sweep_runs.csv")).unwrap();
+    assert_eq!(runs.len(), 4);
+    assert_eq!(header.last().map(String::as_str), Some("trace_hash"));
+    for (row, run) in runs.iter().zip(&res.runs) {
+        assert_eq!(row.last(), Some(&run.trace_hash));
+        assert_eq!(run.trace_hash.len(), 16, "{}", run.trace_hash);
+    }
     let (w, h) = decode_png(&dir.join("sweep.png"));
     assert!(w > 100 && h > 100);
     let _ = std::fs::remove_dir_all(&dir);

@@ -46,6 +46,16 @@ impl SeriesTable {
     /// Writes the table as CSV to `path` (atomically). Fails, writing nothing, if any row's
     /// length differs from the header's.
     pub fn write_csv(&self, path: &Path) -> Result<(), OutputError> {
+        self.write_csv_with_text(path, None)
+    }
+
+    /// As [`SeriesTable::write_csv`], with one more column of text after the numbers:
+    /// `(name, cells)`, a cell per row, for identifiers no `f64` holds (64-bit hashes).
+    pub fn write_csv_with_text(
+        &self,
+        path: &Path,
+        text: Option<(&str, &[String])>,
+    ) -> Result<(), OutputError> {
         if self.columns.is_empty() {
             return Err(OutputError::new(path, "series table has no columns"));
         }
@@ -63,12 +73,28 @@ impl SeriesTable {
                 ));
             }
         }
+        if let Some((name, cells)) = text {
+            if cells.len() != self.rows.len() {
+                return Err(OutputError::new(
+                    path,
+                    format!(
+                        "column {name} has {} cells for {} rows",
+                        cells.len(),
+                        self.rows.len()
+                    ),
+                ));
+            }
+        }
         write_atomic(path, |w| {
-            write_record(w, self.columns.iter().map(String::as_str))?;
-            let mut cells = Vec::with_capacity(self.columns.len());
-            for row in &self.rows {
+            let header = self.columns.iter().map(String::as_str);
+            write_record(w, header.chain(text.map(|(name, _)| name)))?;
+            let mut cells = Vec::with_capacity(self.columns.len() + 1);
+            for (r, row) in self.rows.iter().enumerate() {
                 cells.clear();
                 cells.extend(row.iter().map(|&v| format_f64(v)));
+                if let Some((_, texts)) = text {
+                    cells.push(texts[r].clone());
+                }
                 write_record(w, cells.iter().map(String::as_str))?;
             }
             Ok(())

@@ -46,6 +46,23 @@ pub struct Sample {
     pub largest_cluster: usize,
 }
 
+impl Sample {
+    /// The sample as a row of `series.csv`, in the order of [`SERIES_COLUMNS`].
+    pub fn row(&self) -> [f64; 9] {
+        [
+            self.t,
+            self.vesicles_remaining as f64,
+            self.docked as f64,
+            self.released_total as f64,
+            self.recycled_total as f64,
+            self.mean_normalized_distance,
+            self.bound_synapsin_fraction,
+            self.clusters as f64,
+            self.largest_cluster as f64,
+        ]
+    }
+}
+
 /// What the observables need of one particle: the one view every method (the event-driven
 /// responder, the time-stepped baseline of `accuracy::bd_pnt`) gives of its state, so that
 /// one definition of the series serves them all.
@@ -209,6 +226,9 @@ pub struct PntResult {
     /// Times of the action potentials that happened during the run, in order.
     pub action_potentials: Vec<f64>,
     pub stats: RunStats,
+    /// Fusions, escapes and the other logged events as `events.csv` lists them besides
+    /// the action potentials: (time, kind, particle).
+    pub log: Vec<(f64, String, String)>,
     pub files: Vec<PathBuf>,
     /// Checkpoint files written, in order.
     pub checkpoints: Vec<PathBuf>,
@@ -704,6 +724,7 @@ fn drive(
         samples: observed.samples,
         action_potentials,
         stats,
+        log,
         files,
         checkpoints: written,
     })
@@ -806,17 +827,7 @@ fn write_outputs(
     let mut files = Vec::new();
     let mut table = SeriesTable::new(SERIES_COLUMNS);
     for s in samples {
-        table.push(vec![
-            s.t,
-            s.vesicles_remaining as f64,
-            s.docked as f64,
-            s.released_total as f64,
-            s.recycled_total as f64,
-            s.mean_normalized_distance,
-            s.bound_synapsin_fraction,
-            s.clusters as f64,
-            s.largest_cluster as f64,
-        ]);
+        table.push(s.row().to_vec());
     }
     let p = dir.join("series.csv");
     table.write_csv(&p)?;

@@ -178,6 +178,8 @@ pub struct SweepRun {
     pub value: f64,
     pub seed: u64,
     pub summary: RunSummary,
+    /// The run's physics trace hash, 16 hex digits as its stats give it.
+    pub trace_hash: String,
 }
 
 /// Result of a sweep: every run, in (value, seed) order.
@@ -279,23 +281,25 @@ fn parse_number(s: &str) -> Option<toml::Value> {
         .or_else(|| s.parse::<f64>().ok().map(toml::Value::Float))
 }
 
-/// The scene of one sweep point: `key = value`, seed = base + `offset`.
-fn point_scene(
+/// The scene text of one sweep point: `key = value` (as written) in the scene `doc` (read
+/// from `file`), and its seed, the edited scene's seed plus `offset`; with the name the
+/// point's scene goes by in errors.
+pub fn point_text(
     doc: &toml::Value,
-    spec: &SweepSpec,
+    file: &str,
+    key: &str,
     value: &str,
     offset: u64,
-) -> Result<(Pnt, u64), String> {
+) -> Result<(String, String, u64), String> {
     let mut d = doc.clone();
-    set_key(&mut d, &spec.file, &spec.key, value)?;
+    set_key(&mut d, file, key, value)?;
     // The base seed after the edit, so that sweeping `seed` itself works too.
     let base = match d.get("seed") {
         None => 0,
         Some(toml::Value::Integer(s)) if *s >= 0 => *s as u64,
         Some(other) => {
             return Err(format!(
-                "{}: seed: must be a non-negative integer, got {other}",
-                spec.file
+                "{file}: seed: must be a non-negative integer, got {other}"
             ))
         }
     };
@@ -303,20 +307,49 @@ fn point_scene(
     if let toml::Value::Table(t) = &mut d {
         t.insert("seed".into(), toml::Value::Integer(seed as i64));
     }
-    let text = toml::to_string(&d).map_err(|e| format!("{}: {e}", spec.file))?;
-    let name = format!("{} with {} = {value}, seed {seed}", spec.file, spec.key);
+    let text = toml::to_string(&d).map_err(|e| format!("{file}: {e}"))?;
+    let name = format!("{file} with {key} = {value}, seed {seed}");
+    Ok((text, name, seed))
+}
+
+/// The nerve terminal of one sweep point (see [`point_text`]), checked, and its seed.
+pub fn point_scene(
+    doc: &toml::Value,
+    file: &str,
+    key: &str,
+    value: &str,
+    offset: u64,
+) -> Result<(Pnt, u64), String> {
+    let (text, name, seed) = point_text(doc, file, key, value, offset)?;
     let scene = parse_scene(&text, &name).map_err(|e| e.to_string())?;
     let pnt = Pnt::from_scene(scene).map_err(|e| e.to_string())?;
     Ok((pnt, seed))
 }
 
-/// Runs every (value, seed) of the sweep on the cores and returns every run's summary.
-/// Every point's scene is built and checked before any run starts, so that a bad key or
-/// value fails at once.
-pub fn run_sweep(
-    spec: &SweepSpec,
-    progress: bool,
-) -> Result<SweepResult, Box<dyn std::error::Error + Send + Sync>> {
+/// Runs one sweep point to `until` (the scene's `pnt.until` if absent) on the sequential
+/// engine and reduces it to the sweep's summary: the run every sweep makes, on whatever
+/// machine it runs.
+pub fn run_point(pnt: &Pnt, value: f64, seed: u64, until: Option<f64>) -> Result<SweepRun, String> {
+    let res = run_pnt(
+        pnt,
+        &PntRunOptions {
+            until,
+            ..PntRunOptions::default()
+        },
+    )
+    .map_err(|e| format!("{}: {e}", pnt.scene.file))?;
+    Ok(SweepRun {
+        value,
+        seed,
+        summary: RunSummary::of(&res.samples, &res.action_potentials),
+        trace_hash: res.stats.trace_hash,
+    })
+}
+
+/// Every point of a sweep, built and checked: the values as numbers, and each (value's
+/// index, seed, nerve terminal) in (value, seed) order. A bad key or value fails here,
+/// before any run starts.
+pub fn sweep_points(spec: &SweepSpec) -> Result<(Vec<f64>, Vec<(usize, u64, Pnt)>), String> {
     if spec.values.is_empty() {
         return Err("--values: give at least one value".into());
     }
@@ -335,10 +368,21 @@ pub fn run_sweep(
     let mut jobs = Vec::new();
     for (vi, v) in spec.values.iter().enumerate() {
         for k in 0..spec.seeds {
-            let (pnt, seed) = point_scene(&doc, spec, v.trim(), k)?;
+            let (pnt, seed) = point_scene(&doc, &spec.file, &spec.key, v.trim(), k)?;
             jobs.push((vi, seed, pnt));
         }
     }
+    Ok((values, jobs))
+}
+
+/// Runs every (value, seed) of the sweep on the cores and returns every run's summary.
+/// Every point's scene is built and checked before any run starts, so that a bad key or
+/// value fails at once.
+pub fn run_sweep(
+    spec: &SweepSpec,
+    progress: bool,
+) -> Result<SweepResult, Box<dyn std::error::Error + Send + Sync>> {
+    let (values, jobs) = sweep_points(spec)?;
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(spec.threads.unwrap_or(0))
         .build()?;
@@ -347,26 +391,18 @@ pub fn run_sweep(
     let runs: Result<Vec<SweepRun>, String> = pool.install(|| {
         jobs.into_par_iter()
             .map(|(vi, seed, pnt)| {
-                let res = run_pnt(
-                    &pnt,
-                    &PntRunOptions {
-                        until: spec.until,
-                        ..PntRunOptions::default()
-                    },
-                )
-                .map_err(|e| format!("{}: {e}", pnt.scene.file))?;
+                let started = std::time::Instant::now();
+                let run = run_point(&pnt, values[vi], seed, spec.until)?;
                 let n = done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
                 if progress {
                     eprintln!(
                         "sweep: {n}/{total} done ({} = {}, seed {seed}, {:.1} s)",
-                        spec.key, spec.values[vi], res.stats.wall_seconds
+                        spec.key,
+                        spec.values[vi],
+                        started.elapsed().as_secs_f64()
                     );
                 }
-                Ok(SweepRun {
-                    value: values[vi],
-                    seed,
-                    summary: RunSummary::of(&res.samples, &res.action_potentials),
-                })
+                Ok(run)
             })
             .collect()
     });
@@ -400,7 +436,8 @@ impl SweepResult {
         t
     }
 
-    /// Every run: value, seed and its summary.
+    /// Every run: value, seed and its summary (`sweep_runs.csv` adds each run's
+    /// `trace_hash` after these).
     pub fn runs_table(&self) -> SeriesTable {
         let mut cols = vec!["value".to_owned(), "seed".to_owned()];
         cols.extend(SUMMARY_COLUMNS.iter().map(|c| c.to_string()));
@@ -413,9 +450,10 @@ impl SweepResult {
         t
     }
 
-    /// Writes `sweep.csv` (means and 95% intervals per value), `sweep_runs.csv` (every run)
-    /// and `sweep.png`/`.svg` (docked vesicles before the first action potential and
-    /// release per action potential against the value, with their intervals).
+    /// Writes `sweep.csv` (means and 95% intervals per value), `sweep_runs.csv` (every run,
+    /// with its trace hash in hex) and `sweep.png`/`.svg` (docked vesicles before the first
+    /// action potential and release per action potential against the value, with their
+    /// intervals).
     pub fn write(
         &self,
         dir: &Path,
@@ -427,7 +465,9 @@ impl SweepResult {
         table.write_csv(&p)?;
         let mut files = vec![p];
         let p = dir.join("sweep_runs.csv");
-        self.runs_table().write_csv(&p)?;
+        let hashes: Vec<String> = self.runs.iter().map(|r| r.trace_hash.clone()).collect();
+        self.runs_table()
+            .write_csv_with_text(&p, Some(("trace_hash", &hashes)))?;
         files.push(p);
         let series = |name: &str, col: &str| {
             let get = |c: String| table.column(&c).unwrap_or_default();
