@@ -346,10 +346,13 @@ pub fn run_point(pnt: &Pnt, value: f64, seed: u64, until: Option<f64>) -> Result
     })
 }
 
+/// One point of a sweep, ready to run: its value's index, its seed, its nerve terminal.
+pub type SweepPoint = (usize, u64, Pnt);
+
 /// Every point of a sweep, built and checked: the values as numbers, and each (value's
 /// index, seed, nerve terminal) in (value, seed) order. A bad key or value fails here,
 /// before any run starts.
-pub fn sweep_points(spec: &SweepSpec) -> Result<(Vec<f64>, Vec<(usize, u64, Pnt)>), String> {
+pub fn sweep_points(spec: &SweepSpec) -> Result<(Vec<f64>, Vec<SweepPoint>), String> {
     if spec.values.is_empty() {
         return Err("--values: give at least one value".into());
     }
