@@ -19,8 +19,8 @@ use tps_devs::pnt::sweep::{RunSummary, SUMMARY_COLUMNS};
 use tps_devs::pnt::sweep::{SweepResult, SweepRun, SweepSpec};
 use tps_devs::pnt::{Pnt, DEFAULT_SCENE};
 use tps_devs::scene::gas::{gas_scene, GasOptions};
-use tps_devs::scene::parse_scene;
 use tps_devs::scene::spec::Lattice;
+use tps_devs::scene::{parse_scene, Scene};
 
 /// The same heap as the binary's (its allocator asks for huge pages on the particle
 /// arrays), so that a run from Python is as fast as one from the command line.
@@ -45,32 +45,50 @@ pub(crate) fn error(e: impl std::fmt::Display) -> PyErr {
     Error::new_err(e.to_string())
 }
 
-/// "pnt" or "tps": what the scene `text` (named `file` in errors) is, once checked as
-/// `run` checks it.
-#[pyfunction]
-fn check_scene(py: Python<'_>, text: &str, file: &str) -> PyResult<&'static str> {
-    py.detach(|| kind_of(text, file)).map_err(error)
+/// A scene parsed and checked, kept so that a run does not parse it again (a large
+/// generated scene takes longer to place than to run).
+#[pyclass(frozen, module = "tps_devs")]
+pub struct Parsed {
+    pub(crate) scene: Scene,
+    /// "pnt" (a scene with a `[pnt]` table) or "tps".
+    #[pyo3(get)]
+    kind: &'static str,
 }
 
-fn kind_of(text: &str, name: &str) -> Result<&'static str, String> {
+/// The scene `text` (named `file` in errors), checked as `run` checks it.
+#[pyfunction]
+fn check_scene(py: Python<'_>, text: &str, file: &str) -> PyResult<Parsed> {
+    py.detach(|| parsed(text, file)).map_err(error)
+}
+
+fn parsed(text: &str, name: &str) -> Result<Parsed, String> {
     let scene = parse_scene(text, name).map_err(|e| e.to_string())?;
     if scene.spec.pnt.is_none() {
-        return Ok("tps");
+        return Ok(Parsed { scene, kind: "tps" });
     }
-    Pnt::from_scene(scene).map_err(|e| e.to_string())?;
-    Ok("pnt")
+    // The nerve terminal's own checks; the run builds it again from the scene.
+    Pnt::from_scene(scene.clone()).map_err(|e| e.to_string())?;
+    Ok(Parsed { scene, kind: "pnt" })
 }
 
 /// The scene `text` with the dotted `key` set to `value` (written as on the command
 /// line), checked as `sweep --param KEY --values VALUE` checks its first point, with the
-/// same errors.
+/// same errors: the edited text, and the scene parsed (under its own name, not the
+/// point's).
 #[pyfunction]
-fn set_key(py: Python<'_>, text: &str, file: &str, key: &str, value: &str) -> PyResult<String> {
-    py.detach(|| -> Result<String, String> {
+fn set_key(
+    py: Python<'_>,
+    text: &str,
+    file: &str,
+    key: &str,
+    value: &str,
+) -> PyResult<(String, Parsed)> {
+    py.detach(|| -> Result<(String, Parsed), String> {
         let doc: toml::Value = toml::from_str(text).map_err(|e| format!("{file}: {e}"))?;
         let (edited, name, _) = point_text(&doc, file, key, value, 0)?;
-        kind_of(&edited, &name)?;
-        Ok(edited)
+        let mut p = parsed(&edited, &name)?;
+        p.scene.file = file.to_owned();
+        Ok((edited, p))
     })
     .map_err(error)
 }
@@ -208,6 +226,7 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(sweep_point, m)?)?;
     m.add_function(wrap_pyfunction!(sweep_table, m)?)?;
     m.add_class::<model::Message>()?;
+    m.add_class::<Parsed>()?;
     m.add("Error", m.py().get_type::<Error>())?;
     m.add("ModelError", m.py().get_type::<ModelError>())?;
     m.add("SUMMARY_COLUMNS", SUMMARY_COLUMNS.to_vec())?;

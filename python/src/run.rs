@@ -16,7 +16,7 @@ use tps_devs::pnt::observe::{run_pnt, run_pnt_model};
 use tps_devs::tps::run::{Provenance, RunStats};
 
 use crate::model::{Fault, PyModel};
-use crate::{error, ModelError};
+use crate::{error, ModelError, Parsed};
 
 /// Stack of the run's thread: the binary's main thread has 8 MiB; the run gets room to
 /// spare for the deep scenes too.
@@ -87,10 +87,11 @@ struct Outcome {
 /// place of a nerve terminal's `action` model. Returns a dict: `stats` (JSON text),
 /// `series` and `events` (rows, nerve-terminal runs), `frames` (with `frames_every`),
 /// `files`, and `signal`, the exception of a signal that stopped the run, if one did.
+/// `parsed`, the scene `text` as `check_scene` parsed it, saves parsing it again.
 #[pyfunction]
 #[pyo3(signature = (text, file, *, until=None, events=None, engine="sequential".to_owned(),
                     threads=None, seed=None, out=None, frames_every=None, progress=false,
-                    action=None))]
+                    action=None, parsed=None))]
 #[allow(clippy::too_many_arguments)]
 pub fn run<'py>(
     py: Python<'py>,
@@ -105,6 +106,7 @@ pub fn run<'py>(
     frames_every: Option<f64>,
     progress: bool,
     action: Option<Bound<'py, PyAny>>,
+    parsed: Option<Bound<'py, Parsed>>,
 ) -> PyResult<Bound<'py, PyDict>> {
     if threads == Some(0) {
         return Err(error("threads: must be at least 1"));
@@ -131,8 +133,9 @@ pub fn run<'py>(
         stop: Some(stop.clone()),
         ..RunArgs::default()
     };
+    let parsed = parsed.map(|p| p.get().scene.clone());
     let (result, signal) = wait_for(py, Some(&stop), || {
-        run_scene(&text, &file, &args, out.as_deref(), action).map_err(|e| e.to_string())
+        run_scene(&text, &file, parsed, &args, out.as_deref(), action).map_err(|e| e.to_string())
     })?;
     if let Some(f) = fault.take() {
         let err = ModelError::new_err(format!(
@@ -171,11 +174,16 @@ pub fn run<'py>(
 fn run_scene(
     text: &str,
     file: &str,
+    parsed: Option<tps_devs::scene::Scene>,
     args: &RunArgs,
     out: Option<&Path>,
     action: Option<PyModel>,
 ) -> app::AppResult<Outcome> {
-    let scene = app::with_seed(text, file, args.seed)?;
+    let scene = match (parsed, args.seed) {
+        // What `with_seed` gives without a seed: the text parsed.
+        (Some(scene), None) => scene,
+        _ => app::with_seed(text, file, args.seed)?,
+    };
     if scene.spec.pnt.is_none() {
         if action.is_some() {
             return Err(format!(

@@ -92,3 +92,15 @@ def test_the_gil_is_released_while_the_engine_runs():
     t.join()
     # With the GIL held for the run, the counting thread would stand still.
     assert during > 100000, during
+
+
+def test_a_scene_runs_the_same_after_set_and_after_pickling(small_pnt):
+    import pickle
+
+    scene = tps_devs.Scene.from_file(small_pnt)
+    scene.set("generate.1.count", 100)
+    res = scene.run()
+    assert res.stats["particles"] == 150
+    # The kept parse, a parse of the edited text, and a scene sent to another process.
+    assert tps_devs.Scene.from_toml(scene.text).run().trace_hash == res.trace_hash
+    assert pickle.loads(pickle.dumps(scene)).run().trace_hash == res.trace_hash

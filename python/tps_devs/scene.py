@@ -96,9 +96,22 @@ class Scene:
     """
 
     def __init__(self, text: str, name: str = "<scene>"):
-        self.kind: str = _native.check_scene(text, name)
+        self._set(text, name, _native.check_scene(text, name))
+
+    def _set(self, text: str, name: str, parsed: Optional[Any]) -> None:
         self.text = text
         self.name = name
+        # The engine's parse of `text`, which a run takes instead of parsing again.
+        self._parsed = parsed
+        self.kind: str = parsed.kind if parsed is not None else self.kind
+
+    def __getstate__(self) -> Dict[str, str]:
+        # The text is the scene; the parse is made again where it is needed.
+        return {"text": self.text, "name": self.name, "kind": self.kind}
+
+    def __setstate__(self, state: Dict[str, str]) -> None:
+        self.kind = state["kind"]
+        self._set(state["text"], state["name"], None)
 
     @classmethod
     def from_file(cls, path: PathLike) -> "Scene":
@@ -120,8 +133,8 @@ class Scene:
         ``value``, with the keys and errors of ``tps-devs sweep --param``: the value keeps
         the type the scene gives the key, a key the scene leaves at its default can be
         set, and the edited scene is checked at once (:class:`tps_devs.Error`)."""
-        self.text = _native.set_key(self.text, self.name, key, _cli_text(value))
-        self.kind = _native.check_scene(self.text, self.name)
+        text, parsed = _native.set_key(self.text, self.name, key, _cli_text(value))
+        self._set(text, self.name, parsed)
 
     def run(
         self,
@@ -178,6 +191,7 @@ class Scene:
                 frames_every=frames_every,
                 progress=progress,
                 action=models.get("action"),
+                parsed=self._parsed,
             )
             files: List[str] = []
             if out is not None and stage is not None:
