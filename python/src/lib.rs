@@ -172,9 +172,12 @@ fn sweep_point(
         .map_err(|_| error(format!("--values: '{value}' is not a number")))?;
     let doc: toml::Value = toml::from_str(text).map_err(|e| error(format!("{file}: {e}")))?;
     let (pnt, seed) = point_scene(&doc, file, key, value.trim(), offset).map_err(error)?;
-    let r = run::wait_for(py, None, move || run_point(&pnt, x, seed, until))?
-        .0
-        .map_err(error)?;
+    let (r, signal) = run::wait_for(py, None, move || run_point(&pnt, x, seed, until))?;
+    // Ctrl-C during a point lets it finish, then stops the sweep.
+    if let Some(e) = signal {
+        return Err(e);
+    }
+    let r = r.map_err(error)?;
     Ok((r.value, r.seed, r.summary.values().to_vec(), r.trace_hash))
 }
 
