@@ -6,6 +6,7 @@
 
 pub mod accuracy;
 pub mod app;
+pub mod celldevs;
 pub mod checkpoint;
 pub mod devs;
 pub mod devstone;

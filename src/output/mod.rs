@@ -8,6 +8,7 @@
 //! the file; nothing here panics on bad input.
 
 mod atomic;
+mod cellgrid;
 mod csv;
 mod error;
 mod fonts;
@@ -17,6 +18,7 @@ mod snapshot;
 mod xyz;
 
 pub use atomic::{remove_pending_temps, write_atomic, write_atomic_bytes};
+pub use cellgrid::render_cell_grid;
 pub use csv::{read_csv, read_series_table, EventLog, EventRecord, SeriesTable};
 pub use error::OutputError;
 pub use numfmt::format_f64;
