@@ -112,8 +112,78 @@ pub fn run_default(args: &RunArgs) -> AppResult<RunEnd> {
 pub fn run_file(path: &Path, args: &RunArgs) -> AppResult<RunEnd> {
     let text = std::fs::read_to_string(path)
         .map_err(|e| format!("{}: cannot read: {e}", path.display()))?;
+    if crate::scene::is_celldevs(&text) {
+        return run_celldevs(&text, &path.display().to_string(), args);
+    }
     let scene = with_seed(&text, &path.display().to_string(), args.seed)?;
     run_loaded(scene, &text, args)
+}
+
+/// Runs a Cell-DEVS scene: `series.csv`, snapshots and `stats.json` into `out`.
+fn run_celldevs(text: &str, file: &str, args: &RunArgs) -> AppResult<RunEnd> {
+    use crate::celldevs::scene as cd;
+    let refuse = |flag: &str| {
+        Err(format!("{file}: {flag}: a Cell-DEVS run goes to a time (--until or the scene's celldevs.until) and writes series.csv, snapshots and stats.json").into())
+    };
+    if args.events.is_some() {
+        return refuse("--events");
+    }
+    if args.warmup > 0 {
+        return refuse("--warmup");
+    }
+    if args.xyz_every.is_some() {
+        return refuse("--xyz-every");
+    }
+    if args.checkpoint_every.is_some() || args.checkpoint.is_some() {
+        return refuse("--checkpoint-every");
+    }
+    if args.trace.is_some() {
+        return refuse("--trace");
+    }
+    let engine = engine(
+        if args.engine == "auto" {
+            "sequential"
+        } else {
+            &args.engine
+        },
+        args.threads,
+    )?;
+    let scene = cd::parse(text, file)?;
+    let model = cd::build(&scene, file, args.seed)?;
+    let res = cd::run(
+        &model,
+        &cd::RunOptions {
+            engine,
+            until: args.until,
+            out: Some(args.out.clone()),
+            stats: args.stats.clone(),
+            quiet: args.quiet,
+            stop: args.stop.clone(),
+        },
+    )?;
+    if !args.quiet {
+        eprintln!("{}", serde_json::to_string_pretty(&res.stats)?);
+        eprintln!("wrote {}", args.out.display());
+    }
+    Ok(if res.interrupted {
+        RunEnd::Interrupted
+    } else {
+        RunEnd::Completed
+    })
+}
+
+/// `bench celldevs`: the Cell-DEVS nerve-terminal rule on a `size` x `size` grid.
+pub fn bench_celldevs(
+    size: i32,
+    engine: &str,
+    threads: Option<usize>,
+    until: u64,
+    repeat: usize,
+) -> AppResult<String> {
+    let threads = threads.unwrap_or_else(devs_sync::default_threads);
+    Ok(crate::celldevs::study::bench(
+        size, engine, threads, until, repeat,
+    )?)
 }
 
 fn run_loaded(scene: Scene, text: &str, args: &RunArgs) -> AppResult<RunEnd> {
@@ -791,6 +861,24 @@ pub fn sweep(
 ) -> AppResult<()> {
     let text = std::fs::read_to_string(scene)
         .map_err(|e| format!("{}: cannot read: {e}", scene.display()))?;
+    if crate::scene::is_celldevs(&text) {
+        let values: Vec<String> = values.split(',').map(|v| v.trim().to_owned()).collect();
+        let engine = match threads {
+            Some(t) if t > 1 => engine("parallel", Some(t))?,
+            _ => Engine::Sequential,
+        };
+        let file = scene.display().to_string();
+        let runs =
+            crate::celldevs::study::sweep(&text, &file, key, &values, seeds, engine, !quiet)?;
+        let files = crate::celldevs::study::write_sweep(&runs, key, out)?;
+        if !quiet {
+            for f in &files {
+                eprintln!("wrote {}", f.display());
+            }
+        }
+        print!("{}", std::fs::read_to_string(&files[0])?);
+        return Ok(());
+    }
     let spec = crate::pnt::sweep::SweepSpec {
         text,
         file: scene.display().to_string(),

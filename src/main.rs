@@ -30,7 +30,8 @@ struct Cli {
 enum Command {
     /// Runs a DEVStone benchmark model and prints its counts and time as one JSON line.
     Devstone(DevstoneArgs),
-    /// Runs a scene file (TPS, or PNT if it has a [pnt] table) and writes its outputs.
+    /// Runs a scene file (TPS, PNT if it has a [pnt] table, Cell-DEVS if it has a
+    /// [celldevs] table) and writes its outputs.
     Run(RunCli),
     /// Continues a TPS run from a checkpoint file to its goal (or the one given); stats
     /// cover the whole run.
@@ -38,12 +39,13 @@ enum Command {
     /// Writes a scene to stdout: `gas` (periodic hard spheres) or `pnt` (the default PNT).
     #[command(subcommand)]
     Scene(SceneCmd),
-    /// Times a scene: `gas` or `pnt`, printing one JSON line.
+    /// Times a scene: `gas`, `pnt` or `celldevs`, printing one JSON line.
     #[command(subcommand)]
     Bench(BenchCmd),
     /// Runs a PNT scene for each value of one key and several seeds; writes sweep.csv
     /// (docked vesicles before the first action potential, release per action potential,
-    /// synapsin binding: means and 95% intervals) and a plot.
+    /// synapsin binding: means and 95% intervals) and a plot; for a Cell-DEVS scene,
+    /// sweep.csv (release per action potential) and release.png (cumulative release).
     Sweep(SweepCli),
     /// Work-precision report: error against run time for a knob (restitution, overdamped,
     /// brownian, window, brownian-pnt); writes accuracy.csv and log–log plots.
@@ -279,6 +281,23 @@ enum BenchCmd {
         #[command(flatten)]
         sector: SectorCli,
     },
+    /// The Cell-DEVS nerve-terminal rule on a SIZE x SIZE grid: cell updates per second per
+    /// engine, speed-up and whether the kernel traces match, as one JSON line.
+    Celldevs {
+        #[arg(long, default_value_t = 512)]
+        size: i32,
+        /// sequential, parallel (the simultaneous-event engine) or both.
+        #[arg(long, default_value = "sequential")]
+        engine: String,
+        #[arg(long)]
+        threads: Option<usize>,
+        /// Generations to time (an action potential at half of them).
+        #[arg(long, default_value_t = 40)]
+        until: u64,
+        /// Times each engine this many times, alternating; medians are reported.
+        #[arg(long, default_value_t = 1)]
+        repeat: usize,
+    },
 }
 
 /// Knobs of the sector-parallel engine (defaults are adaptive).
@@ -426,6 +445,16 @@ fn run(command: Option<Command>) -> Result<ExitCode, Box<dyn std::error::Error>>
                 app::bench_pnt(scene.as_deref(), &engine, &sector, until, repeat)?
             )
         }
+        Some(Command::Bench(BenchCmd::Celldevs {
+            size,
+            engine,
+            threads,
+            until,
+            repeat,
+        })) => println!(
+            "{}",
+            app::bench_celldevs(size, &engine, threads, until, repeat)?
+        ),
         Some(Command::Accuracy(a)) => app::accuracy(&a.suite, &a.out, a.quick, a.quiet)?,
         Some(Command::Sweep(s)) => app::sweep(
             &s.scene, &s.param, &s.values, s.seeds, &s.out, s.threads, s.quiet,

@@ -17,6 +17,7 @@ pub mod pnt;
 pub mod rule;
 pub mod scene;
 pub mod space;
+pub mod study;
 pub mod table;
 
 pub use cell::{CellMsg, Cells};

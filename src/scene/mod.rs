@@ -8,3 +8,9 @@ pub mod locate;
 pub mod spec;
 
 pub use spec::{load_scene, parse_scene, Scene, SceneError};
+
+/// Whether a scene text describes a Cell-DEVS space (a top-level `[celldevs]` table); such
+/// scenes are read, built and run by [`crate::celldevs::scene`].
+pub fn is_celldevs(text: &str) -> bool {
+    crate::celldevs::scene::is_celldevs(text)
+}
