@@ -185,8 +185,15 @@ impl PntRule {
                 bonded[v] = true;
             }
         }
+        // A vesicle in a block with active zone is docked there and stays.
+        let docking = c.contains(&ACTIVE_ZONE);
         let movable = |k: usize| {
-            !bonded[k] && matches!(c[k], EMPTY | VESICLE | SYNAPSIN | SYNAPSIN_PHOSPHORYLATED)
+            !bonded[k]
+                && match c[k] {
+                    EMPTY | SYNAPSIN | SYNAPSIN_PHOSPHORYLATED => true,
+                    VESICLE => !docking,
+                    _ => false,
+                }
         };
         if !movable(me) {
             return match own {
@@ -285,6 +292,9 @@ pub struct PntLayout {
     pub active_zone_cells: u32,
     pub vesicles: u32,
     pub synapsin: u32,
+    /// Vesicles start within this distance (cells) of the active zone's centre, the
+    /// reserve pool; synapsin anywhere inside.
+    pub pool_radius: f64,
 }
 
 /// The initial grid: outside, membrane (two cells thick), active zone at the bottom (largest
@@ -328,32 +338,54 @@ pub fn initial_grid(
     for &(x, y) in &membrane[..l.active_zone_cells as usize] {
         g[(y * width + x) as usize] = ACTIVE_ZONE;
     }
-    let mut free: Vec<u32> = (0..g.len() as u32)
+    let in_pool = |i: u32| {
+        let (x, y) = (
+            (i as i32 % width) as f64 + 0.5,
+            (i as i32 / width) as f64 + 0.5,
+        );
+        (x - bottom.0).powi(2) + (y - bottom.1).powi(2) < l.pool_radius * l.pool_radius
+    };
+    let empty: Vec<u32> = (0..g.len() as u32)
         .filter(|&i| g[i as usize] == EMPTY)
         .collect();
-    let want = l.vesicles as usize + l.synapsin as usize;
-    if want > free.len() {
-        return Err(format!(
-            "{} vesicles and {} synapsin do not fit in the compartment's {} cells",
-            l.vesicles,
-            l.synapsin,
-            free.len()
-        ));
-    }
-    // A keyed Fisher-Yates shuffle: the first `want` cells get the particles.
-    for k in 0..want {
-        let r = super::rule::keyed(seed, [0x706c_6163, k as u64, 0, 0]);
-        let j = k + (r % (free.len() - k) as u64) as usize;
-        free.swap(k, j);
-    }
-    for (k, &i) in free[..want].iter().enumerate() {
-        g[i as usize] = if k < l.vesicles as usize {
-            VESICLE
-        } else {
-            SYNAPSIN
-        };
-    }
+    let mut pool: Vec<u32> = empty.iter().copied().filter(|&i| in_pool(i)).collect();
+    place(&mut g, &mut pool, l.vesicles as usize, VESICLE, seed, 0)
+        .map_err(|n| format!("{} vesicles do not fit in the pool's {n} cells", l.vesicles))?;
+    let mut rest: Vec<u32> = empty
+        .into_iter()
+        .filter(|&i| g[i as usize] == EMPTY)
+        .collect();
+    place(&mut g, &mut rest, l.synapsin as usize, SYNAPSIN, seed, 1).map_err(|n| {
+        format!(
+            "{} synapsin do not fit in the compartment's {n} free cells",
+            l.synapsin
+        )
+    })?;
     Ok(g)
+}
+
+/// Puts `s` on `want` of the `cells` chosen by a keyed Fisher-Yates shuffle; `Err(cells)` if
+/// there are too few.
+fn place(
+    g: &mut [CellState],
+    cells: &mut [u32],
+    want: usize,
+    s: CellState,
+    seed: u64,
+    stream: u64,
+) -> Result<(), usize> {
+    if want > cells.len() {
+        return Err(cells.len());
+    }
+    for k in 0..want {
+        let r = super::rule::keyed(seed, [0x706c_6163, stream, k as u64, 0]);
+        let j = k + (r % (cells.len() - k) as u64) as usize;
+        cells.swap(k, j);
+    }
+    for &i in &cells[..want] {
+        g[i as usize] = s;
+    }
+    Ok(())
 }
 
 /// When action potentials arrive: the first at `first`, then every `interval`, `count` in

@@ -174,6 +174,7 @@ pub fn bench_model(size: i32, until: u64, seed: u64) -> CdResult<Model> {
             / base.compartment.radius) as u32,
         vesicles: (base.compartment.vesicles as f64 * k) as u32,
         synapsin: (base.compartment.synapsin as f64 * k) as u32,
+        pool_radius: base.compartment.pool_radius * radius / base.compartment.radius,
     };
     p.action_potentials = ApSchedule {
         first: until / 2,
