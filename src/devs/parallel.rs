@@ -35,7 +35,9 @@
 //! the simulator's routing and commit stay sequential, and for a model that does nothing
 //! they are most of a step. [`threshold_for_work`] turns that into a threshold.
 
+use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Arc;
+use std::time::Instant;
 
 use devs_sync::{Job, Pool};
 use parking_lot::Mutex;
@@ -126,10 +128,22 @@ struct Tables<M> {
 struct Work<M> {
     tables: Mutex<Tables<M>>,
     chunks: Vec<Mutex<Chunk<M>>>,
+    /// Nanoseconds each part spent on its items in the last phase (the pool's join orders
+    /// these relaxed stores before the caller's loads).
+    elapsed: Vec<AtomicU64>,
 }
 
 impl<M: Send + 'static> Job for Work<M> {
     fn run(&self, part: usize, _parts: usize) {
+        let start = Instant::now();
+        self.part(part);
+        let ns = start.elapsed().as_nanos().min(u64::MAX as u128) as u64;
+        self.elapsed[part].store(ns, Ordering::Relaxed);
+    }
+}
+
+impl<M: Send + 'static> Work<M> {
+    fn part(&self, part: usize) {
         if part == 0 {
             let mut guard = self.tables.lock();
             let tb = &mut *guard;
@@ -159,17 +173,81 @@ impl<M: Send + 'static> Job for Work<M> {
     }
 }
 
-/// Extra share of the calling thread; measured with `benches/devstone.rs`-style runs of
-/// periodic models on the reference machine (0.2 balances the two threads of a phase).
+/// Extra share of the calling thread before any phase was timed; measured with
+/// `benches/devstone.rs`-style runs of periodic models on the reference machine (0.2
+/// balances the two threads of a phase of cheap items).
 const CALLER_BIAS: f64 = 0.2;
 
+/// A transition phase whose parts took this long in all (ns) is long enough for its
+/// per-part times to say where the cost lies, against timer and scheduling noise.
+const LEARN_NS: u64 = 100_000;
+
+/// The model-index cuts between parts before any phase was timed: part 0 (the calling
+/// thread) works in place, the others on moved items, which cost more per item; so part 0
+/// counts as 1 + CALLER_BIAS parts.
+fn initial_cuts(parts: usize) -> Vec<f64> {
+    let total = parts as f64 + CALLER_BIAS;
+    (0..=parts)
+        .map(|p| match p {
+            0 => 0.0,
+            p if p == parts => 1.0,
+            p => (p as f64 + CALLER_BIAS) / total,
+        })
+        .collect()
+}
+
+/// Moves the cuts (fractions of the model index range, `cuts[0] = 0`, `cuts[parts] = 1`)
+/// halfway towards where a phase whose parts took `times` would have balanced, taking each
+/// part's cost as spread evenly over its index range: the cumulative cost is then piecewise
+/// linear in the index, and the new cut p is where it reaches p / parts of the total.
+fn rebalance(cuts: &mut [f64], times: &[u64]) {
+    let parts = times.len();
+    let total: f64 = times.iter().map(|&t| t as f64).sum();
+    if total <= 0.0 {
+        return;
+    }
+    let mut target = Vec::with_capacity(parts + 1);
+    target.push(0.0);
+    for p in 1..parts {
+        let want = total * p as f64 / parts as f64;
+        // The part q whose range holds the cost `want`, and how far into it.
+        let mut acc = 0.0;
+        let mut cut = 1.0;
+        for (q, &t) in times.iter().enumerate() {
+            let t = t as f64;
+            if acc + t >= want {
+                let frac = if t > 0.0 { (want - acc) / t } else { 0.0 };
+                cut = cuts[q] + frac * (cuts[q + 1] - cuts[q]);
+                break;
+            }
+            acc += t;
+        }
+        target.push(cut);
+    }
+    target.push(1.0);
+    for p in 1..parts {
+        cuts[p] += 0.5 * (target[p] - cuts[p]);
+    }
+    // Keep them ordered and every part a sliver at least.
+    for p in 1..parts {
+        cuts[p] = cuts[p].clamp(cuts[p - 1] + 1e-3, 1.0 - 1e-3 * (parts - p) as f64);
+    }
+}
+
 /// Splits a phase's items (sorted by model index) among the parts by model index: part p
-/// gets the models in `[N p / parts, N (p + 1) / parts)` of all N models. A model then
-/// runs on the same thread from phase to phase, so its state stays in that core's cache;
-/// splitting by position instead would move models between cores as the active set
-/// changes. If that leaves one part with over 1.5 times its fair share (active models in
-/// one stretch of indices), it splits by position.
-fn split(bounds: &mut [usize], n: usize, models: usize, index: impl Fn(usize) -> u32) {
+/// gets the models in `[N cuts[p], N cuts[p + 1])` of all N models. A model then runs on
+/// the same thread from phase to phase, so its state stays in that core's cache; splitting
+/// by position instead would move models between cores as the active set changes. Before
+/// the cuts have been learned from timed phases, a part with over 1.5 times its share of
+/// the items (active models in one stretch of indices) makes it split by position.
+fn split(
+    bounds: &mut [usize],
+    n: usize,
+    models: usize,
+    cuts: &[f64],
+    learned: bool,
+    index: impl Fn(usize) -> u32,
+) {
     let parts = bounds.len() - 1;
     let first_at_least = |bound: usize| {
         // Binary search: items are in ascending model order.
@@ -187,18 +265,15 @@ fn split(bounds: &mut [usize], n: usize, models: usize, index: impl Fn(usize) ->
     bounds[0] = 0;
     bounds[parts] = n;
     let mut worst = 0;
-    // Part 0 (the calling thread) works in place, the others on moved items, which cost
-    // more per item; so part 0 counts as 1 + CALLER_BIAS parts.
-    let total = parts as f64 + CALLER_BIAS;
     for p in 1..parts {
-        let cut = (models as f64 * (p as f64 + CALLER_BIAS) / total) as usize;
+        let cut = (models as f64 * cuts[p]) as usize;
         bounds[p] = first_at_least(cut);
         worst = worst.max(bounds[p] - bounds[p - 1]);
     }
     worst = worst.max(n - bounds[parts - 1]);
-    if 2 * worst * parts > 3 * n {
+    if !learned && 2 * worst * parts > 3 * n {
         for (p, b) in bounds.iter_mut().enumerate().take(parts).skip(1) {
-            *b = (n as f64 * (p as f64 + CALLER_BIAS) / total) as usize;
+            *b = (n as f64 * cuts[p]) as usize;
         }
     }
 }
@@ -213,6 +288,10 @@ pub struct ParallelExec<M: Send + 'static> {
     pool: Option<Pool<Work<M>>>,
     /// Part p's items of the current phase are `bounds[p]..bounds[p + 1]`.
     bounds: Vec<usize>,
+    /// Where the model index range is cut between parts (see [`split`]), learned from the
+    /// parts' times in long transition phases ([`rebalance`]).
+    cuts: Vec<f64>,
+    learned: bool,
 }
 
 impl<M: Send + Sync + 'static> ParallelExec<M> {
@@ -248,7 +327,15 @@ impl<M: Send + Sync + 'static> ParallelExec<M> {
                 tl: Vec::new(),
                 next_times: Vec::new(),
             });
-            Pool::new(threads, Arc::new(Work { tables, chunks }))
+            let elapsed = (0..threads).map(|_| AtomicU64::new(0)).collect();
+            Pool::new(
+                threads,
+                Arc::new(Work {
+                    tables,
+                    chunks,
+                    elapsed,
+                }),
+            )
         });
         ParallelExec {
             threads,
@@ -256,6 +343,8 @@ impl<M: Send + Sync + 'static> ParallelExec<M> {
             output_threshold: threshold,
             pool,
             bounds: vec![0; threads + 1],
+            cuts: initial_cuts(threads),
+            learned: false,
         }
     }
 
@@ -311,7 +400,14 @@ impl<M: Send + Sync + 'static> ParallelExec<M> {
         };
         let parts = pool.threads();
         let n = imminent.len();
-        split(&mut self.bounds, n, models.len(), |k| imminent[k]);
+        split(
+            &mut self.bounds,
+            n,
+            models.len(),
+            &self.cuts,
+            self.learned,
+            |k| imminent[k],
+        );
         for p in 1..parts {
             let mut c = pool.job().chunks[p].lock();
             c.t = t;
@@ -373,7 +469,14 @@ impl<M: Send + Sync + 'static> ParallelExec<M> {
         };
         let parts = pool.threads();
         let n = work.len();
-        split(&mut self.bounds, n, models.len(), |k| work[k].0);
+        split(
+            &mut self.bounds,
+            n,
+            models.len(),
+            &self.cuts,
+            self.learned,
+            |k| work[k].0,
+        );
         for p in 1..parts {
             let mut c = pool.job().chunks[p].lock();
             c.t = t;
@@ -401,6 +504,16 @@ impl<M: Send + Sync + 'static> ParallelExec<M> {
             std::mem::swap(&mut tb.next_times, next_times);
         }
         pool.run();
+        let times: Vec<u64> = pool
+            .job()
+            .elapsed
+            .iter()
+            .map(|e| e.load(Ordering::Relaxed))
+            .collect();
+        if times.iter().sum::<u64>() >= LEARN_NS {
+            rebalance(&mut self.cuts, &times);
+            self.learned = true;
+        }
         {
             let mut tb = pool.job().tables.lock();
             std::mem::swap(&mut tb.models, models);
@@ -436,20 +549,52 @@ mod tests {
         // part 0 nothing, so the split falls back to positions.
         let ids: Vec<u32> = (900..1000).collect();
         let mut b = [0; 3];
-        split(&mut b, ids.len(), 1000, |k| ids[k]);
+        let cuts = initial_cuts(2);
+        split(&mut b, ids.len(), 1000, &cuts, false, |k| ids[k]);
         assert_eq!((b[0], b[2]), (0, 100));
         assert!(b[1] > 30 && b[1] < 70, "{b:?}");
         // Spread evenly: split by index, part 0 counting as 1.2 of 2.2 parts: the cut is at
         // model 1000 * 1.2 / 2.2 = 545, and the first even id from there (546) is item 273.
         let ids: Vec<u32> = (0..1000).step_by(2).collect();
-        split(&mut b, ids.len(), 1000, |k| ids[k]);
+        split(&mut b, ids.len(), 1000, &cuts, false, |k| ids[k]);
         assert_eq!(b, [0, 273, 500]);
         let mut b4 = [0; 5];
-        split(&mut b4, ids.len(), 1000, |k| ids[k]);
+        split(&mut b4, ids.len(), 1000, &initial_cuts(4), false, |k| {
+            ids[k]
+        });
         assert!(
             b4.windows(2).all(|w| w[0] <= w[1]) && b4[4] == 500,
             "{b4:?}"
         );
+    }
+
+    #[test]
+    fn rebalancing_moves_the_cuts_to_where_the_cost_splits_evenly() {
+        // Two parts cut at 0.5; part 0 took 3 times as long as part 1: with its cost spread
+        // evenly, the balanced cut is at 2/3 of part 0's range (cost 0.75 of 0.75 + 0.25 =
+        // half), 1/3, and the cuts move halfway there.
+        let mut cuts = vec![0.0, 0.5, 1.0];
+        rebalance(&mut cuts, &[300, 100]);
+        assert!(
+            (cuts[1] - (0.5 + 0.5 * (1.0 / 3.0 - 0.5))).abs() < 1e-12,
+            "{cuts:?}"
+        );
+        // Repeated on a fixed cost density (0.75 per unit left of 0.5, 0.25 right), the
+        // cuts converge to where the cumulative cost is half the total: x = 1/3.
+        let cost = |a: f64, b: f64| {
+            let left = (b.min(0.5) - a.min(0.5)).max(0.0) * 1.5;
+            let right = (b.max(0.5) - a.max(0.5)).max(0.0) * 0.5;
+            ((left + right) * 1e6) as u64
+        };
+        for _ in 0..60 {
+            let t = [cost(0.0, cuts[1]), cost(cuts[1], 1.0)];
+            rebalance(&mut cuts, &t);
+        }
+        assert!((cuts[1] - 1.0 / 3.0).abs() < 1e-3, "{cuts:?}");
+        // Three parts stay ordered.
+        let mut c3 = initial_cuts(3);
+        rebalance(&mut c3, &[10, 0, 1000]);
+        assert!(c3.windows(2).all(|w| w[0] < w[1]), "{c3:?}");
     }
 
     #[test]
