@@ -192,6 +192,38 @@ fn parallel_engine_reports_what_it_ran() {
 }
 
 #[test]
+fn a_measured_threshold_that_turns_the_workers_off_prints_null_and_says_so() {
+    // Without busy-work the measured threshold never pays for threads: no threshold (null
+    // in the JSON line, not usize::MAX), no parallel phase, and the report says why. With
+    // heavy busy-work the measured threshold is finite and the workers run.
+    let cfg = |work| DevstoneConfig {
+        engine: EngineKind::Parallel,
+        threads: Some(2),
+        int_work: work,
+        ext_work: work,
+        ..DevstoneConfig::new(ModelKind::Li, 40, 3)
+    };
+    let off = devstone::run_devstone(&cfg(0)).unwrap();
+    assert_eq!((off.threshold, off.parallel_phases), (None, 0));
+    assert!(
+        off.workers.as_deref().unwrap().contains("turned them off"),
+        "{:?}",
+        off.workers
+    );
+    let line = off.to_json_line();
+    assert!(line.contains("\"threshold\":null"), "{line}");
+    assert!(!line.contains("18446744073709551615"), "{line}");
+    let on = devstone::run_devstone(&cfg(2000)).unwrap();
+    assert!(on.threshold.is_some_and(|t| t <= 39), "{:?}", on.threshold);
+    assert!(on.parallel_phases > 0);
+    assert!(on
+        .workers
+        .as_deref()
+        .unwrap()
+        .starts_with("transition phases of"));
+}
+
+#[test]
 fn bad_configurations_are_errors_not_panics() {
     let bad = [
         DevstoneConfig::new(ModelKind::Li, 0, 3),

@@ -276,10 +276,12 @@ pub struct DevstoneReport {
     pub depth: usize,
     pub engine: String,
     pub threads: usize,
-    /// Active-set sizes from which the parallel engine ran transitions and λ on its workers
-    /// (null if sequential; 18446744073709551615 is never).
+    /// Active-set sizes from which the parallel engine ran transitions and λ on its workers;
+    /// null if there is none (the sequential engine, or a threshold that turned them off).
     pub threshold: Option<usize>,
     pub output_threshold: Option<usize>,
+    /// The parallel engine's use of its workers: when they run, or why they never did.
+    pub workers: Option<String>,
     pub int_work: u64,
     pub ext_work: u64,
     pub atoms: u64,
@@ -339,14 +341,36 @@ pub fn run_devstone(cfg: &DevstoneConfig) -> Result<DevstoneReport, DevstoneErro
         Engine::Parallel { threshold, .. } => Some(threshold),
         Engine::Sequential => None,
     };
+    let output_threshold = threshold.map(|_| cfg.output_threshold());
+    let never = |t: Option<usize>| t.filter(|&t| t != usize::MAX);
+    let work = cfg.int_work.max(cfg.ext_work);
+    let workers = match (threshold, cfg.threshold) {
+        (None, _) => None,
+        (Some(_), _) if sim.threads() == 1 => Some("off: one thread".to_owned()),
+        (Some(usize::MAX), Some(_)) => Some("off: the threshold given is never reached".into()),
+        (Some(usize::MAX), None) => Some(format!(
+            "off: the measured threshold turned them off: transitions with {work} busy-work \
+             iterations (about {:.0} ns) gain nothing on two threads of the reference machine \
+             (devs::parallel::threshold_for_work); give --threshold to force them",
+            work as f64 * WORK_NS_PER_ITER
+        )),
+        (Some(t), _) => Some(format!(
+            "transition phases of {t} or more active models (λ phases: {})",
+            never(output_threshold).map_or(
+                "never: a DEVStone λ does no busy-work".to_owned(),
+                |o| format!("{o} or more")
+            )
+        )),
+    };
     Ok(DevstoneReport {
         model: cfg.model.name().to_owned(),
         width: cfg.width,
         depth: cfg.depth,
         engine: cfg.engine.name().to_owned(),
         threads: sim.threads(),
-        threshold,
-        output_threshold: threshold.map(|_| cfg.output_threshold()),
+        threshold: never(threshold),
+        output_threshold: never(output_threshold),
+        workers,
         int_work: cfg.int_work,
         ext_work: cfg.ext_work,
         atoms: cfg.model.atoms(cfg.width, cfg.depth) as u64,
