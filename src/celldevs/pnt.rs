@@ -23,7 +23,7 @@
 //! nothing.
 
 use super::neighbourhood::Neighbourhood;
-use super::rule::{coord_key, CellState, LocalRule, Neighbours, RuleCtx};
+use super::rule::{coord_key, unit, CellState, LocalRule, Neighbours, RuleCtx};
 
 pub const EMPTY: CellState = 0;
 pub const VESICLE: CellState = 1;
@@ -110,13 +110,19 @@ pub struct PntRule {
     pub height: i32,
 }
 
-// Streams of the keyed draws.
+// Streams of the keyed draws: each draw is keyed by (cell or block corner, generation and
+// stream), see [`draw`].
 const UNBIND: u64 = 1;
 const BIND: u64 = 2;
 const TURN: u64 = 3;
-const CLOCKWISE: u64 = 4;
 const RECOVER: u64 = 5;
 const RELEASE: u64 = 6;
+
+/// The second key word of a draw: the generation and the stream (below 256).
+#[inline]
+fn draw(generation: i64, stream: u64) -> u64 {
+    ((generation as u64) << 8) | stream
+}
 
 /// Corners of a block in cyclic (anticlockwise on screen, y down) order.
 const CORNERS: [(i32, i32); 4] = [(0, 0), (1, 0), (1, 1), (0, 1)];
@@ -129,7 +135,7 @@ impl PntRule {
 
     #[inline]
     fn unbinds(&self, ctx: &RuleCtx, x: i32, y: i32) -> bool {
-        ctx.uniform([UNBIND, self.key(x, y), ctx.generation as u64, 0]) < self.rates.p_unbind
+        ctx.uniform([self.key(x, y), draw(ctx.generation, UNBIND)]) < self.rates.p_unbind
     }
 
     fn action_potential(&self, n: &Neighbours<'_>, ctx: &RuleCtx, own: CellState) -> CellState {
@@ -139,7 +145,7 @@ impl PntRule {
                 let at_zone = (-1..=1)
                     .flat_map(|dy| (-1..=1).map(move |dx| (dx, dy)))
                     .any(|(dx, dy)| content(n.at(dx, dy)) == ACTIVE_ZONE);
-                let draw = ctx.uniform([RELEASE, self.key(ctx.x, ctx.y), ctx.generation as u64, 0]);
+                let draw = ctx.uniform([self.key(ctx.x, ctx.y), draw(ctx.generation, RELEASE)]);
                 if at_zone && draw < self.rates.p_release {
                     FUSED
                 } else {
@@ -180,7 +186,7 @@ impl PntRule {
             } else {
                 continue;
             };
-            if ctx.uniform([BIND, block, g as u64, j as u64]) < self.rates.p_bind {
+            if ctx.uniform([block, draw(g, BIND + 16 * j as u64)]) < self.rates.p_bind {
                 bonded[s] = true;
                 bonded[v] = true;
             }
@@ -226,7 +232,8 @@ impl PntRule {
             self.rates.p_move_synapsin
         };
         let mut source = me;
-        if ctx.uniform([TURN, block, g as u64, 0]) < p_turn {
+        let turn = ctx.bits([block, draw(g, TURN)]);
+        if unit(turn) < p_turn {
             let mut ring = [0; 4];
             let mut m = 0;
             for k in (0..4).filter(|&k| movable(k)) {
@@ -234,7 +241,8 @@ impl PntRule {
                 m += 1;
             }
             let i = ring[..m].iter().position(|&k| k == me).unwrap_or(0);
-            let clockwise = ctx.uniform([CLOCKWISE, block, g as u64, 0]) < 0.5;
+            // The lowest bit is independent of the 53 that decided the turn.
+            let clockwise = turn & 1 == 1;
             source = if clockwise {
                 ring[(i + m - 1) % m]
             } else {
@@ -244,7 +252,7 @@ impl PntRule {
         let moved = c[source];
         let (sx, sy) = (ax + CORNERS[source].0, ay + CORNERS[source].1);
         if moved == SYNAPSIN_PHOSPHORYLATED
-            && ctx.uniform([RECOVER, self.key(sx, sy), g as u64, 0]) < self.rates.p_recover
+            && ctx.uniform([self.key(sx, sy), draw(g, RECOVER)]) < self.rates.p_recover
         {
             SYNAPSIN
         } else {

@@ -78,15 +78,27 @@ impl RuleCtx {
     /// example: a stream tag, cell coordinates, the generation). The same key gives the
     /// same number in every engine, thread and evaluation order.
     #[inline]
-    pub fn uniform(&self, key: [u64; 4]) -> f64 {
-        (keyed(self.seed, key) >> 11) as f64 * (1.0 / (1u64 << 53) as f64)
+    pub fn uniform<const N: usize>(&self, key: [u64; N]) -> f64 {
+        unit(self.bits(key))
     }
+
+    /// 64 random bits keyed as [`Self::uniform`]'s number (which is their top 53 bits).
+    #[inline]
+    pub fn bits<const N: usize>(&self, key: [u64; N]) -> u64 {
+        keyed(self.seed, key)
+    }
+}
+
+/// The top 53 bits of `bits` as a number in [0, 1).
+#[inline]
+pub fn unit(bits: u64) -> f64 {
+    (bits >> 11) as f64 * (1.0 / (1u64 << 53) as f64)
 }
 
 /// A 64-bit hash of (seed, key): the SplitMix64 finaliser applied to each word in turn,
 /// which passes BigCrush as a counter-based generator.
 #[inline]
-pub fn keyed(seed: u64, key: [u64; 4]) -> u64 {
+pub fn keyed<const N: usize>(seed: u64, key: [u64; N]) -> u64 {
     let mut h = seed ^ 0x9e37_79b9_7f4a_7c15;
     for k in key {
         h = mix(h ^ k.wrapping_mul(0xd1b5_4a32_d192_ed03));
