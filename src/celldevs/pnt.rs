@@ -407,6 +407,34 @@ pub struct ApSchedule {
     pub count: u64,
 }
 
+impl ApSchedule {
+    /// The time of action potential `k` (from 0), if there is one.
+    pub fn time_of(&self, k: u64) -> Option<u64> {
+        let last = match (self.count, self.interval) {
+            (0, 0) => 1,
+            (0, _) => u64::MAX,
+            (n, _) => n,
+        };
+        (k < last).then(|| self.first.saturating_add(k.saturating_mul(self.interval)))
+    }
+
+    /// Action potentials at or before `t`.
+    pub fn count_by(&self, t: f64) -> u64 {
+        if t < self.first as f64 {
+            return 0;
+        }
+        let k = match (t as u64 - self.first).checked_div(self.interval) {
+            Some(k) => k.saturating_add(1),
+            None => 1,
+        };
+        match self.count {
+            0 if self.interval == 0 => 1,
+            0 => k,
+            n => k.min(n),
+        }
+    }
+}
+
 /// The action-potential source: an atomic model that sends `Input(1)` to the cell space at
 /// each action potential.
 pub struct Action {
@@ -420,12 +448,9 @@ impl Action {
     }
 
     fn next(&self) -> f64 {
-        let s = &self.schedule;
-        if (s.count > 0 && self.sent >= s.count) || (s.interval == 0 && self.sent > 0) {
-            f64::INFINITY
-        } else {
-            (s.first + self.sent * s.interval) as f64
-        }
+        self.schedule
+            .time_of(self.sent)
+            .map_or(f64::INFINITY, |t| t as f64)
     }
 }
 
@@ -451,5 +476,39 @@ impl crate::devs::Atomic<super::CellMsg> for Action {
         _e: f64,
         _bag: &crate::devs::Bag<super::CellMsg>,
     ) {
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn action_potential_times_and_counts_agree() {
+        for s in [
+            ApSchedule {
+                first: 10,
+                interval: 5,
+                count: 3,
+            },
+            ApSchedule {
+                first: 10,
+                interval: 5,
+                count: 0,
+            },
+            ApSchedule {
+                first: 7,
+                interval: 0,
+                count: 1,
+            },
+        ] {
+            for t in 0..60u64 {
+                let by_times = (0..100)
+                    .filter_map(|k| s.time_of(k))
+                    .filter(|&x| x <= t)
+                    .count();
+                assert_eq!(s.count_by(t as f64), by_times as u64, "{s:?} t = {t}");
+            }
+        }
     }
 }

@@ -538,18 +538,7 @@ pub fn series_row(m: &Model, sim: &Simulator<CellMsg>, t: f64) -> Vec<f64> {
             let g = grid(sim, &m.space, 0);
             let (largest, docked) = clusters_and_docked(&g, m.space.width, m.space.height);
             let s = &p.action_potentials;
-            let aps = if t < s.first as f64 {
-                0
-            } else if s.interval == 0 {
-                1
-            } else {
-                let k = (t as u64 - s.first) / s.interval + 1;
-                if s.count > 0 {
-                    k.min(s.count)
-                } else {
-                    k
-                }
-            };
+            let aps = s.count_by(t);
             vec![
                 t,
                 (c[pnt::SYNAPSIN as usize] + c[pnt::SYNAPSIN_PHOSPHORYLATED as usize]) as f64,
