@@ -122,7 +122,7 @@ pub fn write_sweep(runs: &[SweepRun], key: &str, out: &Path) -> CdResult<Vec<Pat
             })
             .collect();
         series.push(XySeries {
-            name: format!("{key} = {v}"),
+            name: format!("{} = {v}", key.rsplit('.').next().unwrap_or(key)),
             points,
             y_intervals: None,
         });

@@ -34,6 +34,15 @@
 //! a model must spend more than about 60 ns per transition before threads can pay at all:
 //! the simulator's routing and commit stay sequential, and for a model that does nothing
 //! they are most of a step. [`threshold_for_work`] turns that into a threshold.
+//!
+//! # Where the threads' shares are cut
+//!
+//! Items go to threads by model index ([`split`]): part p takes the models in one stretch of
+//! the index range, so a model stays on one core from phase to phase. The cuts start where
+//! the calling thread, which works in place, takes `CALLER_BIAS` more than a worker; after
+//! each transition phase long enough to time (over `LEARN_NS` in all: heavy items, such as
+//! the blocks of a cell space) they move halfway to where the parts' measured times say the
+//! cost splits evenly ([`rebalance`]). Which thread runs a model never enters the results.
 
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Arc;
