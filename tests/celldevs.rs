@@ -74,6 +74,38 @@ fn a_life_glider_crosses_a_torus_and_comes_back() {
 }
 
 #[test]
+fn only_cells_whose_neighbourhood_changed_are_evaluated() {
+    // A glider on a 64 x 64 torus: after the start (every cell evaluated once), the cells
+    // evaluated at generation t are exactly those with a cell changed at t in their Moore
+    // neighbourhood, computed here from consecutive grids.
+    let glider = [(1, 0), (2, 1), (0, 2), (1, 2), (2, 2)];
+    let m = life(64, 64, "wrapped", (16, 16), &glider);
+    let mut sim = scene::simulator(&m, Engine::Sequential).unwrap();
+    let start = totals(&sim, &m.space, 0).updates;
+    assert_eq!(start, 64 * 64);
+    let mut prev = grid(&sim, &m.space, 0);
+    let mut expect = 0;
+    for t in 1..=40 {
+        at(&mut sim, t);
+        let g = grid(&sim, &m.space, 0);
+        let changed = |x: i32, y: i32| {
+            let i = (y.rem_euclid(64) * 64 + x.rem_euclid(64)) as usize;
+            g[i] != prev[i]
+        };
+        for y in 0..64 {
+            for x in 0..64 {
+                if (-1..=1).any(|dy| (-1..=1).any(|dx| changed(x + dx, y + dy))) {
+                    expect += 1;
+                }
+            }
+        }
+        prev = g;
+    }
+    assert_eq!(totals(&sim, &m.space, 0).updates - start, expect);
+    assert!(expect < 40 * 100, "{expect}");
+}
+
+#[test]
 fn diehard_dies_out_after_exactly_130_generations() {
     // Diehard (7 cells) vanishes at generation 130 and not before (Conway's Life).
     let cells = [
@@ -85,8 +117,14 @@ fn diehard_dies_out_after_exactly_130_generations() {
         (36, 32),
         (37, 32),
     ];
-    for block in [(16, 16), (64, 64), (1, 1)] {
-        let m = life(64, 64, "walled", block, &cells);
+    for (block, delay) in [
+        ((16, 16), DelayKind::Transport),
+        ((64, 64), DelayKind::Transport),
+        ((1, 1), DelayKind::Transport),
+        ((16, 16), DelayKind::Inertial),
+    ] {
+        let mut m = life(64, 64, "walled", block, &cells);
+        m.space.delay = delay;
         let mut sim = scene::simulator(&m, Engine::Sequential).unwrap();
         at(&mut sim, 129);
         assert!(
