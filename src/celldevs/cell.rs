@@ -358,10 +358,15 @@ impl Cells {
         let states = self.counts.len();
         let time = t.as_f64();
         let generation = t.epoch();
+        let w = self.place.w as u32;
+        // Rules mostly give one delay: the output instant is computed once per delay.
+        let mut last_delay = f64::NAN;
+        let mut at = t;
         for k in 0..self.active.len() {
             let c = self.active[k];
-            let p = self.pad(c);
-            let (x, y) = self.coords(c);
+            let (lx, ly) = ((c % w) as i32, (c / w) as i32);
+            let p = ((ly + self.r) * self.pw + lx + self.r) as usize;
+            let (x, y) = (self.place.x0 + lx, self.place.y0 + ly);
             let ctx = RuleCtx {
                 x,
                 y,
@@ -390,7 +395,11 @@ impl Cells {
                 });
                 continue;
             }
-            self.queue.schedule(c, self.grid[p], new, t.plus(delay));
+            if delay.to_bits() != last_delay.to_bits() {
+                last_delay = delay;
+                at = t.plus(delay);
+            }
+            self.queue.schedule(c, self.grid[p], new, at);
         }
     }
 

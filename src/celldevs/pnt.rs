@@ -130,7 +130,17 @@ const CORNERS: [(i32, i32); 4] = [(0, 0), (1, 0), (1, 1), (0, 1)];
 impl PntRule {
     #[inline]
     fn key(&self, x: i32, y: i32) -> u64 {
-        coord_key(x.rem_euclid(self.width), y.rem_euclid(self.height))
+        // Coordinates are at most a cell beyond the grid: wrapping needs no division.
+        let wrap = |v: i32, n: i32| {
+            if v < 0 {
+                v + n
+            } else if v >= n {
+                v - n
+            } else {
+                v
+            }
+        };
+        coord_key(wrap(x, self.width), wrap(y, self.height))
     }
 
     #[inline]
@@ -159,7 +169,8 @@ impl PntRule {
     fn block_step(&self, n: &Neighbours<'_>, ctx: &RuleCtx, own: CellState) -> CellState {
         let g = ctx.generation;
         let o = (g & 1) as i32;
-        let (cx, cy) = ((ctx.x - o).rem_euclid(2), (ctx.y - o).rem_euclid(2));
+        // The corner within the block: (x - o) mod 2, also for negative x.
+        let (cx, cy) = ((ctx.x - o) & 1, (ctx.y - o) & 1);
         let (ax, ay) = (ctx.x - cx, ctx.y - cy);
         let me = CORNERS.iter().position(|&k| k == (cx, cy)).unwrap_or(0);
         let mut c = [0; 4];
@@ -168,40 +179,43 @@ impl PntRule {
             c[k] = content(n.at(kx - cx, ky - cy));
             unbind[k] = c[k] == SYNAPSIN_BOUND && self.unbinds(ctx, ax + kx, ay + ky);
         }
-        // Bonds made this generation, pair by pair of orthogonal corners.
+        // Bonds made this generation, pair by pair of orthogonal corners (only blocks that
+        // hold both a synapsin with affinity and a vesicle can make one).
         let mut bonded = [false; 4];
         let block = self.key(ax, ay);
-        for j in 0..4 {
-            let (a, b) = (j, (j + 1) % 4);
-            let pair = |s: usize, v: usize| {
-                matches!(c[s], SYNAPSIN | SYNAPSIN_BOUND)
-                    && !unbind[s]
-                    && is_vesicle(c[v])
-                    && !(c[s] == SYNAPSIN_BOUND && c[v] == VESICLE_BOUND)
-            };
-            let (s, v) = if pair(a, b) {
-                (a, b)
-            } else if pair(b, a) {
-                (b, a)
-            } else {
-                continue;
-            };
-            if ctx.uniform([block, draw(g, BIND + 16 * j as u64)]) < self.rates.p_bind {
-                bonded[s] = true;
-                bonded[v] = true;
+        let binder = |k: usize| matches!(c[k], SYNAPSIN | SYNAPSIN_BOUND) && !unbind[k];
+        if (0..4).any(binder) && c.iter().any(|&v| is_vesicle(v)) {
+            for j in 0..4 {
+                let (a, b) = (j, (j + 1) % 4);
+                let pair = |s: usize, v: usize| {
+                    binder(s)
+                        && is_vesicle(c[v])
+                        && !(c[s] == SYNAPSIN_BOUND && c[v] == VESICLE_BOUND)
+                };
+                let (s, v) = if pair(a, b) {
+                    (a, b)
+                } else if pair(b, a) {
+                    (b, a)
+                } else {
+                    continue;
+                };
+                if ctx.uniform([block, draw(g, BIND + 16 * j as u64)]) < self.rates.p_bind {
+                    bonded[s] = true;
+                    bonded[v] = true;
+                }
             }
         }
         // A vesicle in a block with active zone is docked there and stays.
         let docking = c.contains(&ACTIVE_ZONE);
-        let movable = |k: usize| {
+        let movable: [bool; 4] = std::array::from_fn(|k| {
             !bonded[k]
                 && match c[k] {
                     EMPTY | SYNAPSIN | SYNAPSIN_PHOSPHORYLATED => true,
                     VESICLE => !docking,
                     _ => false,
                 }
-        };
-        if !movable(me) {
+        });
+        if !movable[me] {
             return match own {
                 SYNAPSIN_BOUND if unbind[me] => SYNAPSIN,
                 SYNAPSIN | SYNAPSIN_BOUND => SYNAPSIN_BOUND,
@@ -225,7 +239,13 @@ impl PntRule {
                 other => other,
             };
         }
-        let free_vesicle = (0..4).any(|k| movable(k) && c[k] == VESICLE);
+        // If every movable cell holds what this one holds (empty space, mostly), a turn
+        // leaves it as it is; a synapsin without affinity still draws its recovery below,
+        // keyed by where it came from, so it takes the full path.
+        if c[me] != SYNAPSIN_PHOSPHORYLATED && (0..4).all(|k| !movable[k] || c[k] == c[me]) {
+            return c[me];
+        }
+        let free_vesicle = (0..4).any(|k| movable[k] && c[k] == VESICLE);
         let p_turn = if free_vesicle {
             self.rates.p_move_vesicle
         } else {
@@ -236,7 +256,7 @@ impl PntRule {
         if unit(turn) < p_turn {
             let mut ring = [0; 4];
             let mut m = 0;
-            for k in (0..4).filter(|&k| movable(k)) {
+            for k in (0..4).filter(|&k| movable[k]) {
                 ring[m] = k;
                 m += 1;
             }
