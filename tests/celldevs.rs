@@ -323,6 +323,31 @@ fn blocks_of_any_size_give_the_coupled_model_of_single_cells() {
 }
 
 #[test]
+fn a_zero_delay_oscillation_stops_with_a_livelock_error() {
+    // A blinker whose rows have delay 0 oscillates at t = 0 for ever: the run must stop
+    // with the kernel's livelock error, not hang.
+    let text = LIFE
+        .replace("delay = 1", "delay = 0")
+        .replace("WIDTH", "16")
+        .replace("HEIGHT", "16")
+        .replace("BORDER", "walled")
+        .replace("BX", "8")
+        .replace("BY", "8")
+        .replace("CELLS", "[[7, 8, 1], [8, 8, 1], [9, 8, 1]]");
+    let m = scene::build(
+        &scene::parse(&text, "blink.toml").unwrap(),
+        "blink.toml",
+        None,
+    )
+    .unwrap();
+    let mut sim = scene::simulator(&m, Engine::Sequential).unwrap();
+    let e = sim
+        .run_until(Time::new(1.0).unwrap(), &mut NoObserver)
+        .unwrap_err();
+    assert!(e.to_string().contains("livelock"), "{e}");
+}
+
+#[test]
 fn bad_scenes_are_refused_naming_the_file_and_key() {
     let base = std::fs::read_to_string("scenes/celldevs/life-diehard.toml").unwrap();
     let cases = [

@@ -189,6 +189,20 @@ pub fn build(scene: &SceneFile, file: &str, seed: Option<u64>) -> CdResult<Model
             ),
         ));
     }
+    // The grid's size is checked before any grid is made.
+    let shape = CellSpace {
+        name: String::new(),
+        width: c.width,
+        height: c.height,
+        border: Border::Wrapped,
+        delay: DelayKind::Transport,
+        block: (1, 1),
+        inputs: Vec::new(),
+        seed: 0,
+    };
+    shape
+        .check_size(crate::scene::spec::available_memory())
+        .map_err(|e| err("width", e.0))?;
     let (rule, initial, wall): (Arc<dyn LocalRule>, Vec<CellState>, CellState) =
         match (&c.pnt, &c.rules) {
             (Some(_), Some(_)) => {
@@ -434,6 +448,9 @@ pub fn simulator(m: &Model, engine: Engine) -> CdResult<Simulator<CellMsg>> {
     };
     let mut sim = Simulator::new(root, engine).map_err(|e| format!("{}: {e}", m.file))?;
     sim.enable_trace(false);
+    // Rules with zero delays may cascade within an instant, but a cell that changes more
+    // than a few times in one is a zero-time loop: stop it with the kernel's livelock error.
+    sim.set_livelock_bound(4 * m.space.cells() + 1024);
     Ok(sim)
 }
 

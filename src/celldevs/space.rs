@@ -77,6 +77,12 @@ impl CellSpace {
     /// Checks the shape against the rule and the memory at hand (`available` bytes, if
     /// known).
     pub fn check(&self, rule: &dyn LocalRule, available: Option<u64>) -> Result<(), SpaceError> {
+        self.check_size(available)?;
+        self.check_shape(rule)
+    }
+
+    /// Checks the grid's sides, its cell count and its memory (`available` bytes, if known).
+    pub fn check_size(&self, available: Option<u64>) -> Result<(), SpaceError> {
         let err = |s: String| Err(SpaceError(s));
         if self.width < 1 || self.height < 1 {
             return err(format!(
@@ -105,6 +111,11 @@ impl CellSpace {
                 ));
             }
         }
+        Ok(())
+    }
+
+    fn check_shape(&self, rule: &dyn LocalRule) -> Result<(), SpaceError> {
+        let err = |s: String| Err(SpaceError(s));
         let r = rule.neighbourhood().radius();
         for (b, side, name) in [
             (self.block.0, self.width, "x"),
