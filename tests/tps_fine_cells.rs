@@ -1,8 +1,8 @@
 //! Fine cells for the small species (a few big particles among many small ones, as vesicles
 //! among synapsin) change what the detector scans, never the physics: the same scene with
 //! and without them commits the identical trace, in one subvolume or eight, on the
-//! sequential engine and on the sector engine. That the fine cells were in use shows in the
-//! kernel's transitions, which count their extra cell crossings.
+//! sequential engine and on the sector engine. Each test also checks that the fine cells
+//! were in use where it says so.
 
 mod tps_support;
 
@@ -12,6 +12,7 @@ use tps_devs::devs::Engine;
 use tps_devs::scene::Scene;
 use tps_devs::tps::run::{Provenance, RunStats, TpsRun};
 use tps_devs::tps::sector::{SectorOptions, SectorRun};
+use tps_devs::tps::subvolume::Subvolume;
 use tps_devs::tps::world::FineCells;
 use tps_support::scene;
 
@@ -71,13 +72,19 @@ fn without_fine_cells(s: Scene) -> Scene {
     with_fine_cells(s, FineCells::Off)
 }
 
-fn run(s: &Scene, dims: [usize; 3], events: u64) -> RunStats {
+/// The run's stats, and whether any of its subvolumes kept fine cells.
+fn run(s: &Scene, dims: [usize; 3], events: u64) -> (RunStats, bool) {
     let root = s.system.build_with_subvolumes("TPS", dims).unwrap();
     let mut r = TpsRun::new(root, Engine::Sequential, false).unwrap();
     r.run_events(events, |_| {}).unwrap();
+    let fine = (0..r.sim.flat().len()).any(|i| {
+        r.sim
+            .model::<Subvolume>(i)
+            .is_some_and(|s| s.has_fine_cells())
+    });
     let st = r.stats(Provenance::default());
     assert!(st.max_overlap < 1e-9, "overlap {}", st.max_overlap);
-    st
+    (st, fine)
 }
 
 fn assert_same_physics(a: &RunStats, b: &RunStats, what: &str) {
@@ -89,36 +96,32 @@ fn assert_same_physics(a: &RunStats, b: &RunStats, what: &str) {
 
 #[test]
 fn fine_cells_keep_the_periodic_trace() {
-    let fine = run(&mixed(true, 3), [1, 1, 1], 60_000);
-    let plain = run(&without_fine_cells(mixed(true, 3)), [1, 1, 1], 60_000);
+    let (fine, in_use) = run(&mixed(true, 3), [1, 1, 1], 60_000);
+    let (plain, plain_in_use) = run(&without_fine_cells(mixed(true, 3)), [1, 1, 1], 60_000);
     assert_same_physics(&fine, &plain, "periodic");
-    assert_ne!(
-        fine.transitions, plain.transitions,
-        "the fine cells were not in use"
-    );
+    assert!(in_use, "the fine cells were not in use");
+    assert!(!plain_in_use, "fine cells where they were turned off");
 }
 
 #[test]
 fn fine_cells_keep_the_walled_trace_in_eight_subvolumes() {
-    let fine8 = run(&mixed(false, 4), [2, 2, 2], 60_000);
-    let plain8 = run(&without_fine_cells(mixed(false, 4)), [2, 2, 2], 60_000);
-    let fine1 = run(&mixed(false, 4), [1, 1, 1], 60_000);
+    let (fine8, in_use) = run(&mixed(false, 4), [2, 2, 2], 60_000);
+    let (plain8, plain_in_use) = run(&without_fine_cells(mixed(false, 4)), [2, 2, 2], 60_000);
+    let (fine1, _) = run(&mixed(false, 4), [1, 1, 1], 60_000);
     assert_same_physics(&fine8, &plain8, "walled, 8 subvolumes");
     assert_same_physics(&fine8, &fine1, "walled, 8 against 1 subvolume");
-    assert_ne!(
-        fine8.transitions, plain8.transitions,
-        "the fine cells were not in use"
-    );
+    assert!(in_use, "the fine cells were not in use");
+    assert!(!plain_in_use, "fine cells where they were turned off");
 }
 
 /// One immovable big particle (radius 5) at the centre of a walled box of side 100 and six
 /// small ones (radius 0.5) 40 away along ±x, ±y, ±z, each moving at unit speed straight at
 /// it: each meets it at distance 5.5, at t = 34.5, and nothing else happens before t = 40.
-/// Coarse cells are 11.1 wide (the big pair's 10), so every small particle starts more than
-/// a cell away from the big one's neighbourhood and only the coarse layer that its last
-/// crossing adds brings the big one into its scan; the big one, at rest, never scans again.
+/// Coarse cells are over 11 wide (the big pair's 10 and two skins), so every small particle
+/// starts more than a cell away from the big one and finds it only in a list it builds on
+/// the way, from the coarse cells around its own; the big one, at rest, never builds again.
 #[test]
-fn a_small_particle_finds_a_big_one_through_the_coarse_layer_it_crosses_into() {
+fn a_small_particle_finds_a_big_one_it_flies_at_from_cells_away() {
     let mut text = String::from(
         "seed = 1\n[space]\nbox = [100.0, 100.0, 100.0]\n\n\
          [[species]]\nname = \"big\"\nradius = 5.0\nimmovable = true\n\n\
@@ -150,7 +153,7 @@ fn a_small_particle_finds_a_big_one_through_the_coarse_layer_it_crosses_into() {
 #[test]
 fn fine_cells_keep_the_sector_engines_trace() {
     let s = mixed(true, 5);
-    let seq = run(&s, [1, 1, 1], 40_000);
+    let (seq, _) = run(&s, [1, 1, 1], 40_000);
     for threads in [2, 3] {
         let mut r = SectorRun::new(
             &s.system,

@@ -176,40 +176,6 @@ impl CellGrid {
         (w, n)
     }
 
-    /// The cells that a step from the cell before `c` to `c` (along `axis`, direction
-    /// `dir`) adds to its 27: the layer beyond `c`. `None` where that is not a simple layer
-    /// (a wrapped axis of fewer than 3 cells): then take all of [`Self::neighbours`].
-    #[inline]
-    pub fn face(&self, c: [i32; 3], axis: usize, dir: i32, out: &mut [usize; 27]) -> Option<usize> {
-        if self.wrap[axis] && self.dims[axis] < 3 {
-            return None;
-        }
-        let layer = c[axis] + dir;
-        if !self.wrap[axis] && (layer < 0 || layer >= self.dims[axis]) {
-            return Some(0);
-        }
-        let mut c2 = c;
-        c2[axis] = layer;
-        let n = self.neighbours(c2, out);
-        // Keep only the cells of that layer: neighbours(c2) spans three layers on `axis`;
-        // rebuild the list with the axis pinned.
-        let pinned = layer.rem_euclid(self.dims[axis]) as usize;
-        let stride = match axis {
-            0 => 1,
-            1 => self.dims[0] as usize,
-            _ => (self.dims[0] * self.dims[1]) as usize,
-        };
-        let span = self.dims[axis] as usize;
-        let mut m = 0;
-        for i in 0..n {
-            if (out[i] / stride) % span == pinned {
-                out[m] = out[i];
-                m += 1;
-            }
-        }
-        Some(m)
-    }
-
     /// When a point at local `p` moving at `v` leaves cell `c`: (time, axis, +1/−1), or
     /// `None` if it never does (at rest, or at the edge of an unwrapped grid).
     #[inline]

@@ -70,8 +70,8 @@ impl Images {
     /// For a pair separated by `sep_now` (nearest image), the shift to the next-nearest
     /// image along each periodic axis where that image is within two interaction
     /// distances of being as near (0 elsewhere); `None` if there is no such axis. In small
-    /// boxes a pair can meet through that image before either particle crosses a cell and
-    /// is predicted again.
+    /// boxes a pair can meet through that image before either particle builds its
+    /// neighbour list again and is predicted again.
     #[inline(always)]
     pub fn other_images(&self, sep_now: DVec3) -> Option<[f64; 3]> {
         let far = sep_now.abs().cmpgt(self.near);

@@ -16,7 +16,7 @@
 //!
 //! A key is a [`QueueKey`]: a time, which picks the bucket, and whatever else orders keys at
 //! one time (the detector's key says whether a slot's next due item is a physics event or
-//! a cell crossing, so that one queue orders both).
+//! a neighbour-list rebuild, so that one queue orders both).
 
 use crate::devs::Time;
 
@@ -529,7 +529,7 @@ mod tests {
         assert_eq!(q.peek(), Some((t(1.0), 0)));
     }
 
-    /// A key with a second part (as the detector's: event or crossing).
+    /// A key with a second part (as the detector's: event or rebuild).
     #[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord)]
     struct Tagged(Time, bool);
 

@@ -1,9 +1,17 @@
 //! A subvolume of the detector (the paper's Figures 9–11): it keeps its own representation
-//! of the particles inside its outer sphere, a cell grid over them, and its own future
-//! events, and it schedules only the collisions whose contact point lies in its cube.
+//! of the particles inside its outer sphere, a neighbour list per particle built from a cell
+//! grid over them, and its own future events, and it schedules only the collisions whose
+//! contact point lies in its cube.
+//!
+//! Neighbour lists (Verlet lists with a skin): a particle's list holds the particles whose
+//! positions, when either list was last built, were within their blocking distance and two
+//! skins of its own. Each particle builds its list again when it has moved a skin from where
+//! it last built it, so no pair outside the lists can touch in between. A prediction scans
+//! the list, about a dozen particles in a dense gas where the 27 cells around hold 70 to 80;
+//! a rebuild reads the cells.
 //!
 //! Events are kept per particle slot: each slot holds its earliest predicted events (all
-//! of them at that one time) and its next cell crossing, and one calendar queue orders the
+//! of them at that one time) and its next list rebuild, and one calendar queue orders the
 //! slots by the earlier of the two (the event at a tie). Entries carry the event counters
 //! of the particles they involve; one whose partner has moved on is dropped when it comes
 //! due, and if it was the slot's last the particle predicts again. All valid events at the
@@ -16,9 +24,9 @@
 //! periodic image the pair is near (unique unless the box is tiny, where the other nearby
 //! images are tried as well) and clamps a root in the past to the present.
 //!
-//! The particle data the neighbour scan reads (trajectory, counter, species, cell link) sit
-//! together in one compact record per slot, and slots are renumbered in cell order from
-//! time to time, so that the particles of neighbouring cells lie close in memory.
+//! The particle data a prediction reads (trajectory, counter) sit in compact records per
+//! slot, and slots are renumbered in cell order from time to time, so that neighbours lie
+//! close in memory.
 
 use std::collections::HashMap;
 use std::sync::Arc;
@@ -114,29 +122,26 @@ impl Filed {
     }
 }
 
-/// What a slot has filed: its earliest event (a [`Filed`], flat, so that the crossing's face
-/// fills the padding) and its next cell crossing, in one record so that the queue reads a
-/// slot's key from one place: 48 bytes, the two times in the first 32.
+/// What a slot has filed: its earliest event (a [`Filed`], flat) and its next neighbour-list
+/// rebuild, in one record so that the queue reads a slot's key from one place.
 #[derive(Clone, Copy, Debug)]
 #[repr(C)]
 struct Filing {
     time: Time,
-    /// The next cell crossing (`INFINITY`: none).
-    crossing: Time,
+    /// When the particle reaches the skin around where its list was built (`INFINITY`:
+    /// never).
+    rebuild: Time,
     other: u32,
     other_c: u32,
     tag: u32,
-    /// The crossing's face: axis * 2 + (direction > 0).
-    exit: u8,
 }
 
 const NO_FILING: Filing = Filing {
     time: Time::INFINITY,
-    crossing: Time::INFINITY,
+    rebuild: Time::INFINITY,
     other: NONE,
     other_c: 0,
     tag: 0,
-    exit: 0,
 };
 
 impl Filing {
@@ -161,35 +166,35 @@ impl Filing {
     /// The slot's key in the detector's queue.
     #[inline]
     fn due(&self) -> Due {
-        if self.time <= self.crossing {
+        if self.time <= self.rebuild {
             Due {
                 time: self.time,
-                crossing: false,
+                rebuild: false,
             }
         } else {
             Due {
-                time: self.crossing,
-                crossing: true,
+                time: self.rebuild,
+                rebuild: true,
             }
         }
     }
 }
 
-/// What a slot has due next and when: its earliest event, or its cell crossing if that is
-/// strictly earlier. Ordered by time, then events before crossings, so the queue's least
-/// key is an event exactly when the least event time is at or before the least crossing
-/// time: a crossing goes first only if strictly earlier than every filed event (as
-/// [`Subvolume::cross_cells`] requires), and events at one time come in slot order.
+/// What a slot has due next and when: its earliest event, or its list rebuild if that is
+/// strictly earlier. Ordered by time, then events before rebuilds, so the queue's least
+/// key is an event exactly when the least event time is at or before the least rebuild
+/// time: a rebuild goes first only if strictly earlier than every filed event (as
+/// [`Subvolume::rebuild_due`] requires), and events at one time come in slot order.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord)]
 struct Due {
     time: Time,
-    crossing: bool,
+    rebuild: bool,
 }
 
 impl QueueKey for Due {
     const NONE: Due = Due {
         time: Time::INFINITY,
-        crossing: false,
+        rebuild: false,
     };
 
     #[inline]
@@ -198,8 +203,7 @@ impl QueueKey for Due {
     }
 }
 
-/// A slot's trajectory: what the neighbour scan reads of every candidate, one cache line
-/// each.
+/// A slot's trajectory: what a prediction reads of every neighbour, one cache line each.
 #[derive(Clone, Copy, Debug)]
 #[repr(align(64))]
 struct Hot {
@@ -228,14 +232,13 @@ const FREE: Meta = Meta {
     counter: 0,
 };
 
-/// The rest of a slot.
+/// The rest of a slot: where its neighbour list was built.
 #[derive(Clone, Copy, Debug)]
 struct Cold {
-    /// The periodic image the slot was filed through: its local-frame start point is the
-    /// trajectory's start point moved by this many box lengths ([`Subvolume::local0`]).
-    /// Stored instead of the point itself (12 bytes, not 24).
-    image: [i32; 3],
-    /// Unwrapped cell coordinates; the trajectory's local start point lies in this cell.
+    /// The world position at the list's build; the particle stays within the skin of it
+    /// until its next rebuild.
+    built: DVec3,
+    /// Unwrapped cell coordinates of `built`, the cell the slot is filed in.
     cell: [i32; 3],
 }
 
@@ -320,7 +323,7 @@ pub enum Region {
 /// slots of the 27 coarse cells around the coarse cell its fine cell lies in; a big slot
 /// scans the big slots of its 27 coarse cells and the small slots of every fine cell inside
 /// them. So each pair is in each other's neighbourhood exactly where a single grid of coarse
-/// cells would put it, and a crossing of either grid's faces scans the layer it adds.
+/// cells would put it. These scans build the neighbour lists.
 #[derive(Debug)]
 struct Fine {
     grid: CellGrid,
@@ -351,7 +354,7 @@ impl Clone for Fine {
 /// cell along every axis for the small species (those whose own interaction distance is
 /// at most half a coarse cell), where the estimated scan cost falls by 30% or more. A
 /// wrapped axis needs at least 3 coarse cells, so that the 27 around a cell are distinct.
-fn fine_grid(world: &World, grid: &CellGrid, species_of: &SpeciesOf) -> Option<Fine> {
+fn fine_grid(world: &World, grid: &CellGrid, species_of: &SpeciesOf, skin: f64) -> Option<Fine> {
     let n = world.species.len();
     if world.fine_cells == FineCells::Off
         || n < 2
@@ -375,7 +378,7 @@ fn fine_grid(world: &World, grid: &CellGrid, species_of: &SpeciesOf) -> Option<F
             small_reach = small_reach.max(reach(a, b));
         }
     }
-    let width = cell_width(world, small_reach);
+    let width = cell_width(world, small_reach + 2.0 * skin);
     let mut k = ((coarse / width).floor() as i64).min(16) as i32;
     let cells = |k: i32| {
         grid.dims
@@ -419,6 +422,37 @@ fn fine_grid(world: &World, grid: &CellGrid, species_of: &SpeciesOf) -> Option<F
     })
 }
 
+/// The skin of the neighbour lists: a quarter of the smallest blocking distance (of the
+/// largest reach where nothing blocks). A thicker skin makes longer lists; a thinner one
+/// more rebuilds.
+fn skin(world: &World) -> f64 {
+    let smallest = world
+        .pairs
+        .iter()
+        .map(|p| p.blocking)
+        .filter(|&d| d > 0.0)
+        .fold(f64::INFINITY, f64::min);
+    let base = if smallest.is_finite() {
+        smallest
+    } else {
+        world.reach
+    };
+    let s = SKIN * base;
+    if s > 0.0 {
+        s
+    } else {
+        1e-9 * world.space.box_len().max_element().max(1.0)
+    }
+}
+
+/// The skin as a share of the smallest blocking distance.
+const SKIN: f64 = 0.25;
+
+/// The largest blocking distance of any species pair.
+fn max_blocking(world: &World) -> f64 {
+    world.pairs.iter().map(|p| p.blocking).fold(0.0, f64::max)
+}
+
 /// The narrowest cell that holds every partner within `reach` in the 27 around a particle:
 /// `reach` with a relative margin, and one for rounding in positions, which scales with the
 /// box.
@@ -435,7 +469,7 @@ fn coarse_of(c: [i32; 3], k: i32) -> [i32; 3] {
 /// Counters of the detector's own work (not physics events).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub struct SubvolumeStats {
-    pub cell_crossings: u64,
+    pub list_rebuilds: u64,
     pub predictions: u64,
     pub stale: u64,
 }
@@ -454,8 +488,15 @@ pub struct Subvolume {
     meta: Vec<Meta>,
     cold: Vec<Cold>,
     links: Vec<CellLink>,
+    /// Each slot's neighbours: the slots whose build positions were within their pair's
+    /// list distance of its own when either list was last built (symmetric).
+    lists: Vec<Vec<u32>>,
+    /// How far a particle moves from its build position before its list is rebuilt.
+    skin: f64,
+    /// The scale of every blocking distance at its largest (compression grows them).
+    grown: f64,
     /// Each slot's earliest predicted event (further events at the same time in `ties`)
-    /// and its next cell crossing.
+    /// and its next list rebuild.
     filing: Vec<Filing>,
     ties: HashMap<u32, Vec<Entry>>,
     /// Slots by what they have due (the queue reads the keys from `filing`).
@@ -495,7 +536,10 @@ impl Subvolume {
     ) -> Subvolume {
         let members = members.into_iter();
         let n_particles = species_of.len();
-        let min_cell = cell_width(&world, world.reach);
+        let grown = world.compression.map_or(1.0, |c| c.final_scale());
+        let reach = world.reach.max(max_blocking(&world) * grown);
+        let skin = skin(&world);
+        let min_cell = cell_width(&world, reach + 2.0 * skin);
         let grid = match region {
             Region::Whole => CellGrid::new(
                 world.space.box_len(),
@@ -523,7 +567,20 @@ impl Subvolume {
                 .iter()
                 .all(|p| p.blocking.to_bits() == d.to_bits())
         });
-        let fine = fine_grid(&world, &grid, &species_of);
+        // Cells wider than the reach and two skins (a box that divides into few, or a
+        // space so large that the cell count is capped) leave room for a thicker skin:
+        // fewer rebuilds, at no cost in candidates. Where space is periodic, at most half
+        // the reach: between two predictions of a pair its separation then moves by under
+        // twice the reach, the margin within which the prediction tries the other images.
+        let room = (grid.cell.min_element() - 1e-12 * world.space.box_len().max_element())
+            / (1.0 + 1e-9)
+            - reach;
+        let mut wider = 0.5 * room * (1.0 - 1e-9);
+        if world.space.periodic().iter().any(|&p| p) {
+            wider = wider.min(0.5 * reach);
+        }
+        let skin = skin.max(wider);
+        let fine = fine_grid(&world, &grid, &species_of, skin);
         let mut s = Subvolume {
             plain_blocking,
             uniform_blocking,
@@ -537,6 +594,9 @@ impl Subvolume {
             meta: Vec::with_capacity(n),
             cold: Vec::with_capacity(n),
             links: Vec::with_capacity(n),
+            lists: Vec::with_capacity(n),
+            skin,
+            grown,
             filing: Vec::with_capacity(n),
             ties: HashMap::new(),
             queue: SlotQueue::with_capacity(n),
@@ -563,7 +623,7 @@ impl Subvolume {
         for k in 0..s.hot.len() as u32 {
             if s.meta[k as usize].id != NONE {
                 s.predict(k, now);
-                s.predict_crossing(k, now);
+                s.predict_rebuild(k, now);
             }
         }
         s.settle(now);
@@ -572,6 +632,11 @@ impl Subvolume {
 
     pub fn stats(&self) -> SubvolumeStats {
         self.stats
+    }
+
+    /// Whether this subvolume keeps a finer grid for its small species ([`Fine`]).
+    pub fn has_fine_cells(&self) -> bool {
+        self.fine.is_some()
     }
 
     pub fn members(&self) -> usize {
@@ -675,7 +740,7 @@ impl Subvolume {
             counter: r.counter,
         };
         let cold = Cold {
-            image: [0; 3],
+            built: DVec3::ZERO,
             cell: [0; 3],
         };
         let k = match self.free.pop() {
@@ -691,6 +756,7 @@ impl Subvolume {
                 self.meta.push(meta);
                 self.cold.push(cold);
                 self.links.push(UNLINKED);
+                self.lists.push(Vec::new());
                 self.filing.push(NO_FILING);
                 if !self.tethers.is_empty() {
                     self.tethers.push(Vec::new());
@@ -701,45 +767,18 @@ impl Subvolume {
         self.set_tethers(k, tethers);
         self.local[r.id as usize] = k;
         self.file(k, now);
+        self.build_list(k);
     }
 
-    /// Puts slot `k` into the cell it occupies at `now`. The local frame is taken from the
-    /// position now, not at the trajectory's start: a particle that joined from far away
-    /// would otherwise be placed through the wrong periodic image.
+    /// Puts slot `k` into the cell of its position at `now`, which becomes its list's
+    /// build position.
     fn file(&mut self, k: u32, now: Time) {
-        let h = self.hot[k as usize];
-        let p = self.to_local(h.at(now));
-        let c = self.grid_of(k).coords(p);
-        let start = p - h.v * now.since(h.t0);
-        let unshifted = h.x0 - self.origin();
-        let (len, periodic) = (self.world.space.box_len(), self.world.space.periodic());
+        let x = self.hot[k as usize].at(now);
+        let c = self.grid_of(k).coords(self.to_local(x));
         let s = &mut self.cold[k as usize];
-        s.image = std::array::from_fn(|a| {
-            if periodic[a] {
-                ((start[a] - unshifted[a]) / len[a]).round() as i32
-            } else {
-                0
-            }
-        });
+        s.built = x;
         s.cell = c;
         self.link(k);
-    }
-
-    /// The world position of the local frame's origin.
-    #[inline]
-    fn origin(&self) -> DVec3 {
-        match self.region {
-            Region::Whole => self.world.space.lo(),
-            Region::Cube { center, outer, .. } => center - DVec3::splat(outer),
-        }
-    }
-
-    /// Slot `k`'s local-frame position at its trajectory's start: a function of the slot's
-    /// trajectory and image alone, so the same bits whenever it is asked for.
-    #[inline]
-    fn local0(&self, k: u32) -> DVec3 {
-        let image = self.cold[k as usize].image.map(f64::from);
-        self.hot[k as usize].x0 + DVec3::from(image) * self.world.space.box_len() - self.origin()
     }
 
     /// Puts slot `k` at the head of the list of the cell its `cell` coordinates name.
@@ -768,6 +807,108 @@ impl Subvolume {
         self.links[q as usize].next = next;
     }
 
+    /// The list distance of the pair (slot `k`, slot `q`): their largest blocking distance
+    /// and both skins. Two particles further apart than this at their builds cannot touch
+    /// before one of them has moved a skin and built its list again.
+    #[inline]
+    fn list_distance(&self, k: u32, q: u32) -> f64 {
+        let (a, b) = (
+            self.species(&self.meta[k as usize]),
+            self.species(&self.meta[q as usize]),
+        );
+        cell_width(
+            &self.world,
+            self.world.pair(a, b).blocking * self.grown + 2.0 * self.skin,
+        )
+    }
+
+    /// The separation of two world positions in the nearest image.
+    #[inline]
+    fn nearest(&self, from: DVec3, to: DVec3) -> DVec3 {
+        let raw = to - from;
+        self.images.separation_in_image(raw, raw)
+    }
+
+    /// Takes slot `k` out of its neighbours' lists and empties its own.
+    fn drop_list(&mut self, k: u32) {
+        let mut list = std::mem::take(&mut self.lists[k as usize]);
+        for &q in &list {
+            let other = &mut self.lists[q as usize];
+            if let Some(pos) = other.iter().position(|&x| x == k) {
+                other.swap_remove(pos);
+            }
+        }
+        list.clear();
+        self.lists[k as usize] = list;
+    }
+
+    /// Builds slot `k`'s neighbour list afresh from the cells around its own (filed at its
+    /// build position), and enters it in each neighbour's.
+    fn build_list(&mut self, k: u32) {
+        self.drop_list(k);
+        let mut candidates = std::mem::take(&mut self.candidates);
+        candidates.clear();
+        let c = self.cold[k as usize].cell;
+        let mut cells = [0usize; 27];
+        let gather = |grid: &CellGrid, cells: &[usize], out: &mut Vec<u32>| {
+            for &cell in cells {
+                let mut q = grid.head(cell);
+                while q != NONE {
+                    out.push(q);
+                    q = self.links[q as usize].next;
+                }
+            }
+        };
+        match &self.fine {
+            None => {
+                let nc = self.grid.neighbours(c, &mut cells);
+                gather(&self.grid, &cells[..nc], &mut candidates);
+            }
+            Some(f) if self.is_fine(k) => {
+                let mut fine = [0usize; 27];
+                let nf = f.grid.neighbours(c, &mut fine);
+                gather(&f.grid, &fine[..nf], &mut candidates);
+                let nc = self.grid.neighbours(coarse_of(c, f.k), &mut cells);
+                gather(&self.grid, &cells[..nc], &mut candidates);
+            }
+            Some(f) => {
+                let nc = self.grid.neighbours(c, &mut cells);
+                gather(&self.grid, &cells[..nc], &mut candidates);
+                let mut fine = std::mem::take(&mut self.fine_cells);
+                self.fine_inside(c, &mut fine);
+                gather(&f.grid, &fine, &mut candidates);
+                self.fine_cells = fine;
+            }
+        }
+        let me = self.cold[k as usize].built;
+        let me_immovable = self.immovable(&self.meta[k as usize]);
+        let uniform = self.uniform_blocking.map(|d| {
+            let l = cell_width(&self.world, d * self.grown + 2.0 * self.skin);
+            l * l
+        });
+        let mut list = std::mem::take(&mut self.lists[k as usize]);
+        for &q in &candidates {
+            if q == k || (me_immovable && self.immovable(&self.meta[q as usize])) {
+                continue;
+            }
+            let r2 = self
+                .nearest(me, self.cold[q as usize].built)
+                .length_squared();
+            let within = match uniform {
+                Some(l2) => r2 < l2,
+                None => r2 < self.list_distance(k, q).powi(2),
+            };
+            if within {
+                list.push(q);
+            }
+        }
+        for &q in &list {
+            self.lists[q as usize].push(k);
+        }
+        self.lists[k as usize] = list;
+        self.candidates = candidates;
+    }
+
     fn update(&mut self, r: Response, now: Time) {
         let k = self.local[r.id as usize];
         if k == NONE {
@@ -777,7 +918,6 @@ impl Subvolume {
             self.leave(r.id);
             return;
         }
-        self.unfile(k);
         let m = &mut self.meta[k as usize];
         let moved_on = m.counter != r.counter;
         m.counter = r.counter;
@@ -789,7 +929,27 @@ impl Subvolume {
             // Every entry of this slot was stamped with its old counter.
             self.clear_events(k);
         }
+        // A trajectory that starts off its old path (a particle put back elsewhere) is
+        // outside the skin: its list is built again where it is now.
+        if self.beyond_skin(k, now) {
+            self.rebuild(k, now);
+        }
+    }
+
+    /// Whether slot `k` is at or beyond its skin at `now`.
+    #[inline]
+    fn beyond_skin(&self, k: u32, now: Time) -> bool {
+        let x = self.hot[k as usize].at(now);
+        let d = self.nearest(self.cold[k as usize].built, x);
+        d.length_squared() >= self.skin * self.skin
+    }
+
+    /// Files slot `k` where it is at `now` and builds its list there.
+    fn rebuild(&mut self, k: u32, now: Time) {
+        self.stats.list_rebuilds += 1;
+        self.unfile(k);
         self.file(k, now);
+        self.build_list(k);
     }
 
     fn leave(&mut self, id: u32) {
@@ -798,8 +958,9 @@ impl Subvolume {
             return;
         }
         self.unfile(k);
+        self.drop_list(k);
         self.clear_events(k);
-        self.set_crossing(k, Time::INFINITY, 0);
+        self.set_rebuild(k, Time::INFINITY);
         self.meta[k as usize] = FREE;
         if let Some(t) = self.tethers.get_mut(k as usize) {
             t.clear();
@@ -832,13 +993,10 @@ impl Subvolume {
         self.refile(k, |r| r.set_first(f));
     }
 
-    /// Slot `k`'s next cell crossing becomes the one at `time` through face `exit`.
+    /// Slot `k`'s next list rebuild becomes `time`.
     #[inline]
-    fn set_crossing(&mut self, k: u32, time: Time, exit: u8) {
-        self.refile(k, |r| {
-            r.crossing = time;
-            r.exit = exit;
-        });
+    fn set_rebuild(&mut self, k: u32, time: Time) {
+        self.refile(k, |r| r.rebuild = time);
     }
 
     /// Changes slot `k`'s filing; the queue learns of it only if the slot's key moved (most
@@ -901,44 +1059,22 @@ impl Subvolume {
         }
     }
 
-    /// Predicts slot `k`'s earliest events and files them.
+    /// Predicts slot `k`'s earliest events against its neighbours, its tethers and walls,
+    /// and files them.
     fn predict(&mut self, k: u32, now: Time) {
-        let c = self.cold[k as usize].cell;
-        let mut cells = [0usize; 27];
-        let Some(f) = &self.fine else {
-            let nc = self.grid.neighbours(c, &mut cells);
-            self.predict_over(k, now, &cells[..nc], &[]);
-            return;
-        };
-        if self.is_fine(k) {
-            let mut fine = [0usize; 27];
-            let nf = f.grid.neighbours(c, &mut fine);
-            let nc = self.grid.neighbours(coarse_of(c, f.k), &mut cells);
-            self.predict_over(k, now, &cells[..nc], &fine[..nf]);
-        } else {
-            let nc = self.grid.neighbours(c, &mut cells);
-            self.predict_big(k, now, &cells[..nc], None);
-        }
+        self.stats.predictions += 1;
+        let mut found = std::mem::take(&mut self.scratch);
+        found.clear();
+        self.scan(k, now, &mut found);
+        self.file_events(k, &found);
+        self.scratch = found;
     }
 
-    /// Predicts big slot `k` in coarse cell `c` against the coarse `cells` and the fine
-    /// cells inside the coarse cells around `c` (only the layer `layer` names, if given).
-    fn predict_big(&mut self, k: u32, now: Time, cells: &[usize], layer: Option<(usize, i32)>) {
-        let mut fine = std::mem::take(&mut self.fine_cells);
-        self.fine_inside(self.cold[k as usize].cell, layer, &mut fine);
-        self.predict_over(k, now, cells, &fine);
-        self.fine_cells = fine;
-    }
-
-    /// The fine cells inside the coarse cells around coarse cell `c` (the 27, or with
-    /// `layer = Some((axis, dir))` only the 9 of the layer beyond `c`), into `out`.
-    fn fine_inside(&self, c: [i32; 3], layer: Option<(usize, i32)>, out: &mut Vec<usize>) {
+    /// The fine cells inside the 27 coarse cells around coarse cell `c`, into `out`.
+    fn fine_inside(&self, c: [i32; 3], out: &mut Vec<usize>) {
         out.clear();
         let f = self.fine.as_ref().expect("a fine grid");
-        let range = |a: usize| match layer {
-            Some((axis, dir)) if axis == a => (c[a] + dir)..=(c[a] + dir),
-            _ => (c[a] - 1)..=(c[a] + 1),
-        };
+        let range = |a: usize| (c[a] - 1)..=(c[a] + 1);
         let inside = |a: usize, x: i32| self.grid.wrap[a] || (0..self.grid.dims[a]).contains(&x);
         let k = f.k;
         for z in range(2).filter(|&z| inside(2, z)) {
@@ -954,37 +1090,18 @@ impl Subvolume {
                 }
             }
         }
-    }
-
-    /// Predicts slot `k`'s earliest events against the particles of `cells` (and of
-    /// `fine_cells` of the fine grid, if any), its tethers and walls, and files them.
-    fn predict_over(&mut self, k: u32, now: Time, cells: &[usize], fine_cells: &[usize]) {
-        self.stats.predictions += 1;
-        let mut found = std::mem::take(&mut self.scratch);
-        let mut candidates = std::mem::take(&mut self.candidates);
-        found.clear();
-        self.scan(k, now, cells, fine_cells, &mut found, &mut candidates);
-        self.file_events(k, &found);
-        self.scratch = found;
-        self.candidates = candidates;
+        // A short wrapped axis names some cells twice.
+        out.sort_unstable();
+        out.dedup();
     }
 
     /// Every event of slot `k` at its earliest time, not only the least: which of a
     /// particle's simultaneous events are filed must not depend on how space is cut, or
     /// neither would the set the responder sees at that instant.
-    fn scan(
-        &self,
-        k: u32,
-        now: Time,
-        cells: &[usize],
-        fine_cells: &[usize],
-        ties: &mut Vec<Entry>,
-        candidates: &mut Vec<u32>,
-    ) {
+    fn scan(&self, k: u32, now: Time, ties: &mut Vec<Entry>) {
         let w = &*self.world;
         let me = &self.hot[k as usize];
         let mm = self.meta[k as usize];
-        let me_immovable = self.immovable(&mm);
         fn consider(ties: &mut Vec<Entry>, e: Entry) {
             match ties.first() {
                 Some(b) if e.time > b.time => {}
@@ -995,26 +1112,12 @@ impl Subvolume {
                 }
             }
         }
-        // Blocking against every particle in the cells given (the 27 around, or the new
-        // layer after a crossing).
+        // Blocking against every neighbour.
         // Most candidates start before `me` (it has just moved): its position at its own
         // start is then the one the pair law reads.
         let me_x0 = me.at(me.t0);
         let me_lag = now.since(me.t0);
-        candidates.clear();
-        let mut gather = |grid: &CellGrid, cells: &[usize]| {
-            for &cell in cells {
-                let mut q = grid.head(cell);
-                while q != NONE {
-                    candidates.push(q);
-                    q = self.links[q as usize].next;
-                }
-            }
-        };
-        gather(&self.grid, cells);
-        if let Some(f) = &self.fine {
-            gather(&f.grid, fine_cells);
-        }
+        let candidates = &self.lists[k as usize];
         // Every candidate's trajectory is touched before any is used: the loads are
         // independent and few instructions apart, so their cache misses (one per candidate
         // in a large system) are in flight together rather than one per loop turn.
@@ -1027,9 +1130,6 @@ impl Subvolume {
             // A particle has one slot here, so its own slot is the one to skip. The other's
             // record is read only where it is needed: in a large system it is a cache miss
             // of its own, and most candidates are receding.
-            if q == k || (me_immovable && self.immovable(&self.meta[q as usize])) {
-                continue;
-            }
             let other = &self.hot[q as usize];
             // The later start (either if equal: equal times are equal bits).
             let (tr, x_me, lag) = if other.t0 <= me.t0 {
@@ -1115,17 +1215,24 @@ impl Subvolume {
         }
     }
 
-    /// Files slot `k`'s next cell crossing, replacing the previous one.
-    fn predict_crossing(&mut self, k: u32, now: Time) {
+    /// Files slot `k`'s next list rebuild, replacing the previous one: the instant it
+    /// moves a skin away from its build position.
+    fn predict_rebuild(&mut self, k: u32, now: Time) {
         let h = &self.hot[k as usize];
-        let c = &self.cold[k as usize];
-        match self.grid_of(k).exit(c.cell, self.local0(k), h.v) {
-            Some((dt, axis, dir)) => {
-                let time = h.t0.plus(dt).max(now);
-                self.set_crossing(k, time, (axis as u8) * 2 + (dir > 0) as u8);
-            }
-            None => self.set_crossing(k, Time::INFINITY, 0),
-        }
+        let d = self.nearest(self.cold[k as usize].built, h.at(now));
+        let (a, b, c) = (
+            h.v.length_squared(),
+            d.dot(h.v),
+            d.length_squared() - self.skin * self.skin,
+        );
+        let time = if c >= 0.0 {
+            now
+        } else if a > 0.0 {
+            now.plus((-b + (b * b - a * c).sqrt()) / a)
+        } else {
+            Time::INFINITY
+        };
+        self.set_rebuild(k, time);
     }
 
     /// The event of pair (a, b), `a.id < b.id`, at distance `d`: blocking or tethering.
@@ -1384,10 +1491,10 @@ impl Subvolume {
     }
 
     /// Restores the invariant that the earliest slot's entries stand, then collects every
-    /// valid physics event at the earliest time into `emit` (crossings due then stay filed).
-    /// A crossing strictly earlier than every filed event goes first, and the events behind
-    /// it are checked when they come to the front. A stale entry is thus repaired later than
-    /// when the crossings had a queue of their own, and that changes nothing filed first:
+    /// valid physics event at the earliest time into `emit` (rebuilds due then stay filed).
+    /// A rebuild strictly earlier than every filed event goes first, and the events behind
+    /// it are checked when they come to the front. A stale entry is thus repaired only when
+    /// it comes to the front, and that changes nothing filed first:
     /// an event of the slot earlier than its stale entry involves a particle that moved
     /// since the slot last predicted, and that particle's own prediction (the same function
     /// of the two trajectories) has filed it already, in the subvolume that owns its
@@ -1400,19 +1507,19 @@ impl Subvolume {
                 let Some((due, k)) = self.queue.peek() else {
                     break Due::NONE;
                 };
-                if due.crossing || self.prune(k) {
+                if due.rebuild || self.prune(k) {
                     break due;
                 }
                 self.predict(k, now);
             };
             let t = next.time;
             self.tn = t;
-            if next.crossing || t.is_infinite() {
+            if next.rebuild || t.is_infinite() {
                 return;
             }
             let mut restart = false;
             while let Some((due, k)) = self.queue.peek() {
-                if due.crossing || due.time != t {
+                if due.rebuild || due.time != t {
                     break;
                 }
                 if self.prune(k) {
@@ -1445,61 +1552,17 @@ impl Subvolume {
         self.emit.clear();
     }
 
-    /// Executes the cell crossings due at `t`: each while it is strictly earlier than every
-    /// filed event ([`Due`]'s order).
-    fn cross_cells(&mut self, t: Time) {
+    /// Rebuilds the lists due at `t`: each while it is strictly earlier than every filed
+    /// event ([`Due`]'s order). The particle then predicts against its whole new list: its
+    /// new neighbours' events with it are filed nowhere else yet.
+    fn rebuild_due(&mut self, t: Time) {
         while let Some((due, k)) = self.queue.peek() {
-            if !due.crossing || due.time > t {
+            if !due.rebuild || due.time > t {
                 break;
             }
-            self.stats.cell_crossings += 1;
-            let aux = self.filing[k as usize].exit;
-            self.unfile(k);
-            let axis = (aux / 2) as usize;
-            let dir = if aux % 2 == 1 { 1 } else { -1 };
-            let old = self.cold[k as usize].cell;
-            self.cold[k as usize].cell[axis] += dir;
-            self.link(k);
-            // Partners in the cells it already saw have their events with it filed (or
-            // will predict again themselves when they move): only the new layer is new.
-            self.predict_layer(k, old, axis, dir, t);
-            self.predict_crossing(k, t);
-        }
-    }
-
-    /// Predicts slot `k`, which has just stepped from cell `old` along `axis` in direction
-    /// `dir`, against the layer of cells the step adds to its neighbourhood.
-    fn predict_layer(&mut self, k: u32, old: [i32; 3], axis: usize, dir: i32, t: Time) {
-        let c = self.cold[k as usize].cell;
-        let mut cells = [0usize; 27];
-        let Some(f) = &self.fine else {
-            match self.grid.face(c, axis, dir, &mut cells) {
-                Some(n) => self.predict_over(k, t, &cells[..n], &[]),
-                None => self.predict(k, t),
-            }
-            return;
-        };
-        if self.is_fine(k) {
-            let mut fine = [0usize; 27];
-            let nf = f
-                .grid
-                .face(c, axis, dir, &mut fine)
-                .expect("a fine grid's wrapped axes have 3 cells or more");
-            let (from, to) = (coarse_of(old, f.k), coarse_of(c, f.k));
-            let nc = if from == to {
-                0
-            } else {
-                self.grid
-                    .face(to, axis, dir, &mut cells)
-                    .expect("a fine grid's coarse wrapped axes have 3 cells or more")
-            };
-            self.predict_over(k, t, &cells[..nc], &fine[..nf]);
-        } else {
-            let nc = self
-                .grid
-                .face(c, axis, dir, &mut cells)
-                .expect("a fine grid's coarse wrapped axes have 3 cells or more");
-            self.predict_big(k, t, &cells[..nc], Some((axis, dir)));
+            self.rebuild(k, t);
+            self.predict(k, t);
+            self.predict_rebuild(k, t);
         }
     }
 
@@ -1570,6 +1633,7 @@ impl Subvolume {
         permute(&mut self.meta, &mut order);
         permute(&mut self.cold, &mut order);
         permute(&mut self.links, &mut order);
+        permute(&mut self.lists, &mut order);
         permute(&mut self.filing, &mut order);
         if !self.tethers.is_empty() {
             permute(&mut self.tethers, &mut order);
@@ -1579,6 +1643,11 @@ impl Subvolume {
         let relink = |x: u32| if x == NONE { NONE } else { map[x as usize] };
         for l in &mut self.links {
             l.next = relink(l.next);
+        }
+        for list in &mut self.lists {
+            for q in list.iter_mut() {
+                *q = map[*q as usize];
+            }
         }
         self.ties = std::mem::take(&mut self.ties)
             .into_iter()
@@ -1669,7 +1738,7 @@ impl Atomic<Msg> for Subvolume {
             }
         }
         self.emit.clear();
-        self.cross_cells(t);
+        self.rebuild_due(t);
         if self.since_sort > 8 * self.members() as u64 + 1024 {
             self.sort_slots();
         }
@@ -1683,7 +1752,13 @@ impl Atomic<Msg> for Subvolume {
         for (_, msg) in bag {
             match msg {
                 Msg::Response(r) => {
-                    self.update(*r, t);
+                    if self.local[r.id as usize] != NONE {
+                        self.update(*r, t);
+                    } else if r.present && matches!(self.region, Region::Whole) {
+                        // The whole space's subvolume hears the responder itself: a
+                        // particle put back (recycling) joins afresh, with no tethers.
+                        self.join(*r, Vec::new(), t);
+                    }
                     if r.present {
                         touched.push(r.id);
                     }
@@ -1743,7 +1818,7 @@ impl Atomic<Msg> for Subvolume {
             let k = self.local[id as usize];
             if k != NONE {
                 self.predict(k, t);
-                self.predict_crossing(k, t);
+                self.predict_rebuild(k, t);
             }
         }
         touched.clear();
@@ -1778,6 +1853,9 @@ impl Clone for Subvolume {
             meta: self.meta.clone(),
             cold: self.cold.clone(),
             links: self.links.clone(),
+            lists: self.lists.clone(),
+            skin: self.skin,
+            grown: self.grown,
             filing: self.filing.clone(),
             ties: self.ties.clone(),
             queue: self.queue.clone(),
@@ -1811,6 +1889,9 @@ impl Clone for Subvolume {
             meta,
             cold,
             links,
+            lists,
+            skin,
+            grown,
             filing,
             ties,
             queue,
@@ -1839,6 +1920,9 @@ impl Clone for Subvolume {
         meta.clone_from(&src.meta);
         cold.clone_from(&src.cold);
         links.clone_from(&src.links);
+        lists.clone_from(&src.lists);
+        *skin = src.skin;
+        *grown = src.grown;
         filing.clone_from(&src.filing);
         ties.clone_from(&src.ties);
         queue.clone_from(&src.queue);
