@@ -10,9 +10,10 @@ use pyo3::prelude::*;
 use pyo3::types::{PyBytes, PyDict};
 
 use tps_devs::app::{self, RunArgs};
-use tps_devs::devs::Time;
+use tps_devs::devs::{Atomic, Time};
 use tps_devs::output::{self, read_xyz};
 use tps_devs::pnt::observe::{run_pnt, run_pnt_model};
+use tps_devs::tps::msg::Msg;
 use tps_devs::tps::run::{Provenance, RunStats};
 
 use crate::model::{Fault, PyModel};
@@ -83,15 +84,15 @@ struct Outcome {
 }
 
 /// Runs the scene `text` (named `file` in errors) as `tps-devs run` does with the same
-/// options, writing its outputs into `out` if given; `action`, a Python model, takes the
-/// place of a nerve terminal's `action` model. Returns a dict: `stats` (JSON text),
+/// options, writing its outputs into `out` if given; `action` and `kinase`, Python models,
+/// take the place of a nerve terminal's models of those names. Returns a dict: `stats` (JSON text),
 /// `series` and `events` (rows, nerve-terminal runs), `frames` (with `frames_every`),
 /// `files`, and `signal`, the exception of a signal that stopped the run, if one did.
 /// `parsed`, the scene `text` as `check_scene` parsed it, saves parsing it again.
 #[pyfunction]
 #[pyo3(signature = (text, file, *, until=None, events=None, engine="sequential".to_owned(),
                     threads=None, seed=None, out=None, frames_every=None, progress=false,
-                    action=None, parsed=None))]
+                    action=None, kinase=None, parsed=None))]
 #[allow(clippy::too_many_arguments)]
 pub fn run<'py>(
     py: Python<'py>,
@@ -106,6 +107,7 @@ pub fn run<'py>(
     frames_every: Option<f64>,
     progress: bool,
     action: Option<Bound<'py, PyAny>>,
+    kinase: Option<Bound<'py, PyAny>>,
     parsed: Option<Bound<'py, Parsed>>,
 ) -> PyResult<Bound<'py, PyDict>> {
     if threads == Some(0) {
@@ -118,9 +120,15 @@ pub fn run<'py>(
     }
     let stop = Arc::new(AtomicBool::new(false));
     let fault = Fault::new(stop.clone());
-    let action = action
-        .map(|o| PyModel::new("action", &o, fault.clone()))
-        .transpose()?;
+    let mut models = Vec::new();
+    for (name, obj) in [("action", action), ("kinase", kinase)] {
+        models.push(match obj {
+            Some(o) => Some(PyModel::new(name, &o, fault.clone())?),
+            None => None,
+        });
+    }
+    let kinase = models.pop().flatten();
+    let action = models.pop().flatten();
     let args = RunArgs {
         engine,
         threads,
@@ -135,7 +143,8 @@ pub fn run<'py>(
     };
     let parsed = parsed.map(|p| p.get().scene.clone());
     let (result, signal) = wait_for(py, Some(&stop), || {
-        run_scene(&text, &file, parsed, &args, out.as_deref(), action).map_err(|e| e.to_string())
+        run_scene(&text, &file, parsed, &args, out.as_deref(), action, kinase)
+            .map_err(|e| e.to_string())
     })?;
     if let Some(f) = fault.take() {
         let err = ModelError::new_err(format!(
@@ -178,6 +187,7 @@ fn run_scene(
     args: &RunArgs,
     out: Option<&Path>,
     action: Option<PyModel>,
+    kinase: Option<PyModel>,
 ) -> app::AppResult<Outcome> {
     let scene = match (parsed, args.seed) {
         // What `with_seed` gives without a seed: the text parsed.
@@ -185,10 +195,10 @@ fn run_scene(
         _ => app::with_seed(text, file, args.seed)?,
     };
     if scene.spec.pnt.is_none() {
-        if action.is_some() {
+        if action.is_some() || kinase.is_some() {
             return Err(format!(
-                "{file}: models: a Python model takes the place of a nerve terminal's action \
-                 model, and this scene has no [pnt] table"
+                "{file}: models: a Python model takes the place of one of a nerve terminal's \
+                 models, and this scene has no [pnt] table"
             )
             .into());
         }
@@ -198,18 +208,19 @@ fn run_scene(
     // No checkpoints from Python; outputs only where asked for.
     options.checkpoints = None;
     options.out = out.map(Path::to_path_buf);
-    let res = match action {
-        None => run_pnt(&pnt, &options)?,
-        Some(model) => {
-            if options.sectors.is_some() {
-                return Err(format!(
-                    "{file}: models: a Python model runs on the sequential engine; the \
-                     parallel one rebuilds the models above the particles itself"
-                )
-                .into());
-            }
-            run_pnt_model(&pnt, pnt.build_with(model), &options)?
+    let res = if action.is_none() && kinase.is_none() {
+        run_pnt(&pnt, &options)?
+    } else {
+        if options.sectors.is_some() {
+            return Err(format!(
+                "{file}: models: a Python model runs on the sequential engine; the \
+                 parallel one rebuilds the models above the particles itself"
+            )
+            .into());
         }
+        let boxed = |m: Option<PyModel>| m.map(|m| Box::new(m) as Box<dyn Atomic<Msg>>);
+        let model = pnt.build_replacing(boxed(action), boxed(kinase))?;
+        run_pnt_model(&pnt, model, &options)?
     };
     let mut events: Vec<(f64, String, String)> = res
         .action_potentials

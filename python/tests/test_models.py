@@ -121,14 +121,75 @@ def test_a_model_breaking_the_protocol_stops_the_run(small_pnt, model, wanted):
 
 def test_models_are_refused_where_they_cannot_go(small_pnt):
     scene = tps_devs.Scene.from_file(small_pnt)
-    with pytest.raises(tps_devs.Error, match="no built-in model 'kinase' can be replaced"):
-        scene.run(models={"kinase": Train(START, INTERVAL, COUNT)})
+    with pytest.raises(tps_devs.Error, match="no built-in model 'fusion' can be replaced"):
+        scene.run(models={"fusion": Train(START, INTERVAL, COUNT)})
+    without = tps_devs.Scene.from_toml(scene.text.replace('synapsin = "synapsin"\n', ""))
+    with pytest.raises(tps_devs.Error, match="no synapsin .pnt.synapsin., so no kinase to replace"):
+        without.run(models={"kinase": Kinase(1, 25.0)})
     with pytest.raises(tps_devs.Error, match="runs on the sequential engine"):
         scene.run(engine="parallel", models={"action": Train(START, INTERVAL, COUNT)})
     with pytest.raises(tps_devs.Error, match="has no \\[pnt\\] table"):
         tps_devs.gas(n=100, eta=0.2).run(events=10, models={"action": Train(START, INTERVAL, COUNT)})
     with pytest.raises(ValueError, match="has no method time_advance"):
         scene.run(models={"action": object()})
+
+
+class Kinase(tps_devs.Atomic):
+    """At each action potential every synapsin loses its affinity; all of it regains it
+    `delay` later, unless another action potential comes first. Logs its transitions."""
+
+    input_ports = ["ap"]
+    output_ports = ["transition"]
+
+    def __init__(self, species, delay):
+        self.species, self.delay = species, delay
+        self.now, self.recover_at, self.pending = 0.0, math.inf, None
+        self.log = []
+
+    def time_advance(self):
+        return 0.0 if self.pending is not None else self.recover_at - self.now
+
+    def output(self):
+        on = self.pending is None
+        return {"transition": tps_devs.Message.affinity(self.species, on)}
+
+    def internal(self):
+        if self.pending is not None:
+            self.pending = None  # sent at once, as the built-in's Outgoing does
+        else:
+            self.now, self.recover_at = self.recover_at, math.inf
+            self.log.append(("recovered", self.now))
+
+    def external(self, elapsed, inputs):
+        self.now += elapsed
+        for port, msg in inputs:
+            assert port == "ap" and msg.kind == "action_potential"
+            self.log.append(("ap", self.now, msg.number))
+            self.pending = tps_devs.Message.affinity(self.species, False)
+            self.recover_at = self.now + self.delay
+
+    def confluent(self, inputs):
+        self.log.append(("confluent", self.recover_at))
+        super().confluent(inputs)
+
+
+def test_a_python_kinase_receives_the_action_potentials_and_sets_affinity(small_pnt):
+    # Recovery takes exactly the time between action potentials, so the recovery and the
+    # next action potential fall on one instant: a confluent transition.
+    kinase = Kinase(species=1, delay=INTERVAL)
+    res = tps_devs.Scene.from_file(small_pnt).run(until=250.0, models={"kinase": kinase})
+    assert kinase.log == [
+        ("ap", 40.0, 0),
+        ("confluent", 65.0), ("recovered", 65.0), ("ap", 65.0, 1),
+        ("confluent", 90.0), ("recovered", 90.0), ("ap", 90.0, 2),
+        ("confluent", 115.0), ("recovered", 115.0), ("ap", 115.0, 3),
+        ("recovered", 140.0),
+    ]
+    bound = res.series.set_index("t").bound_synapsin_fraction
+    assert bound[35.0] > 0, "synapsin binds before the first action potential"
+    # Without affinity no synapsin stays bound: tethers break at the action potential.
+    assert (bound[(bound.index > 40.0) & (bound.index <= 140.0)] == 0).all()
+    assert bound[250.0] > 0, "synapsin binds again once it has its affinity back"
 
 
 def test_messages_say_what_they_are():

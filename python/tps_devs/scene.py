@@ -20,7 +20,7 @@ from .model import Atomic
 PathLike = Union[str, "os.PathLike[str]"]
 
 #: The models of a nerve terminal that a Python model can take the place of.
-REPLACEABLE = ("action",)
+REPLACEABLE = ("action", "kinase")
 
 
 @dataclass
@@ -156,7 +156,9 @@ class Scene:
         ``"auto"``; ``seed`` overrides the scene's. With ``out``, the run's files are
         written there (whole, or not at all). ``frames_every`` keeps a trajectory frame
         every that much simulated time (nerve terminals). ``models`` puts Python models
-        (:class:`tps_devs.Atomic`) in the place of built-in ones: ``{"action": model}``.
+        (:class:`tps_devs.Atomic`) in the place of a nerve terminal's built-in ``action``
+        (output port ``ap``) or ``kinase`` (input ``ap``, output ``transition``):
+        ``{"action": model}``.
 
         The GIL is released while the engine runs. Ctrl-C stops the run at its next event
         and raises :class:`RunInterrupted` with the result so far; an exception in a Python
@@ -191,6 +193,7 @@ class Scene:
                 frames_every=frames_every,
                 progress=progress,
                 action=models.get("action"),
+                kinase=models.get("kinase"),
                 parsed=self._parsed,
             )
             files: List[str] = []

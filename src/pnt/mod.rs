@@ -390,14 +390,41 @@ impl Pnt {
     /// Couplings: `action -> fusion`, `action -> kinase -> TPS.transition`,
     /// `fusion -> TPS.remove`, TPS attachment/detachment/escape -> fusion.
     pub fn build_with(&self, stimulus: impl Atomic<Msg> + 'static) -> Coupled<Msg> {
+        self.build_replacing(Some(Box::new(stimulus)), None)
+            .expect("replacing only action")
+    }
+
+    /// The PNT coupled model with other models in the place of built-in ones, each `None`
+    /// keeping the scene's own: `action` as in [`Pnt::build_with`], and `kinase`, any
+    /// atomic model with an input port `ap` (from `action`) and an output port
+    /// `transition` (to TPS: affinity signals). Fails for a kinase in a scene without
+    /// synapsin, which has none to replace.
+    pub fn build_replacing(
+        &self,
+        action: Option<Box<dyn Atomic<Msg>>>,
+        kinase: Option<Box<dyn Atomic<Msg>>>,
+    ) -> Result<Coupled<Msg>, String> {
         let u = self.uppers();
+        let kinase = match (kinase, u.kinase) {
+            (Some(_), None) => {
+                return Err(format!(
+                    "{}: the scene has no synapsin (pnt.synapsin), so no kinase to replace",
+                    self.scene.file
+                ))
+            }
+            (Some(k), Some(_)) => Some(k),
+            (None, k) => boxed(k),
+        };
         let mut pnt = Coupled::new("PNT");
         pnt.add_coupled(self.scene.system.build("TPS"));
-        pnt.add_atomic("action", stimulus);
-        couple_uppers(&mut pnt, "TPS", u.kinase, u.fusion, u.recycle);
+        match action {
+            Some(a) => pnt.add_boxed("action", a),
+            None => pnt.add_atomic("action", u.action),
+        };
+        couple_uppers(&mut pnt, "TPS", kinase, u.fusion, u.recycle);
         pnt.output("escape").output("fusion");
         pnt.eoc("TPS", "escape", "escape");
-        pnt
+        Ok(pnt)
     }
 
     /// The PNT coupled model around `tps` (a TPS coupled model named `TPS`, e.g. built from
@@ -407,7 +434,7 @@ impl Pnt {
         pnt.output("escape").output("fusion");
         pnt.add_coupled(tps);
         pnt.add_atomic("action", u.action);
-        couple_uppers(&mut pnt, "TPS", u.kinase, u.fusion, u.recycle);
+        couple_uppers(&mut pnt, "TPS", boxed(u.kinase), u.fusion, u.recycle);
         pnt.eoc("TPS", "escape", "escape");
         pnt
     }
@@ -424,7 +451,7 @@ impl Pnt {
             up.output(p);
         }
         up.add_atomic("action", u.action);
-        couple_uppers(&mut up, "", u.kinase, u.fusion, u.recycle);
+        couple_uppers(&mut up, "", boxed(u.kinase), u.fusion, u.recycle);
         up
     }
 }
@@ -492,12 +519,16 @@ impl Uppers {
     }
 }
 
+fn boxed(kinase: Option<Kinase>) -> Option<Box<dyn Atomic<Msg>>> {
+    kinase.map(|k| Box::new(k) as Box<dyn Atomic<Msg>>)
+}
+
 /// Adds kinase, fusion and recycle to `c` (which holds `action`) and couples them with
 /// the TPS model `tps`, or with `c`'s own ports when `tps` is empty (the upper model alone).
 fn couple_uppers(
     c: &mut Coupled<Msg>,
     tps: &str,
-    kinase: Option<Kinase>,
+    kinase: Option<Box<dyn Atomic<Msg>>>,
     fusion: Fusion,
     recycle: Option<Recycle>,
 ) {
@@ -523,7 +554,7 @@ fn couple_uppers(
         from_tps(c, p, "fusion", p);
     }
     if let Some(k) = kinase {
-        c.add_atomic("kinase", k);
+        c.add_boxed("kinase", k);
         c.ic("action", "ap", "kinase", "ap");
         to_tps(c, "kinase", "transition", "transition");
     }
