@@ -215,34 +215,33 @@ impl System {
         let lattice = Lattice::new(&world, dims)?;
         let mut detector = Coupled::new("detector");
         detector.input("response").output("collision");
-        if lattice.count() == 1 {
-            // One subvolume holds every particle present, so the tracker's routing would be
-            // the identity: the subvolume takes the responder's messages itself (a particle
-            // put back joins it), and the detector is built without a tracker. It also reads
-            // the particles straight from the responder: a list of them beside its own
-            // records would set the run's peak memory.
+        let (tracker, subvolumes) = if lattice.count() == 1 {
+            // The one subvolume reads the particles straight from the responder: a list of
+            // them beside its own records would set the run's peak memory (104 bytes a
+            // particle).
+            let present = responder.particles().iter().map(|p| p.present).collect();
+            let tracker = Tracker::whole(world.clone(), lattice, present);
             let sub = Subvolume::new(world.clone(), Region::Whole, species_of, initial);
-            detector.add_atomic("sub0", sub);
-            detector.eic("response", "sub0", "in");
-            detector.eoc("sub0", "collision", "collision");
-            return Ok(self.couple(name, detector, responder, ri));
-        }
-        let tracker = Tracker::new(world.clone(), lattice.clone(), initial.collect());
-        let subvolumes: Vec<Subvolume> = tracker
-            .initial_members()
-            .into_iter()
-            .enumerate()
-            .map(|(k, m)| {
-                let (lo, hi) = lattice.owned(k);
-                let region = Region::Cube {
-                    lo,
-                    hi,
-                    center: lattice.center(k),
-                    outer: lattice.outer,
-                };
-                Subvolume::new(world.clone(), region, species_of.clone(), m)
-            })
-            .collect();
+            (tracker, vec![sub])
+        } else {
+            let tracker = Tracker::new(world.clone(), lattice.clone(), initial.collect());
+            let subs = tracker
+                .initial_members()
+                .into_iter()
+                .enumerate()
+                .map(|(k, m)| {
+                    let (lo, hi) = lattice.owned(k);
+                    let region = Region::Cube {
+                        lo,
+                        hi,
+                        center: lattice.center(k),
+                        outer: lattice.outer,
+                    };
+                    Subvolume::new(world.clone(), region, species_of.clone(), m)
+                })
+                .collect();
+            (tracker, subs)
+        };
         detector.add_atomic("tracker", tracker);
         detector.eic("response", "tracker", "response");
         for (k, sub) in subvolumes.into_iter().enumerate() {

@@ -4,8 +4,8 @@
 //!
 //! Space is cut into slabs along one axis, as many particles in each, one sector each (see
 //! [`Slabs::balanced`]). A *round* starts from the committed state at boundary `t_w` and
-//! speculates a window `[t_w, t_e)`: every sector builds the TPS models (responder, a
-//! detector of one subvolume, RI) over its own particles plus a halo of its neighbours', and runs them on
+//! speculates a window `[t_w, t_e)`: every sector builds the TPS models (responder, tracker,
+//! subvolume, RI) over its own particles plus a halo of its neighbours', and runs them on
 //! its own thread. Then each sector validates what it relied
 //! on; `t*`, the earliest failure over all sectors, bounds the commit: every event before `t*`
 //! is committed, by the sector owning its lowest particle id, in the trace's canonical order,

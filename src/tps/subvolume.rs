@@ -1752,13 +1752,7 @@ impl Atomic<Msg> for Subvolume {
         for (_, msg) in bag {
             match msg {
                 Msg::Response(r) => {
-                    if self.local[r.id as usize] != NONE {
-                        self.update(*r, t);
-                    } else if r.present && matches!(self.region, Region::Whole) {
-                        // The whole space's subvolume hears the responder itself: a
-                        // particle put back (recycling) joins afresh, with no tethers.
-                        self.join(*r, Vec::new(), t);
-                    }
+                    self.update(*r, t);
                     if r.present {
                         touched.push(r.id);
                     }

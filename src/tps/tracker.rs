@@ -1,8 +1,8 @@
 //! The tracker: routes each new trajectory and tether change to the subvolumes that hold
 //! the particle, and keeps those memberships (the paper's Figures 10–11): a particle that
 //! enters a subvolume's inner sphere joins its search, one that leaves its outer sphere
-//! leaves it. A detector of a single subvolume has no tracker: every particle present is
-//! that subvolume's member, and it takes the responder's messages itself.
+//! leaves it. With a single subvolume every particle is always a member, and the tracker
+//! keeps nothing per particle but whether it is present.
 
 use std::cmp::Reverse;
 use std::collections::BinaryHeap;
@@ -147,8 +147,10 @@ pub struct Tracker {
     world: Arc<World>,
     lattice: Lattice,
     grid: CellGrid,
-    /// Per particle.
+    /// Per particle, with more than one subvolume.
     tracks: Vec<Track>,
+    /// Per particle, with one subvolume: whether it is in the system.
+    present: Vec<bool>,
     fel: BinaryHeap<Reverse<(Time, u32, u32)>>,
     out: Outgoing<Msg>,
     scratch: Vec<u32>,
@@ -158,17 +160,14 @@ pub struct Tracker {
 
 impl Tracker {
     /// A tracker over a `lattice` of several cubes for the particles `initial`
-    /// (trajectories and tethers); a detector of one subvolume has no tracker.
+    /// (trajectories and tethers); one subvolume has [`Tracker::whole`].
     pub fn new(
         world: Arc<World>,
         lattice: Lattice,
         initial: Vec<(Response, Vec<Tether>)>,
     ) -> Tracker {
         let mut t = Tracker::empty(world, lattice);
-        assert!(
-            t.lattice.count() > 1,
-            "a detector of one subvolume has no tracker"
-        );
+        assert!(!t.single(), "a lattice of one subvolume has Tracker::whole");
         t.tracks.reserve_exact(initial.len());
         for (response, tethers) in initial {
             t.tracks.push(Track {
@@ -193,6 +192,16 @@ impl Tracker {
         t
     }
 
+    /// The tracker of a detector of one subvolume, which builds that subvolume's members
+    /// itself: it needs only who is `present`.
+    pub fn whole(world: Arc<World>, lattice: Lattice, present: Vec<bool>) -> Tracker {
+        assert_eq!(lattice.count(), 1, "a lattice of one subvolume");
+        Tracker {
+            present,
+            ..Tracker::empty(world, lattice)
+        }
+    }
+
     fn empty(world: Arc<World>, lattice: Lattice) -> Tracker {
         let grid = lattice.grid();
         Tracker {
@@ -200,6 +209,7 @@ impl Tracker {
             lattice,
             grid,
             tracks: Vec::new(),
+            present: Vec::new(),
             fel: BinaryHeap::new(),
             out: Outgoing::default(),
             scratch: Vec::new(),
@@ -218,6 +228,10 @@ impl Tracker {
         m
     }
 
+    fn single(&self) -> bool {
+        self.lattice.count() == 1
+    }
+
     /// Puts particle `id` into the lattice cube its trajectory starts in.
     fn refile(&mut self, id: u32) {
         let tr = &mut self.tracks[id as usize];
@@ -228,6 +242,9 @@ impl Tracker {
 
     /// Subvolumes whose sphere of `radius` holds particle `id` at `t`, in index order.
     fn within(&self, id: u32, t: Time, radius: f64) -> Vec<u32> {
+        if self.single() {
+            return vec![0];
+        }
         let tr = &self.tracks[id as usize];
         let x = tr.response.traj.at(t);
         let mut cells = [0usize; 27];
@@ -246,6 +263,9 @@ impl Tracker {
     /// what it is, so that executing it always makes progress (no re-test of a distance
     /// that rounding leaves on the sphere).
     fn schedule(&mut self, id: u32, now: Time) {
+        if self.single() {
+            return;
+        }
         let tr = &self.tracks[id as usize];
         let traj = tr.response.traj;
         // Spheres are tested from the position now: an entry "in the past" (the blocking
@@ -348,7 +368,43 @@ impl Tracker {
         }
     }
 
+    /// [`Self::route`] with one subvolume: everything present is its member.
+    fn route_single(&mut self, msg: &Msg) {
+        match msg {
+            Msg::Response(r) => {
+                let was_present = std::mem::replace(&mut self.present[r.id as usize], r.present);
+                if r.present && !was_present {
+                    // Put back (recycling): it joins afresh, with no tethers.
+                    let msg = Msg::Join {
+                        response: *r,
+                        tethers: Vec::new(),
+                    };
+                    self.out.push(0, msg);
+                    self.crossings += 1;
+                } else if was_present {
+                    self.out.push(0, msg.clone());
+                }
+            }
+            Msg::Tether(tc) => {
+                let b = match tc.tether.other {
+                    TetherEnd::Particle(b) => Some(b),
+                    TetherEnd::Anchor(_) => None,
+                };
+                if self.present[tc.a as usize] || b.is_some_and(|b| self.present[b as usize]) {
+                    self.out.push(0, msg.clone());
+                }
+            }
+            Msg::Tethers { id, .. } if self.present[*id as usize] => {
+                self.out.push(0, msg.clone());
+            }
+            _ => {}
+        }
+    }
+
     fn route(&mut self, msg: &Msg, t: Time) {
+        if self.single() {
+            return self.route_single(msg);
+        }
         match msg {
             Msg::Response(r) => {
                 let id = r.id;
@@ -359,8 +415,12 @@ impl Tracker {
                     self.tracks[id as usize].tethers.clear();
                     self.tracks[id as usize].members.clear();
                     self.refile(id);
-                    self.update_membership(id, t);
-                    self.schedule(id, t);
+                    if self.single() {
+                        self.join(id, 0);
+                    } else {
+                        self.update_membership(id, t);
+                        self.schedule(id, t);
+                    }
                     return;
                 }
                 for &k in &self.tracks[id as usize].members {
@@ -369,7 +429,7 @@ impl Tracker {
                 if !r.present {
                     self.tracks[id as usize].members.clear();
                     self.tracks[id as usize].gen = self.tracks[id as usize].gen.wrapping_add(1);
-                } else {
+                } else if !self.single() {
                     self.refile(id);
                     self.update_membership(id, t);
                     self.schedule(id, t);
