@@ -202,7 +202,7 @@ pub fn build(scene: &SceneFile, file: &str, seed: Option<u64>) -> CdResult<Model
     };
     shape
         .check_size(crate::scene::spec::available_memory())
-        .map_err(|e| err("width", e.0))?;
+        .map_err(|e| err(e.key, e.reason))?;
     let (rule, initial, wall): (Arc<dyn LocalRule>, Vec<CellState>, CellState) =
         match (&c.pnt, &c.rules) {
             (Some(_), Some(_)) => {
@@ -387,16 +387,7 @@ pub fn build(scene: &SceneFile, file: &str, seed: Option<u64>) -> CdResult<Model
     };
     space
         .check(rule.as_ref(), crate::scene::spec::available_memory())
-        .map_err(|e| {
-            err(
-                if e.0.contains("block") {
-                    "block"
-                } else {
-                    "width"
-                },
-                e.0,
-            )
-        })?;
+        .map_err(|e| err(e.key, e.reason))?;
     if scene.output.every == 0 {
         return Err(format!(
             "{file}: output.every: must be at least 1 generation"

@@ -49,13 +49,17 @@ pub struct CellSpace {
     pub seed: u64,
 }
 
-/// A cell space that cannot be built.
+/// A cell space that cannot be built: which of its keys (as a scene names them under
+/// `celldevs.`), and why.
 #[derive(Debug, Clone, PartialEq, Eq)]
-pub struct SpaceError(pub String);
+pub struct SpaceError {
+    pub key: &'static str,
+    pub reason: String,
+}
 
 impl fmt::Display for SpaceError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.write_str(&self.0)
+        write!(f, "{}: {}", self.key, self.reason)
     }
 }
 
@@ -83,7 +87,12 @@ impl CellSpace {
 
     /// Checks the grid's sides, its cell count and its memory (`available` bytes, if known).
     pub fn check_size(&self, available: Option<u64>) -> Result<(), SpaceError> {
-        let err = |s: String| Err(SpaceError(s));
+        let err = |s: String| {
+            Err(SpaceError {
+                key: "width",
+                reason: s,
+            })
+        };
         if self.width < 1 || self.height < 1 {
             return err(format!(
                 "the grid is {} x {}: both sides must be at least 1",
@@ -115,31 +124,42 @@ impl CellSpace {
     }
 
     fn check_shape(&self, rule: &dyn LocalRule) -> Result<(), SpaceError> {
-        let err = |s: String| Err(SpaceError(s));
+        let err = |key: &'static str, reason: String| Err(SpaceError { key, reason });
         let r = rule.neighbourhood().radius();
         for (b, side, name) in [
             (self.block.0, self.width, "x"),
             (self.block.1, self.height, "y"),
         ] {
             if b < 1 {
-                return err(format!(
-                    "the block size along {name} is {b}: it must be at least 1"
-                ));
+                return err(
+                    "block",
+                    format!("the block size along {name} is {b}: it must be at least 1"),
+                );
             }
             if b < r && b < side {
-                return err(format!(
-                    "the block size along {name} is {b}, below the neighbourhood's radius {r}: a block's halo would reach beyond its neighbouring blocks"
-                ));
+                return err(
+                    "block",
+                    format!(
+                        "the block size along {name} is {b}, below the neighbourhood's radius \
+                         {r}: a block's halo would reach beyond its neighbouring blocks"
+                    ),
+                );
             }
         }
         if self.inputs.len() > MAX_INPUTS {
-            return err(format!(
-                "{} inputs: a cell space has at most {MAX_INPUTS}",
-                self.inputs.len()
-            ));
+            return err(
+                "inputs",
+                format!(
+                    "{} inputs: a cell space has at most {MAX_INPUTS}",
+                    self.inputs.len()
+                ),
+            );
         }
         if rule.state_count() == 0 || rule.state_count() > CellState::MAX as usize + 1 {
-            return err(format!("the rule declares {} states", rule.state_count()));
+            return err(
+                "rules.states",
+                format!("the rule declares {} states", rule.state_count()),
+            );
         }
         Ok(())
     }
@@ -161,11 +181,14 @@ impl CellSpace {
     ) -> Result<Coupled<CellMsg>, SpaceError> {
         self.check(rule.as_ref(), None)?;
         if initial.len() as u64 != self.cells() {
-            return Err(SpaceError(format!(
-                "{} initial states for {} cells",
-                initial.len(),
-                self.cells()
-            )));
+            return Err(SpaceError {
+                key: "initial",
+                reason: format!(
+                    "{} initial states for {} cells",
+                    initial.len(),
+                    self.cells()
+                ),
+            });
         }
         let (nx, ny) = self.blocks();
         let wall = match self.border {
