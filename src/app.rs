@@ -21,6 +21,59 @@ use crate::tps::sector::{AnyTpsRun, SectorOptions, SectorRun};
 
 pub type AppResult<T> = Result<T, Box<dyn std::error::Error>>;
 
+/// A command line that asks for something impossible (a flag's value, a combination of
+/// flags): the program exits with status 2 for it, as for what the argument parser refuses.
+#[derive(Debug)]
+pub struct UsageError(pub String);
+
+impl std::fmt::Display for UsageError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(&self.0)
+    }
+}
+
+impl std::error::Error for UsageError {}
+
+/// A [`UsageError`], boxed as every function here returns it.
+pub fn usage(msg: impl Into<String>) -> Box<dyn std::error::Error> {
+    Box::new(UsageError(msg.into()))
+}
+
+/// The exit status of a failed command: 2 for a wrong command line, 1 for anything else.
+pub fn exit_status(e: &(dyn std::error::Error + 'static)) -> u8 {
+    if e.is::<UsageError>() {
+        2
+    } else {
+        1
+    }
+}
+
+/// Whether `e` is the error of writing to a stdout whose reader has gone (`| head`).
+pub fn is_broken_pipe(e: &(dyn std::error::Error + 'static)) -> bool {
+    e.downcast_ref::<std::io::Error>()
+        .is_some_and(|io| io.kind() == std::io::ErrorKind::BrokenPipe)
+}
+
+/// Writes `text` to stdout. Unlike `print!`, a closed pipe is an error to return (which
+/// [`is_broken_pipe`] recognises), not a panic.
+pub fn emit(text: &str) -> AppResult<()> {
+    use std::io::Write;
+    let mut out = std::io::stdout().lock();
+    out.write_all(text.as_bytes())?;
+    out.flush()?;
+    Ok(())
+}
+
+/// A goal in simulated time given as `--until`, checked: finite and not negative.
+pub fn until_arg(t: f64) -> AppResult<f64> {
+    match Time::new(t) {
+        Ok(x) if x.as_f64().is_finite() => Ok(x.as_f64()),
+        Ok(_) => Err(usage(format!("--until: must be a finite time, got {t}"))),
+        Err(e) => Err(usage(format!("--until: {e}, got {t}"))),
+    }
+}
+
+
 /// How a run was asked to go.
 #[derive(Clone, Debug)]
 pub struct RunArgs {
@@ -42,6 +95,8 @@ pub struct RunArgs {
     pub checkpoint_every: Option<f64>,
     /// Folder of the checkpoints [default: `OUT/checkpoints`].
     pub checkpoint: Option<PathBuf>,
+    /// Run even if the outputs are estimated to exceed the disk budget.
+    pub force: bool,
 }
 
 /// How a run ended.
@@ -70,6 +125,7 @@ impl Default for RunArgs {
             stop: None,
             checkpoint_every: None,
             checkpoint: None,
+            force: false,
         }
     }
 }
@@ -86,20 +142,15 @@ pub fn engine(name: &str, threads: Option<usize>) -> AppResult<Engine> {
             }
             (e, _) => e,
         }),
-        other => Err(format!("unknown engine '{other}': use sequential or parallel").into()),
+        other => Err(usage(format!(
+            "unknown engine '{other}': use sequential or parallel"
+        ))),
     }
 }
 
 /// The scene `text` (named `file` in errors), with its seed replaced by `seed` if given.
 pub fn with_seed(text: &str, file: &str, seed: Option<u64>) -> AppResult<Scene> {
-    let mut scene = parse_scene(text, file)?;
-    if let Some(s) = seed {
-        let mut spec = scene.spec.clone();
-        spec.seed = s;
-        let text = toml::to_string(&spec)?;
-        scene = parse_scene(&text, file)?;
-    }
-    Ok(scene)
+    Ok(crate::scene::spec::parse_scene_with_seed(text, file, seed)?)
 }
 
 /// Runs the embedded default nerve terminal into `out/`.
@@ -189,10 +240,28 @@ pub fn bench_celldevs(
 fn run_loaded(scene: Scene, text: &str, args: &RunArgs) -> AppResult<RunEnd> {
     if scene.spec.pnt.is_some() {
         let (pnt, options) = pnt_run(scene, text, args)?;
+        let plan = options.checkpoints.as_ref();
+        check_destinations(
+            Some(&args.out),
+            plan.and_then(|p| p.every.map(|_| p.checkpoint_dir.as_path())),
+            args.stats.as_deref(),
+            args.trace.as_deref(),
+        )?;
+        bound_outputs(
+            &Growth {
+                particles: pnt.scene.system.n(),
+                span: Some(options.until.unwrap_or(pnt.spec.until)),
+                xyz_every: options.xyz_every.or(pnt.spec.trajectory_interval),
+                checkpoint_every: plan.and_then(|p| p.every),
+                out: &args.out,
+            },
+            args.force,
+        )?;
         let res = run_pnt(&pnt, &options)?;
         return finish_pnt(res, args.stats.as_deref(), args.quiet);
     }
     let session = tps_session(&scene, text, args)?;
+    check_session(&session, &scene, args.force)?;
     drive_session(session, &scene, args.stop.clone(), args.quiet)
 }
 
@@ -210,28 +279,28 @@ pub fn pnt_run(scene: Scene, text: &str, args: &RunArgs) -> AppResult<(Pnt, PntR
     let (eng, sectors) = pnt_engine(engine_name, args.threads)?;
     let every = checkpoint_period(args.checkpoint_every, args.checkpoint.as_deref())?;
     if args.events.is_some() {
-        return Err(format!(
+        return Err(usage(format!(
             "{}: --events: a nerve-terminal run goes to a time (--until or the scene's pnt.until)",
             scene.file
-        )
-        .into());
+        )));
     }
     if args.warmup > 0 {
-        return Err(format!(
+        return Err(usage(format!(
             "{}: --warmup: a nerve-terminal run starts at t = 0 on its action-potential schedule and has no warm-up (its series start there)",
             scene.file
-        )
-        .into());
+        )));
     }
+    let until = args.until.map(until_arg).transpose()?;
     let seed = args.seed;
     let pnt = Pnt::from_scene(scene)?;
+    warn_late_snapshots(&pnt, until.unwrap_or(pnt.spec.until));
     let plan = PntPlan {
         scene_text: text.to_owned(),
         scene_file: pnt.scene.file.clone(),
         seed,
         engine: engine_name.to_owned(),
         threads: args.threads,
-        until: args.until.unwrap_or(pnt.spec.until),
+        until: until.unwrap_or(pnt.spec.until),
         xyz_every: args.xyz_every,
         every,
         next: 1,
@@ -242,9 +311,9 @@ pub fn pnt_run(scene: Scene, text: &str, args: &RunArgs) -> AppResult<(Pnt, PntR
     };
     let options = PntRunOptions {
         engine: eng,
-        engine_name: args.engine.clone(),
+        engine_name: engine_name.to_owned(),
         out: Some(args.out.clone()),
-        until: args.until,
+        until,
         progress: !args.quiet,
         xyz_every: args.xyz_every,
         stop: args.stop.clone(),
@@ -253,6 +322,117 @@ pub fn pnt_run(scene: Scene, text: &str, args: &RunArgs) -> AppResult<(Pnt, PntR
         trace: args.trace.clone(),
     };
     Ok((pnt, options))
+}
+
+/// Checks, before a run starts, that `dir` (created if missing) takes a new file: a run
+/// that could not write its outputs would lose them at its end. `what` names the option.
+pub fn check_writable(dir: &Path, what: &str) -> AppResult<()> {
+    let fail = |e: std::io::Error| {
+        format!(
+            "{what} {}: cannot write there ({e}); give a folder you can write to",
+            dir.display()
+        )
+    };
+    std::fs::create_dir_all(dir).map_err(fail)?;
+    let probe = dir.join(format!(".tps-devs-probe-{}", std::process::id()));
+    std::fs::OpenOptions::new()
+        .write(true)
+        .create(true)
+        .truncate(true)
+        .open(&probe)
+        .map_err(fail)?;
+    let _ = std::fs::remove_file(&probe);
+    Ok(())
+}
+
+/// The folders a run writes into, checked with [`check_writable`]: the output folder, the
+/// checkpoint folder (with a period) and the folders of the stats copy and the trace.
+fn check_destinations(
+    out: Option<&Path>,
+    checkpoints: Option<&Path>,
+    stats: Option<&Path>,
+    trace: Option<&Path>,
+) -> AppResult<()> {
+    let parent = |p: &Path| match p.parent() {
+        Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
+        _ => PathBuf::from("."),
+    };
+    if let Some(d) = out {
+        check_writable(d, "--out")?;
+    }
+    if let Some(d) = checkpoints {
+        check_writable(d, "--checkpoint")?;
+    }
+    if let Some(p) = stats {
+        check_writable(&parent(p), "--stats")?;
+    }
+    if let Some(p) = trace {
+        check_writable(&parent(p), "--trace")?;
+    }
+    Ok(())
+}
+
+/// Bytes a trajectory frame takes per particle (about 70 on the default terminal) and per
+/// frame, rounded up.
+const XYZ_BYTES: (f64, f64) = (90.0, 200.0);
+/// Bytes a checkpoint takes per particle (84 for a gas, 110 for the default terminal) and
+/// besides (30 kB for a gas), rounded up.
+const CHECKPOINT_BYTES: (f64, f64) = (120.0, 40_000.0);
+
+/// What a run will write that grows with its length, for [`bound_outputs`].
+struct Growth<'a> {
+    particles: usize,
+    /// The simulated time the run covers from its start (or resume), where it is known.
+    span: Option<f64>,
+    xyz_every: Option<f64>,
+    checkpoint_every: Option<f64>,
+    out: &'a Path,
+}
+
+/// Refuses a run whose outputs are estimated to pass the disk limit (10 GiB or 90% of the
+/// free disk, whichever is smaller; see `output::limits`), unless forced, naming the options
+/// to change; and, unless forced, sets that limit for the writes themselves, which is how
+/// runs of unknown length (`--events`) are held to it.
+fn bound_outputs(g: &Growth, force: bool) -> AppResult<()> {
+    use crate::output::limits::{disk_limit, set_limit, show_bytes};
+    if force {
+        return Ok(());
+    }
+    let limit = disk_limit(g.out);
+    let mut options = Vec::new();
+    let mut parts = Vec::new();
+    let mut bytes = 0.0;
+    let n = g.particles as f64;
+    let span = g.span.unwrap_or(0.0);
+    if let Some(dt) = g.xyz_every {
+        let frames = (span / dt).floor() + 1.0;
+        bytes += frames * (XYZ_BYTES.0 * n + XYZ_BYTES.1);
+        parts.push(format!("{frames} trajectory frames"));
+        options.push("--xyz-every");
+    }
+    if let Some(dt) = g.checkpoint_every {
+        let files = (span / dt).floor();
+        bytes += files * (CHECKPOINT_BYTES.0 * n + CHECKPOINT_BYTES.1);
+        parts.push(format!("{files} checkpoints"));
+        options.push("--checkpoint-every");
+    }
+    let hint = if options.is_empty() {
+        "give --force to write more".to_owned()
+    } else {
+        format!("raise {} or give --force", options.join(" or "))
+    };
+    if g.span.is_some() && bytes > limit as f64 {
+        return Err(usage(format!(
+            "the outputs asked for would take about {} ({}), more than {} (10 GiB or 90% of \
+             the free disk at {}, whichever is smaller): {hint}",
+            show_bytes(bytes as u64),
+            parts.join(" and "),
+            show_bytes(limit),
+            g.out.display()
+        )));
+    }
+    set_limit(limit, hint);
+    Ok(())
 }
 
 /// The engine a PNT run on `name` uses: the kernel's, or (for `parallel`) the sector
@@ -310,7 +490,7 @@ fn finish_pnt(res: PntResult, stats: Option<&Path>, quiet: bool) -> AppResult<Ru
             }
         }
     }
-    println!("{}", serde_json::to_string(&res.stats)?);
+    emit(&format!("{}\n", serde_json::to_string(&res.stats)?))?;
     Ok(end_of(res.stats.interrupted, quiet))
 }
 
@@ -318,18 +498,17 @@ fn finish_pnt(res: PntResult, stats: Option<&Path>, quiet: bool) -> AppResult<Ru
 /// [`Session::drive`] takes it to its end.
 pub fn tps_session(scene: &Scene, text: &str, args: &RunArgs) -> AppResult<Session> {
     if args.xyz_every.is_some() {
-        return Err(format!(
+        return Err(usage(format!(
             "{}: --xyz-every: trajectories are written for nerve-terminal scenes (with a [pnt] table)",
             scene.file
-        )
-        .into());
+        )));
     }
     let every = checkpoint_period(args.checkpoint_every, args.checkpoint.as_deref())?;
     let goal = match (args.until, args.events) {
-        (Some(_), Some(_)) => return Err("give --until or --events, not both".into()),
-        (Some(t), None) => Goal::Until(Time::new(t).map_err(|e| format!("--until: {e}"))?.as_f64()),
+        (Some(_), Some(_)) => return Err(usage("give --until or --events, not both")),
+        (Some(t), None) => Goal::Until(until_arg(t)?),
         (None, Some(n)) => Goal::Events(n),
-        (None, None) => Goal::Events(100_000),
+        (None, None) => Goal::Events(DEFAULT_EVENTS),
     };
     let (run, engine_label) = AnyTpsRun::new(
         &scene.system,
@@ -365,19 +544,76 @@ pub fn tps_session(scene: &Scene, text: &str, args: &RunArgs) -> AppResult<Sessi
     })
 }
 
+/// What a TPS run without `--events` or `--until` runs: this many physics events after
+/// warm-up.
+pub const DEFAULT_EVENTS: u64 = 100_000;
+
+/// The account of an `--engine auto` choice that `label` gives, where it differs from the
+/// bare engine name.
+fn engine_choice(engine: &str, label: &str) -> Option<String> {
+    (label != engine).then(|| label.to_owned())
+}
+
+/// Snapshots the scene asks for after the run's end are not taken: says so on stderr.
+fn warn_late_snapshots(pnt: &Pnt, until: f64) {
+    let late: Vec<String> = pnt
+        .spec
+        .snapshots
+        .iter()
+        .filter(|&&t| t > until)
+        .map(|t| t.to_string())
+        .collect();
+    if !late.is_empty() {
+        eprintln!(
+            "warning: {}: pnt.snapshots at t = {} lie after the run's end at t = {until} and \
+             will not be taken",
+            pnt.scene.file,
+            late.join(", ")
+        );
+    }
+}
+
 /// The checkpoint period asked for, checked.
 fn checkpoint_period(every: Option<f64>, dir: Option<&Path>) -> AppResult<Option<f64>> {
     match every {
-        Some(t) if !(t > 0.0 && t.is_finite()) => {
-            Err(format!("--checkpoint-every: must be a positive time, got {t}").into())
-        }
-        None if dir.is_some() => Err("--checkpoint: give --checkpoint-every too".into()),
+        Some(t) if !(t > 0.0 && t.is_finite()) => Err(usage(format!(
+            "--checkpoint-every: must be a positive time, got {t}"
+        ))),
+        None if dir.is_some() => Err(usage("--checkpoint: give --checkpoint-every too")),
         e => Ok(e),
     }
 }
 
 fn checkpoint_dir(dir: Option<&Path>, out: &Path) -> PathBuf {
     dir.map_or_else(|| out.join("checkpoints"), Path::to_path_buf)
+}
+
+/// Checks a TPS session's destinations and output size before it runs.
+fn check_session(session: &Session, scene: &Scene, force: bool) -> AppResult<()> {
+    let plan = &session.plan;
+    check_destinations(
+        Some(&plan.out),
+        plan.every.and(plan.checkpoint_dir.as_deref()),
+        plan.stats.as_deref(),
+        plan.trace.as_deref(),
+    )?;
+    // A run to a time covers that much after its warm-up, whose length is unknown; the
+    // checkpoints of the warm-up and of runs to an event count are held to the limit as
+    // they are written.
+    let span = match plan.goal {
+        Goal::Until(dt) => Some(dt),
+        Goal::Events(_) => None,
+    };
+    bound_outputs(
+        &Growth {
+            particles: scene.system.n(),
+            span,
+            xyz_every: None,
+            checkpoint_every: plan.every,
+            out: &plan.out,
+        },
+        force,
+    )
 }
 
 /// Takes a TPS run to its end (writing its checkpoints, and a final one if interrupted),
@@ -404,10 +640,7 @@ fn drive_session(
         write_final_checkpoint(&mut session, quiet)?;
     }
     let plan = &session.plan;
-    let stats = session.run.stats(Provenance {
-        scene_hash: scene.hash.clone(),
-        engine: plan.engine_label.clone(),
-    });
+    let stats = session.run.stats(tps_provenance(scene, plan));
     let text = serde_json::to_string_pretty(&stats)? + "\n";
     std::fs::create_dir_all(&plan.out).map_err(|e| format!("{}: {e}", plan.out.display()))?;
     output::write_atomic_bytes(&plan.out.join("stats.json"), text.as_bytes())?;
@@ -419,8 +652,18 @@ fn drive_session(
         session.run.trace().write_bytes(&mut bytes)?;
         output::write_atomic_bytes(p, &bytes)?;
     }
-    println!("{}", serde_json::to_string(&stats)?);
+    emit(&format!("{}\n", serde_json::to_string(&stats)?))?;
     Ok(end_of(stats.interrupted, quiet))
+}
+
+/// The provenance a TPS run's stats carry: the scene's hash, the engine that ran and, with
+/// `--engine auto`, how it was chosen.
+pub fn tps_provenance(scene: &Scene, plan: &RunPlan) -> Provenance {
+    Provenance {
+        scene_hash: scene.hash.clone(),
+        engine: plan.engine.clone(),
+        engine_choice: engine_choice(&plan.engine, &plan.engine_label),
+    }
 }
 
 /// Writes the final checkpoint of an interrupted TPS run, before its outputs, into the
@@ -454,6 +697,8 @@ pub struct ResumeArgs {
     pub checkpoint: Option<PathBuf>,
     pub quiet: bool,
     pub stop: Option<Arc<AtomicBool>>,
+    /// Run even if the outputs are estimated to exceed the disk budget.
+    pub force: bool,
 }
 
 /// Reads a checkpoint (refusing a bad file with the reason) and the scene it was taken of.
@@ -486,10 +731,8 @@ pub fn resume_session(path: &Path, args: &ResumeArgs) -> AppResult<(Session, Sce
     let (ck, scene) = load_tps_checkpoint(path)?;
     let mut plan = ck.plan;
     match (args.until, args.events) {
-        (Some(_), Some(_)) => return Err("give --until or --events, not both".into()),
-        (Some(t), None) => {
-            plan.goal = Goal::Until(Time::new(t).map_err(|e| format!("--until: {e}"))?.as_f64())
-        }
+        (Some(_), Some(_)) => return Err(usage("give --until or --events, not both")),
+        (Some(t), None) => plan.goal = Goal::Until(until_arg(t)?),
         (None, Some(n)) => plan.goal = Goal::Events(n),
         (None, None) => {}
     }
@@ -511,6 +754,7 @@ pub fn resume_session(path: &Path, args: &ResumeArgs) -> AppResult<(Session, Sce
         plan.checkpoint_dir = Some(checkpoint_dir(None, &plan.out));
     }
     let windowed = ck.window.is_some();
+    let window = ck.window.as_ref().map(|w| (w.t, w.physics_events));
     let run = AnyTpsRun::resume(
         &scene.system,
         &plan.engine,
@@ -521,6 +765,29 @@ pub fn resume_session(path: &Path, args: &ResumeArgs) -> AppResult<(Session, Sce
         ck.sectors,
     )
     .map_err(|e| format!("{}: {e}", path.display()))?;
+    if let Some((t0, e0)) = window {
+        let (t, n) = (run.now().as_f64(), run.physics_events());
+        let past = match plan.goal {
+            Goal::Until(dt) => (run.now() > t0.plus(dt)).then(|| {
+                format!(
+                    "t = {t} ({} after warm-up), past the goal --until {dt}",
+                    t - t0.as_f64()
+                )
+            }),
+            Goal::Events(k) => (n > e0 + k).then(|| {
+                format!(
+                    "{} physics events after warm-up, past the goal --events {k}",
+                    n - e0
+                )
+            }),
+        };
+        if let Some(p) = past {
+            return Err(usage(format!(
+                "{}: the checkpoint is at {p}: give a later goal",
+                path.display()
+            )));
+        }
+    }
     let session = Session {
         run,
         plan,
@@ -537,6 +804,7 @@ pub fn resume_file(path: &Path, args: &ResumeArgs) -> AppResult<RunEnd> {
         return resume_pnt_file(path, *ck, scene, args);
     }
     let (session, scene) = resume_session(path, args)?;
+    check_session(&session, &scene, args.force)?;
     drive_session(session, &scene, args.stop.clone(), args.quiet)
 }
 
@@ -548,11 +816,10 @@ fn resume_pnt_file(
     args: &ResumeArgs,
 ) -> AppResult<RunEnd> {
     if args.events.is_some() {
-        return Err(format!(
+        return Err(usage(format!(
             "{}: --events: a nerve-terminal run goes to a time (give --until)",
             path.display()
-        )
-        .into());
+        )));
     }
     let pnt = Pnt::from_scene(scene)?;
     let n = pnt.scene.system.particles.len();
@@ -564,8 +831,17 @@ fn resume_pnt_file(
     let mut plan = ck.plan.clone();
     let from = plan.out.clone();
     if let Some(t) = args.until {
-        plan.until = t;
+        plan.until = until_arg(t)?;
     }
+    let at = ck.state.tps.t.as_f64();
+    if at > plan.until {
+        return Err(usage(format!(
+            "{}: the checkpoint is at t = {at}, past the goal t = {}: give a later --until",
+            path.display(),
+            plan.until
+        )));
+    }
+    warn_late_snapshots(&pnt, plan.until);
     if let Some(out) = &args.out {
         plan.out = Some(out.clone());
     }
@@ -582,6 +858,22 @@ fn resume_pnt_file(
     } else if let Some(out) = &args.out {
         plan.checkpoint_dir = checkpoint_dir(None, out);
     }
+    check_destinations(
+        plan.out.as_deref(),
+        plan.every.map(|_| plan.checkpoint_dir.as_path()),
+        plan.stats.as_deref(),
+        plan.trace.as_deref(),
+    )?;
+    bound_outputs(
+        &Growth {
+            particles: pnt.scene.system.n(),
+            span: Some(plan.until - at),
+            xyz_every: plan.xyz_every,
+            checkpoint_every: plan.every,
+            out: plan.out.as_deref().unwrap_or(Path::new(".")),
+        },
+        args.force,
+    )?;
     let (eng, sectors) = pnt_engine(&plan.engine, plan.threads)?;
     let options = PntRunOptions {
         engine: eng,
@@ -609,9 +901,10 @@ fn end_of(interrupted: bool, quiet: bool) -> RunEnd {
     RunEnd::Interrupted
 }
 
-/// The text of a gas scene.
+/// The text of a gas scene (its options are the command line's flags, so a bad one is a
+/// usage error).
 pub fn scene_gas(o: &GasOptions) -> AppResult<String> {
-    Ok(gas_scene(o)?)
+    gas_scene(o).map_err(usage)
 }
 
 /// `bench gas`: one JSON line of throughput and memory; with `--engine both`, sequential
@@ -625,7 +918,7 @@ pub fn bench_gas(
     repeats: usize,
 ) -> AppResult<String> {
     check_repeats(engine_name, repeats)?;
-    let scene = parse_scene(&gas_scene(o)?, "<gas>")?;
+    let scene = parse_scene(&scene_gas(o)?, "<gas>")?;
     if engine_name == "both" {
         return bench_both(&scene, events, sector, repeats);
     }
@@ -638,7 +931,8 @@ pub fn bench_gas(
     run.begin_window();
     run.run_events(events, |_, _| {})?;
     let s = run.stats(Provenance {
-        engine: label,
+        engine: run.engine_kind().into(),
+        engine_choice: engine_choice(run.engine_kind(), &label),
         ..Provenance::default()
     });
     let peak = peak_rss();
@@ -649,6 +943,7 @@ pub fn bench_gas(
         "particles": s.particles,
         "seconds": s.wall_seconds,
         "engine": s.engine,
+        "engine_choice": s.engine_choice,
         "threads": s.threads,
         "peak_rss_bytes": peak,
         "bytes_per_particle": peak.zip(rss0).map(|(p, b)| (p.saturating_sub(b)) as f64 / s.particles as f64),
@@ -661,14 +956,13 @@ pub fn bench_gas(
 /// `--repeat` compares the engines, so it needs both of them, and at least one run each.
 fn check_repeats(engine_name: &str, repeats: usize) -> AppResult<()> {
     if repeats == 0 {
-        return Err("bench: --repeat must be at least 1".into());
+        return Err(usage("bench: --repeat must be at least 1"));
     }
     if repeats > 1 && engine_name != "both" {
-        return Err(format!(
+        return Err(usage(format!(
             "bench: --repeat {repeats} compares the two engines and needs --engine both, not \
              --engine {engine_name}"
-        )
-        .into());
+        )));
     }
     Ok(())
 }
@@ -876,8 +1170,7 @@ pub fn sweep(
                 eprintln!("wrote {}", f.display());
             }
         }
-        print!("{}", std::fs::read_to_string(&files[0])?);
-        return Ok(());
+        return emit(&std::fs::read_to_string(&files[0])?);
     }
     let spec = crate::pnt::sweep::SweepSpec {
         text,
@@ -895,8 +1188,7 @@ pub fn sweep(
             eprintln!("wrote {}", f.display());
         }
     }
-    print!("{}", std::fs::read_to_string(&files[0])?);
-    Ok(())
+    emit(&std::fs::read_to_string(&files[0])?)
 }
 
 /// `accuracy SUITE`: runs a work-precision suite, writes `accuracy.csv` and its plots into
@@ -917,6 +1209,5 @@ pub fn accuracy(suite: &str, out: &Path, quick: bool, quiet: bool) -> AppResult<
             eprintln!("wrote {}", f.display());
         }
     }
-    print!("{}", report.csv());
-    Ok(())
+    emit(&report.csv())
 }

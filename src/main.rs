@@ -1,7 +1,9 @@
 //! The `tps-devs` command line: parses arguments and calls the library, nothing more.
 //!
-//! Each subcommand is one variant of [`Command`] and one arm in [`run`]; errors go to stderr
-//! with a non-zero exit code.
+//! Each subcommand is one variant of [`Command`] and one arm in [`run`]. Exit status: 0 on
+//! success (and when stdout's reader has gone away, as `| head` does), 1 for a run that
+//! fails (a bad scene or checkpoint file, an error while running or writing), 2 for a wrong
+//! command line, 130 for a run stopped by Ctrl-C or SIGTERM. Errors go to stderr.
 
 use std::process::ExitCode;
 
@@ -33,8 +35,8 @@ enum Command {
     /// Runs a scene file (TPS, PNT if it has a [pnt] table, Cell-DEVS if it has a
     /// [celldevs] table) and writes its outputs.
     Run(RunCli),
-    /// Continues a TPS run from a checkpoint file to its goal (or the one given); stats
-    /// cover the whole run.
+    /// Continues a run (TPS or PNT) from a checkpoint file to its goal (or the one given);
+    /// stats cover the whole run.
     Resume(ResumeCli),
     /// Writes a scene to stdout: `gas` (periodic hard spheres) or `pnt` (the default PNT).
     #[command(subcommand)]
@@ -84,8 +86,8 @@ struct SweepCli {
     #[arg(long, default_value = "out")]
     out: std::path::PathBuf,
     /// Worker threads [default: available cores].
-    #[arg(long)]
-    threads: Option<usize>,
+    #[arg(long, value_parser = clap::value_parser!(u32).range(1..=1024))]
+    threads: Option<u32>,
     /// No progress lines on stderr.
     #[arg(long)]
     quiet: bool,
@@ -101,19 +103,20 @@ struct RunCli {
 
 #[derive(Args)]
 struct RunOpts {
-    /// sequential or parallel.
-    #[arg(long, default_value = "sequential")]
+    /// sequential; parallel (the sector engine, same trace); auto (the sector engine where
+    /// it pays, else sequential, saying why).
+    #[arg(long, default_value = "sequential", value_parser = ["sequential", "parallel", "auto"])]
     engine: String,
     /// Worker threads of the parallel engine [default: available cores].
     #[arg(long, value_parser = clap::value_parser!(u32).range(1..=1024))]
     threads: Option<u32>,
-    /// Simulated time to run after warm-up.
-    #[arg(long)]
+    /// Simulated time to run after warm-up [PNT default: the scene's pnt.until].
+    #[arg(long, allow_negative_numbers = true, conflicts_with = "events")]
     until: Option<f64>,
-    /// Physics events to run after warm-up.
+    /// Physics events to run after warm-up (TPS scenes) [default: 100000 without --until].
     #[arg(long)]
     events: Option<u64>,
-    /// Physics events to simulate before statistics start.
+    /// Physics events to simulate before statistics start (TPS scenes).
     #[arg(long, default_value_t = 0)]
     warmup: u64,
     /// Overrides the scene's seed.
@@ -132,14 +135,18 @@ struct RunOpts {
     #[arg(long)]
     quiet: bool,
     /// PNT scenes: write trajectory.xyz with a frame every T of simulated time.
-    #[arg(long, value_name = "T")]
+    #[arg(long, value_name = "T", allow_negative_numbers = true)]
     xyz_every: Option<f64>,
-    /// TPS scenes: write a checkpoint at every multiple of T of simulated time.
-    #[arg(long, value_name = "T")]
+    /// Write a checkpoint at every multiple of T of simulated time (TPS and PNT scenes).
+    #[arg(long, value_name = "T", allow_negative_numbers = true)]
     checkpoint_every: Option<f64>,
     /// Folder of the checkpoints [default: OUT/checkpoints].
     #[arg(long, value_name = "DIR")]
     checkpoint: Option<std::path::PathBuf>,
+    /// Run even if the outputs asked for are estimated to fill more than 10 GiB or 90% of
+    /// the free disk.
+    #[arg(long)]
+    force: bool,
 }
 
 #[derive(Args)]
@@ -147,7 +154,7 @@ struct ResumeCli {
     /// The checkpoint file.
     checkpoint_file: std::path::PathBuf,
     /// Simulated time after warm-up the whole run goes to (as `run --until`).
-    #[arg(long, conflicts_with = "events")]
+    #[arg(long, conflicts_with = "events", allow_negative_numbers = true)]
     until: Option<f64>,
     /// Physics events after warm-up the whole run goes to (as `run --events`).
     #[arg(long)]
@@ -159,7 +166,7 @@ struct ResumeCli {
     #[arg(long)]
     stats: Option<std::path::PathBuf>,
     /// Write further checkpoints at every T of simulated time from the resume.
-    #[arg(long, value_name = "T")]
+    #[arg(long, value_name = "T", allow_negative_numbers = true)]
     checkpoint_every: Option<f64>,
     /// Folder of further checkpoints [default: the run's].
     #[arg(long, value_name = "DIR")]
@@ -167,6 +174,10 @@ struct ResumeCli {
     /// No progress bar or summary on stderr.
     #[arg(long)]
     quiet: bool,
+    /// Run even if the outputs asked for are estimated to fill more than 10 GiB or 90% of
+    /// the free disk.
+    #[arg(long)]
+    force: bool,
 }
 
 impl RunOpts {
@@ -186,6 +197,7 @@ impl RunOpts {
             xyz_every: self.xyz_every,
             checkpoint_every: self.checkpoint_every,
             checkpoint: self.checkpoint.clone(),
+            force: self.force,
         }
     }
 }
@@ -195,21 +207,23 @@ struct GasCli {
     /// Number of particles.
     #[arg(long)]
     n: usize,
-    /// Packing fraction η = πρσ³/6.
-    #[arg(long)]
+    /// Packing fraction η = πρσ³/6, in (0, 0.74).
+    #[arg(long, allow_negative_numbers = true)]
     eta: f64,
+    /// The scene's seed: it keys every random draw (placement, velocities, impulses).
     #[arg(long, default_value_t = 1)]
     seed: u64,
     /// random or fcc (fcc needs N = 4k³).
-    #[arg(long, default_value = "random")]
+    #[arg(long, default_value = "random", value_parser = ["random", "fcc"])]
     lattice: String,
-    #[arg(long, default_value_t = 1.0)]
+    /// Temperature kT of the Maxwell–Boltzmann start velocities (and of the impulses).
+    #[arg(long, default_value_t = 1.0, allow_negative_numbers = true)]
     kt: f64,
     /// Random-impulse rate λ (none by default).
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     ri_rate: Option<f64>,
     /// Random-impulse memory α.
-    #[arg(long, default_value_t = 0.0)]
+    #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
     ri_alpha: f64,
 }
 
@@ -251,10 +265,12 @@ enum BenchCmd {
         #[arg(long, default_value_t = 1_000_000)]
         events: u64,
         /// sequential, parallel, auto, or both (sequential then parallel, compared).
-        #[arg(long, default_value = "sequential")]
+        #[arg(long, default_value = "sequential",
+              value_parser = ["sequential", "parallel", "auto", "both"])]
         engine: String,
-        #[arg(long)]
-        threads: Option<usize>,
+        /// Worker threads of the parallel engine [default: available cores].
+        #[arg(long, value_parser = clap::value_parser!(u32).range(1..=1024))]
+        threads: Option<u32>,
         /// With --engine both: time each engine this many times, alternating, and report
         /// the median speed-up (a shared machine's speed drifts between runs).
         #[arg(long, default_value_t = 1)]
@@ -264,15 +280,17 @@ enum BenchCmd {
     },
     /// A PNT scene (the default one unless --scene).
     Pnt {
+        /// The PNT scene file to time [default: the embedded default scene].
         #[arg(long)]
         scene: Option<std::path::PathBuf>,
         /// sequential, parallel (the sector engine) or both (one JSON line comparing them).
-        #[arg(long, default_value = "sequential")]
+        #[arg(long, default_value = "sequential", value_parser = ["sequential", "parallel", "both"])]
         engine: String,
-        #[arg(long)]
-        threads: Option<usize>,
+        /// Worker threads of the parallel engine [default: available cores].
+        #[arg(long, value_parser = clap::value_parser!(u32).range(1..=1024))]
+        threads: Option<u32>,
         /// Simulated time to run to (default: the scene's `pnt.until`).
-        #[arg(long)]
+        #[arg(long, allow_negative_numbers = true)]
         until: Option<f64>,
         /// With --engine both: time each engine this many times, alternating, and report
         /// the median speed-up.
@@ -284,13 +302,15 @@ enum BenchCmd {
     /// The Cell-DEVS nerve-terminal rule on a SIZE x SIZE grid: cell updates per second per
     /// engine, speed-up and whether the kernel traces match, as one JSON line.
     Celldevs {
-        #[arg(long, default_value_t = 512)]
+        /// Cells along each side of the grid.
+        #[arg(long, default_value_t = 512, value_parser = clap::value_parser!(i32).range(1..))]
         size: i32,
         /// sequential, parallel (the simultaneous-event engine) or both.
-        #[arg(long, default_value = "sequential")]
+        #[arg(long, default_value = "sequential", value_parser = ["sequential", "parallel", "both"])]
         engine: String,
-        #[arg(long)]
-        threads: Option<usize>,
+        /// Worker threads of the parallel engine [default: available cores].
+        #[arg(long, value_parser = clap::value_parser!(u32).range(1..=1024))]
+        threads: Option<u32>,
         /// Generations to time (an action potential at half of them).
         #[arg(long, default_value_t = 40)]
         until: u64,
@@ -307,10 +327,10 @@ struct SectorCli {
     #[arg(long)]
     sectors: Option<usize>,
     /// Displacement allowance near sector boundaries, in units of the reach [default: 0.35].
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     sector_delta: Option<f64>,
     /// A fixed window length in simulated time [default: adaptive].
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     sector_window: Option<f64>,
     /// Rebuild a failed window's sector models instead of continuing in forks of them
     /// (to measure what the forks save).
@@ -319,9 +339,9 @@ struct SectorCli {
 }
 
 impl SectorCli {
-    fn options(&self, threads: Option<usize>) -> tps_devs::tps::sector::SectorOptions {
+    fn options(&self, threads: Option<u32>) -> tps_devs::tps::sector::SectorOptions {
         tps_devs::tps::sector::SectorOptions {
-            threads,
+            threads: threads.map(|t| t as usize),
             sectors: self.sectors,
             delta: self.sector_delta,
             window: self.sector_window,
@@ -392,9 +412,10 @@ fn run(command: Option<Command>) -> Result<ExitCode, Box<dyn std::error::Error>>
             };
             return Ok(exit(app::run_default(&args)?));
         }
-        Some(Command::Devstone(args)) => {
-            println!("{}", devstone::run_devstone(&args.config())?.to_json_line())
-        }
+        Some(Command::Devstone(args)) => app::emit(&format!(
+            "{}\n",
+            devstone::run_devstone(&args.config())?.to_json_line()
+        ))?,
         Some(Command::Run(r)) => {
             let args = app::RunArgs {
                 stop: Some(tps_devs::interrupt::install()?),
@@ -411,12 +432,13 @@ fn run(command: Option<Command>) -> Result<ExitCode, Box<dyn std::error::Error>>
                 checkpoint_every: r.checkpoint_every,
                 checkpoint: r.checkpoint,
                 quiet: r.quiet,
+                force: r.force,
                 stop: Some(tps_devs::interrupt::install()?),
             };
             return Ok(exit(app::resume_file(&r.checkpoint_file, &args)?));
         }
-        Some(Command::Scene(SceneCmd::Gas(g))) => print!("{}", app::scene_gas(&g.options()?)?),
-        Some(Command::Scene(SceneCmd::Pnt)) => print!("{}", tps_devs::pnt::DEFAULT_SCENE),
+        Some(Command::Scene(SceneCmd::Gas(g))) => app::emit(&app::scene_gas(&g.options()?)?)?,
+        Some(Command::Scene(SceneCmd::Pnt)) => app::emit(tps_devs::pnt::DEFAULT_SCENE)?,
         Some(Command::Bench(BenchCmd::Gas {
             gas,
             events,
@@ -426,10 +448,8 @@ fn run(command: Option<Command>) -> Result<ExitCode, Box<dyn std::error::Error>>
             sector,
         })) => {
             let sector = sector.options(threads);
-            println!(
-                "{}",
-                app::bench_gas(&gas.options()?, events, &engine, &sector, repeat)?
-            )
+            let line = app::bench_gas(&gas.options()?, events, &engine, &sector, repeat)?;
+            app::emit(&format!("{line}\n"))?
         }
         Some(Command::Bench(BenchCmd::Pnt {
             scene,
@@ -440,10 +460,8 @@ fn run(command: Option<Command>) -> Result<ExitCode, Box<dyn std::error::Error>>
             sector,
         })) => {
             let sector = sector.options(threads);
-            println!(
-                "{}",
-                app::bench_pnt(scene.as_deref(), &engine, &sector, until, repeat)?
-            )
+            let line = app::bench_pnt(scene.as_deref(), &engine, &sector, until, repeat)?;
+            app::emit(&format!("{line}\n"))?
         }
         Some(Command::Bench(BenchCmd::Celldevs {
             size,
@@ -451,24 +469,56 @@ fn run(command: Option<Command>) -> Result<ExitCode, Box<dyn std::error::Error>>
             threads,
             until,
             repeat,
-        })) => println!(
-            "{}",
-            app::bench_celldevs(size, &engine, threads, until, repeat)?
-        ),
+        })) => {
+            let threads = threads.map(|t| t as usize);
+            let line = app::bench_celldevs(size, &engine, threads, until, repeat)?;
+            app::emit(&format!("{line}\n"))?
+        }
         Some(Command::Accuracy(a)) => app::accuracy(&a.suite, &a.out, a.quick, a.quiet)?,
         Some(Command::Sweep(s)) => app::sweep(
-            &s.scene, &s.param, &s.values, s.seeds, &s.out, s.threads, s.quiet,
+            &s.scene,
+            &s.param,
+            &s.values,
+            s.seeds,
+            &s.out,
+            s.threads.map(|t| t as usize),
+            s.quiet,
         )?,
     }
     Ok(ExitCode::SUCCESS)
 }
 
+/// Says where the outputs went that could not be written where asked, if any did: the run
+/// then fails (status 1), its results kept.
+fn report_fallbacks(code: ExitCode) -> ExitCode {
+    let moved = tps_devs::output::limits::redirected();
+    if moved.is_empty() {
+        return code;
+    }
+    eprintln!(
+        "error: {} output file(s) could not be written where asked and are here instead:",
+        moved.len()
+    );
+    for (asked, written) in &moved {
+        eprintln!("  {} -> {}", asked.display(), written.display());
+    }
+    ExitCode::FAILURE
+}
+
 fn main() -> ExitCode {
+    // An output that cannot be written where asked (after the checks before the run) goes
+    // here, so that a long run's results are not lost.
+    tps_devs::output::limits::set_fallback(
+        std::env::temp_dir().join(format!("tps-devs-fallback-{}", std::process::id())),
+    );
     match run(Cli::parse().command) {
-        Ok(code) => code,
+        Ok(code) => report_fallbacks(code),
+        // The reader of stdout has gone (`| head`): the outputs are written, and what is
+        // left to print has nobody to read it.
+        Err(e) if tps_devs::app::is_broken_pipe(e.as_ref()) => ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("error: {e}");
-            ExitCode::FAILURE
+            ExitCode::from(tps_devs::app::exit_status(e.as_ref()))
         }
     }
 }

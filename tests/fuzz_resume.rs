@@ -172,8 +172,10 @@ fn damaged_tps_checkpoints_resume_or_are_refused_without_a_panic() {
     std::fs::write(&scene, &text).unwrap();
     let scene = scene.to_str().unwrap();
     let good = checkpoint_of(&dir, scene, &["--until", "2", "--checkpoint-every", "1"]);
+    // Half a time unit on from the checkpoint at t = 1 (a goal the checkpoint is past is
+    // refused before the state is read).
     let args = ResumeArgs {
-        events: Some(50),
+        until: Some(1.5),
         checkpoint_every: Some(1e6),
         quiet: true,
         ..ResumeArgs::default()

@@ -77,6 +77,7 @@ fn stats_of(session: &mut Session) -> Value {
     serde_json::to_value(session.run.stats(Provenance {
         scene_hash: String::new(),
         engine: label,
+        engine_choice: None,
     }))
     .unwrap()
 }

@@ -14,7 +14,7 @@ use tps_devs::devs::{Atomic, Time};
 use tps_devs::output::{self, read_xyz};
 use tps_devs::pnt::observe::{run_pnt, run_pnt_model};
 use tps_devs::tps::msg::Msg;
-use tps_devs::tps::run::{Provenance, RunStats};
+use tps_devs::tps::run::RunStats;
 
 use crate::model::{Fault, PyModel};
 use crate::{error, ModelError, Parsed};
@@ -257,10 +257,7 @@ fn run_tps(
     if let Some(b) = bar {
         b.finish_and_clear();
     }
-    let stats = session.run.stats(Provenance {
-        scene_hash: scene.hash.clone(),
-        engine: session.plan.engine_label.clone(),
-    });
+    let stats = session.run.stats(app::tps_provenance(&scene, &session.plan));
     let mut files = Vec::new();
     if let Some(dir) = out {
         std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;

@@ -7,6 +7,7 @@
 //! without being committed). Temporary files still open are listed, so that a process about
 //! to exit at once (a second Ctrl-C) can remove them with [`remove_pending_temps`].
 
+use super::limits;
 use super::OutputError;
 use std::fs::{self, File, OpenOptions};
 use std::io::{self, BufWriter, Write};
@@ -64,6 +65,8 @@ pub fn write_atomic_bytes(path: &Path, bytes: &[u8]) -> Result<(), OutputError> 
 pub(crate) struct AtomicFile {
     target: PathBuf,
     file: BufWriter<File>,
+    /// Bytes already charged to the output limit (by a streaming writer, as it wrote).
+    charged: u64,
     // Declared after `file` so the handle is closed before the guard removes the file
     // (Windows cannot delete an open file).
     guard: TempGuard,
@@ -88,8 +91,22 @@ impl Drop for TempGuard {
 impl AtomicFile {
     /// Opens a new, uniquely named temporary file in `target`'s directory (creating the
     /// directory if needed). Same directory, because a rename is only atomic within one
-    /// file system.
+    /// file system. Where that fails and a fallback folder is set, the file goes there.
     pub(crate) fn create(target: &Path) -> Result<Self, OutputError> {
+        match Self::create_at(target) {
+            Ok(f) => Ok(f),
+            Err(e) => match limits::fallback_for(target) {
+                Some(alt) => {
+                    let f = Self::create_at(&alt)?;
+                    limits::note_redirect(target, &alt, &e);
+                    Ok(f)
+                }
+                None => Err(e),
+            },
+        }
+    }
+
+    fn create_at(target: &Path) -> Result<Self, OutputError> {
         let name = target
             .file_name()
             .ok_or_else(|| OutputError::new(target, "output path has no file name"))?;
@@ -110,6 +127,7 @@ impl AtomicFile {
                     return Ok(Self {
                         target: target.to_path_buf(),
                         file: BufWriter::new(f),
+                        charged: 0,
                         guard: TempGuard { temp, armed: true },
                     });
                 }
@@ -134,6 +152,14 @@ impl AtomicFile {
         &mut self.file
     }
 
+    /// Charges `bytes` written (or about to be) to the output limit now, for a writer that
+    /// streams over a long run; [`commit`](AtomicFile::commit) charges the rest.
+    pub(crate) fn charge(&mut self, bytes: u64) -> Result<(), OutputError> {
+        limits::charge(&self.target, bytes)?;
+        self.charged += bytes;
+        Ok(())
+    }
+
     /// The temporary file the bytes go to until commit.
     pub(crate) fn temp(&self) -> &Path {
         &self.guard.temp
@@ -152,20 +178,39 @@ impl AtomicFile {
             target,
             file,
             mut guard,
+            charged,
         } = self;
         let file = file
             .into_inner()
             .map_err(|e| OutputError::io(&target, "flushing", e.into_error()))?;
         file.sync_all()
             .map_err(|e| OutputError::io(&target, "syncing to disk", e))?;
+        let size = file
+            .metadata()
+            .map_err(|e| OutputError::io(&target, "reading the size of", e))?
+            .len();
+        limits::charge(&target, size.saturating_sub(charged))?;
         drop(file);
-        fs::rename(&guard.temp, &target).map_err(|e| {
-            OutputError::io(
+        if let Err(e) = fs::rename(&guard.temp, &target) {
+            let e = OutputError::io(
                 &target,
                 &format!("renaming {} over it", guard.temp.display()),
                 e,
-            )
-        })?;
+            );
+            // The bytes are whole in the temporary file: put them where they can go.
+            let Some(alt) = limits::fallback_for(&target) else {
+                return Err(e);
+            };
+            let mut copy = Self::create_at(&alt)?;
+            // The same bytes, charged once above.
+            copy.charged = size;
+            let mut src = File::open(&guard.temp)
+                .map_err(|e| OutputError::io(&guard.temp, "reopening", e))?;
+            io::copy(&mut src, copy.writer()).map_err(|e| OutputError::io(&alt, "writing", e))?;
+            copy.commit()?;
+            limits::note_redirect(&target, &alt, &e);
+            return Ok(());
+        }
         guard.armed = false;
         forget_pending(&guard.temp);
         sync_dir(&parent_dir(&target));

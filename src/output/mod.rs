@@ -12,6 +12,7 @@ mod cellgrid;
 mod csv;
 mod error;
 mod fonts;
+pub mod limits;
 mod numfmt;
 mod plot;
 mod snapshot;

@@ -1,14 +1,21 @@
-//! Extended XYZ trajectories, one frame per snapshot, readable by OVITO and ASE.
+//! Extended XYZ trajectories, one frame per snapshot, readable by ASE and OVITO.
 //!
 //! Each frame is an atom-count line, a key=value line
-//! (`Lattice="..." Origin="..." Properties=species:S:1:pos:R:3:radius:R:1:present:I:1 Time=... pbc="F F F"`)
-//! and one line per particle: species, x y z, radius, and `present` (0 once a particle has
-//! left the system, e.g. a fused vesicle). The atom count stays constant over the file,
-//! because viewers match particles across frames by their line order; removed particles stay
-//! as lines with `present = 0` rather than disappearing. `Lattice` lists the three cell
-//! vectors one after the other, as the convention asks. The file is written to a temporary
-//! file and renamed into place by [`XyzWriter::finish`], so an aborted run leaves no
-//! truncated trajectory.
+//! (`Lattice="..." Properties=species:S:1:pos:R:3:radius:R:1:present:I:1:name:S:1 Time=...
+//! SceneOrigin="..." pbc="F F F"`) and one line per particle: an element symbol, x y z,
+//! radius, `present` (0 once a particle has left the system, e.g. a fused vesicle) and the
+//! scene's species name. Readers take the first column for a chemical element, so it holds
+//! ASE's dummy symbol `X`, and the species name has a column of its own.
+//!
+//! The cell's corner is the origin of the file's coordinates: ASE ignores an `Origin` key,
+//! so positions are written relative to the corner, inside the cell `[0, L]³` that
+//! `Lattice` spans (its three vectors one after the other), and `SceneOrigin` says where
+//! the corner lies in the scene's coordinates. [`read_xyz`] adds it back.
+//!
+//! The atom count stays constant over the file, because viewers match particles across
+//! frames by their line order; removed particles stay as lines with `present = 0` rather
+//! than disappearing. The file is written to a temporary file and renamed into place by
+//! [`XyzWriter::finish`], so an aborted run leaves no truncated trajectory.
 
 use super::atomic::AtomicFile;
 use super::numfmt::format_f64;
@@ -17,10 +24,14 @@ use crate::devs::Fnv64;
 use std::io::{BufRead, BufReader, Read, Write};
 use std::path::{Path, PathBuf};
 
+/// The element symbol of every particle: ASE's dummy atom (the particles are not atoms).
+pub const SYMBOL: &str = "X";
+
 /// The simulation cell written on each frame's second line.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct XyzCell {
-    /// Corner of the cell (`Origin=`).
+    /// Corner of the cell in scene coordinates (`SceneOrigin=`; the file's coordinates
+    /// start there).
     pub origin: [f64; 3],
     /// The three cell vectors (`Lattice=`).
     pub vectors: [[f64; 3]; 3],
@@ -148,6 +159,7 @@ impl XyzWriter {
 
     /// Appends raw bytes, keeping the count and hash.
     fn put(&mut self, bytes: &[u8]) -> Result<(), OutputError> {
+        self.file.charge(bytes.len() as u64)?;
         self.file
             .writer()
             .write_all(bytes)
@@ -232,28 +244,33 @@ impl XyzWriter {
             }
         }
         let c = &self.cell;
+        let corner = c.origin;
         let v = |x: f64| format_f64(x);
         let lattice: Vec<String> = c.vectors.iter().flatten().map(|&x| v(x)).collect();
         let origin: Vec<String> = c.origin.iter().map(|&x| v(x)).collect();
         let pbc: Vec<&str> = c.pbc.iter().map(|&p| if p { "T" } else { "F" }).collect();
         let header = format!(
-            "{}\nLattice=\"{}\" Origin=\"{}\" Properties=species:S:1:pos:R:3:radius:R:1:present:I:1 Time={} pbc=\"{}\"\n",
+            "{}\nLattice=\"{}\" Properties=species:S:1:pos:R:3:radius:R:1:present:I:1:name:S:1 Time={} SceneOrigin=\"{}\" pbc=\"{}\"\n",
             self.atom_count,
             lattice.join(" "),
-            origin.join(" "),
             v(time),
+            origin.join(" "),
             pbc.join(" ")
         );
         self.put(header.as_bytes())?;
         let mut line = std::mem::take(&mut self.line);
         for a in atoms {
             line.clear();
-            line.push_str(a.species);
-            for x in a.pos.iter().chain(std::iter::once(&a.radius)) {
+            line.push_str(SYMBOL);
+            for (x, o) in a.pos.iter().zip(corner) {
                 line.push(' ');
-                line.push_str(&format_f64(*x));
+                line.push_str(&format_f64(x - o));
             }
-            line.push_str(if a.present { " 1\n" } else { " 0\n" });
+            line.push(' ');
+            line.push_str(&format_f64(a.radius));
+            line.push_str(if a.present { " 1 " } else { " 0 " });
+            line.push_str(a.species);
+            line.push('\n');
             if let Err(e) = self.put(line.as_bytes()) {
                 self.line = line;
                 return Err(e);
@@ -287,9 +304,23 @@ pub struct XyzFrame {
     pub time: Option<f64>,
     /// The whole second line.
     pub comment: String,
-    /// (species, position, radius, present) per atom; radius and present default to 0 and
-    /// true when a file has only the basic four columns.
+    /// (species, position, radius, present) per atom, positions in scene coordinates (the
+    /// file's plus `SceneOrigin`); the species is the `name` column where there is one,
+    /// else the first; radius and present default to 0 and true when a file has only the
+    /// basic four columns.
     pub atoms: Vec<(String, [f64; 3], f64, bool)>,
+}
+
+/// The three numbers of a `KEY="a b c"` entry of a frame's second line.
+fn triple(comment: &str, key: &str) -> Option<[f64; 3]> {
+    let rest = comment.split(&format!("{key}=\"")).nth(1)?;
+    let nums: Vec<f64> = rest
+        .split('"')
+        .next()?
+        .split_whitespace()
+        .map(|s| s.parse().ok())
+        .collect::<Option<_>>()?;
+    nums.try_into().ok()
 }
 
 /// Reads every frame of an XYZ file (basic or in this module's extended layout). Meant for
@@ -321,6 +352,7 @@ pub fn read_xyz(path: &Path) -> Result<Vec<XyzFrame>, OutputError> {
             .map_err(|_| bad(ln, format!("expected an atom count, found {count_line:?}")))?;
         let (_, comment) = next("comment")?
             .ok_or_else(|| bad(ln, "file ends before the frame's comment line".into()))?;
+        let origin = triple(&comment, "SceneOrigin").unwrap_or([0.0; 3]);
         let mut atoms = Vec::with_capacity(n);
         for k in 0..n {
             let (ln, l) = next("atom")?.ok_or_else(|| {
@@ -340,14 +372,19 @@ pub fn read_xyz(path: &Path) -> Result<Vec<XyzFrame>, OutputError> {
                 s.parse::<f64>()
                     .map_err(|_| bad(ln, format!("{s:?} is not a number")))
             };
-            let pos = [num(cols[1])?, num(cols[2])?, num(cols[3])?];
+            let pos = [
+                num(cols[1])? + origin[0],
+                num(cols[2])? + origin[1],
+                num(cols[3])? + origin[2],
+            ];
             let radius = cols.get(4).map(|s| num(s)).transpose()?.unwrap_or(0.0);
             let present = match cols.get(5) {
                 None | Some(&"1") => true,
                 Some(&"0") => false,
                 Some(s) => return Err(bad(ln, format!("present flag {s:?} is not 0 or 1"))),
             };
-            atoms.push((cols[0].to_string(), pos, radius, present));
+            let name = cols.get(6).unwrap_or(&cols[0]);
+            atoms.push((name.to_string(), pos, radius, present));
         }
         let time = comment
             .split_whitespace()
@@ -401,15 +438,23 @@ mod tests {
         );
         let c = &frames[1].comment;
         assert!(c.contains("Lattice=\"1000 0 0 0 1000 0 0 0 1000\""), "{c}");
-        assert!(c.contains("Origin=\"-500 -500 -500\""), "{c}");
+        assert!(c.contains(" SceneOrigin=\"-500 -500 -500\""), "{c}");
+        assert!(!c.contains(" Origin="), "ASE ignores Origin: {c}");
         assert!(
-            c.contains("Properties=species:S:1:pos:R:3:radius:R:1:present:I:1"),
+            c.contains("Properties=species:S:1:pos:R:3:radius:R:1:present:I:1:name:S:1"),
             "{c}"
         );
+        // On file: the dummy element, positions from the cell's corner, the species name.
+        let text = std::fs::read_to_string(&path).unwrap();
+        let line = text.lines().nth(2 + 7 + 2).unwrap();
+        assert_eq!(line, "X 502.25 499 500.0000002 20 0 vesicle");
         assert!(c.contains("pbc=\"F F F\""), "{c}");
         let (sp, pos, r, present) = &frames[1].atoms[2];
         assert_eq!(sp, "vesicle");
-        assert_eq!(*pos, [2.25, -1.0, 2e-7]);
+        // Scene coordinates again, to the rounding of a shift by 500.
+        for (got, want) in pos.iter().zip([2.25, -1.0, 2e-7]) {
+            assert!((got - want).abs() <= 500.0 * f64::EPSILON, "{pos:?}");
+        }
         assert_eq!(*r, 20.0);
         assert!(!present);
         assert!(frames[0].atoms.iter().all(|a| a.3));

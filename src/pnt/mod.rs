@@ -94,15 +94,7 @@ pub struct Pnt {
 impl Pnt {
     /// Reads the `[pnt]` table of `scene` and checks it against the scene.
     pub fn from_scene(scene: Scene) -> Result<Pnt, SceneError> {
-        let Some(table) = scene.spec.pnt.clone() else {
-            return Err(scene.error(
-                "pnt",
-                "this scene has no [pnt] table; it is not a nerve terminal",
-            ));
-        };
-        let spec: PntSpec = table
-            .try_into()
-            .map_err(|e: toml::de::Error| scene.error("pnt", e.message().to_owned()))?;
+        let spec: PntSpec = scene.pnt_table()?;
         let vesicle = scene.species_index(&spec.vesicle).ok_or_else(|| {
             scene.error("pnt.vesicle", format!("unknown species '{}'", spec.vesicle))
         })?;

@@ -697,6 +697,7 @@ fn drive(
     let stats = run.stats(Provenance {
         scene_hash: pnt.scene.hash.clone(),
         engine: o.engine_name.clone(),
+        engine_choice: None,
     });
     let (action_potentials, log) = run.log();
     let mut files = Vec::new();

@@ -2,8 +2,8 @@
 
 use glam::DVec3;
 
+use super::draw::{maxwell_velocity, uniform_point, Lattice};
 use super::hash::NeighbourHash;
-use super::spec::{maxwell_velocity, uniform_point, Lattice};
 use crate::tps::build::ParticleInit;
 use crate::tps::theory;
 use crate::tps::world::{Space, World};

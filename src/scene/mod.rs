@@ -2,6 +2,7 @@
 //! write scenes (hard-sphere gas). A scene names only what it uses; unknown keys and
 //! impossible values are rejected with the file, the key and the reason.
 
+pub mod draw;
 pub mod gas;
 pub mod hash;
 pub mod locate;

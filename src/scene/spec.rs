@@ -8,11 +8,11 @@ use std::sync::Arc;
 use glam::DVec3;
 use serde::{Deserialize, Serialize};
 
+pub use super::draw::{maxwell_velocity, uniform_point, Lattice};
 use crate::devs::Fnv64;
 use crate::tps::build::{ParticleInit, System, TetherInit};
 use crate::tps::kinetics::{binding_probability, on_rate, tether_off_rate, Mobility};
 use crate::tps::msg::TetherEnd;
-use crate::tps::rng::{keyed_rng, standard_normal3, uniform01, DrawKind};
 use crate::tps::world::{BindingRule, RandomImpulses, Space, Species, WallBinding, World};
 
 /// A scene error: which file, which key, and why.
@@ -128,13 +128,6 @@ pub struct ParticleSpec {
     pub position: [f64; 3],
     #[serde(default, deserialize_with = "exact")]
     pub velocity: [f64; 3],
-}
-
-#[derive(Debug, Clone, Copy, Deserialize, Serialize, PartialEq, Eq)]
-#[serde(rename_all = "lowercase")]
-pub enum Lattice {
-    Random,
-    Fcc,
 }
 
 #[derive(Debug, Clone, Deserialize, Serialize, PartialEq)]
@@ -266,6 +259,8 @@ pub struct Scene {
     pub system: System,
     /// FNV-1a-64 of the scene text, as 16 hex digits.
     pub hash: String,
+    /// The scene text, so that errors found above this layer can name their line.
+    pub text: Arc<str>,
 }
 
 impl Scene {
@@ -275,6 +270,32 @@ impl Scene {
             .iter()
             .position(|s| s.name == name)
             .map(|i| i as u16)
+    }
+
+    /// The `[pnt]` table read as `T`. Its errors name the line in the scene text, as the
+    /// scene's own do (the parsed table keeps no positions, so a failure is read again from
+    /// the text).
+    pub fn pnt_table<T: serde::de::DeserializeOwned>(&self) -> Result<T, SceneError> {
+        // Read only for its error, which carries a position.
+        #[derive(Deserialize)]
+        #[allow(dead_code)]
+        struct Doc<T> {
+            pnt: T,
+        }
+        let Some(table) = self.spec.pnt.clone() else {
+            return Err(self.error(
+                "pnt",
+                "this scene has no [pnt] table; it is not a nerve terminal",
+            ));
+        };
+        table.try_into().map_err(
+            |e: toml::de::Error| match toml::from_str::<Doc<T>>(&self.text) {
+                Err(located) if located.span().is_some() => {
+                    located_error(&self.text, &self.file, &located)
+                }
+                _ => self.error("pnt", e.message().to_owned()),
+            },
+        )
     }
 
     pub fn error(&self, key: impl Into<String>, reason: impl Into<String>) -> SceneError {
@@ -299,39 +320,64 @@ pub fn load_scene(path: &Path) -> Result<Scene, SceneError> {
 
 /// Parses and validates scene text; `file` names it in errors.
 pub fn parse_scene(text: &str, file: &str) -> Result<Scene, SceneError> {
-    let err = |key: &str, reason: String| SceneError {
-        file: file.to_owned(),
-        key: key.to_owned(),
-        reason,
-    };
-    let spec: SceneSpec = toml::from_str(text).map_err(|e| {
-        let msg = e.message().to_owned();
-        match e.span() {
-            Some(s) => {
-                let missing = msg
-                    .strip_prefix("missing field `")
-                    .and_then(|m| m.split('`').next());
-                // An empty span at the start is the whole document (a missing top-level key).
-                let key = if s.start == 0 && s.end == 0 {
-                    missing.unwrap_or_default().to_owned()
-                } else {
-                    super::locate::key_path(text, s.start, missing)
-                };
-                let line = super::locate::line_of(text, s.start);
-                err(&key, format!("line {line}: {msg}"))
-            }
-            None => err("", msg),
-        }
-    })?;
-    let system = validate(&spec, file)?;
+    parse_scene_with_seed(text, file, None)
+}
+
+/// As [`parse_scene`], with the scene's seed replaced by `seed` if given. Errors still name
+/// the lines of `text`; the hash is of the text with the seed written in.
+pub fn parse_scene_with_seed(
+    text: &str,
+    file: &str,
+    seed: Option<u64>,
+) -> Result<Scene, SceneError> {
+    let mut spec: SceneSpec = toml::from_str(text).map_err(|e| located_error(text, file, &e))?;
     let mut h = Fnv64::new();
-    h.write(text.as_bytes());
+    match seed {
+        Some(s) => {
+            spec.seed = s;
+            let seeded = toml::to_string(&spec).map_err(|e| SceneError {
+                file: file.to_owned(),
+                key: "seed".into(),
+                reason: e.to_string(),
+            })?;
+            h.write(seeded.as_bytes());
+        }
+        None => h.write(text.as_bytes()),
+    }
+    let system = validate(&spec, file)?;
     Ok(Scene {
         file: file.to_owned(),
         spec,
         system,
         hash: crate::devs::hex16(h.finish()),
+        text: text.into(),
     })
+}
+
+/// A TOML error in `text` as a scene error naming its key and line.
+fn located_error(text: &str, file: &str, e: &toml::de::Error) -> SceneError {
+    let msg = e.message().to_owned();
+    let (key, reason) = match e.span() {
+        Some(s) => {
+            let missing = msg
+                .strip_prefix("missing field `")
+                .and_then(|m| m.split('`').next());
+            // An empty span at the start is the whole document (a missing top-level key).
+            let key = if s.start == 0 && s.end == 0 {
+                missing.unwrap_or_default().to_owned()
+            } else {
+                super::locate::key_path(text, s.start, missing)
+            };
+            let line = super::locate::line_of(text, s.start);
+            (key, format!("line {line}: {msg}"))
+        }
+        None => (String::new(), msg),
+    };
+    SceneError {
+        file: file.to_owned(),
+        key,
+        reason,
+    }
 }
 
 /// `v` if it is finite and `ok`, else an error naming the file and key with `rule`.
@@ -665,10 +711,15 @@ fn validate(spec: &SceneSpec, file: &str) -> Result<System, SceneError> {
         check_nonneg(file, &key("kt"), g.kt)?;
         let within = match &g.within {
             None => None,
-            Some(w) => Some((
-                vec3(file, &key("within.center"), w.center)?,
-                check_positive(file, &key("within.radius"), w.radius)?,
-            )),
+            Some(w) => {
+                let c = vec3(file, &key("within.center"), w.center)?;
+                let rad = check_positive(file, &key("within.radius"), w.radius)?;
+                let r = world.species[s as usize].radius;
+                if let Some(why) = region_misses_space(&world.space, c, rad, r) {
+                    return Err(err(key("within"), why));
+                }
+                Some((c, rad))
+            }
         };
         super::gas::generate(
             &world,
@@ -681,6 +732,19 @@ fn validate(spec: &SceneSpec, file: &str) -> Result<System, SceneError> {
             &mut particles,
         )
         .map_err(|reason| err(key("count"), reason))?;
+    }
+    if particles.is_empty() {
+        let key = if spec.generate.is_empty() {
+            "particles"
+        } else {
+            "generate"
+        };
+        return Err(err(
+            key.into(),
+            "the scene has no particles: give [[particles]] or a [[generate]] table with a \
+             count above 0"
+                .into(),
+        ));
     }
     // Tethers.
     let mut tethers = Vec::new();
@@ -953,6 +1017,57 @@ fn binding_rates(
     Ok((p, off))
 }
 
+/// Why no particle of radius `r` can have its centre both in the region of centre `c` and
+/// radius `rad` (a generator's `within`) and inside `space`, if none can.
+fn region_misses_space(space: &Space, c: DVec3, rad: f64, r: f64) -> Option<String> {
+    if rad < r {
+        return Some(format!(
+            "the region's radius {rad} is smaller than the particles' radius {r}"
+        ));
+    }
+    // The nearest centre the space allows, and what the space is, for the message.
+    let (nearest, what) = match *space {
+        Space::Sphere { center, radius } => {
+            let d = c - center;
+            let room = (radius - r).max(0.0);
+            let p = if d.length() <= room {
+                c
+            } else {
+                center + d.normalize_or_zero() * room
+            };
+            (
+                p,
+                format!(
+                    "the compartment (a sphere of centre {} and radius {radius})",
+                    show(center)
+                ),
+            )
+        }
+        Space::Box { size, periodic } => {
+            let p = DVec3::from_array(std::array::from_fn(|a| {
+                if periodic[a] {
+                    c[a]
+                } else {
+                    c[a].clamp(r, (size[a] - r).max(r))
+                }
+            }));
+            (p, format!("the box (of size {})", show(size)))
+        }
+    };
+    ((nearest - c).length() > rad - r).then(|| {
+        format!(
+            "the region (centre {}, radius {rad}) lies outside {what}: no particle of \
+             radius {r} fits in both",
+            show(c)
+        )
+    })
+}
+
+/// A point as a scene file writes it.
+fn show(v: DVec3) -> String {
+    format!("[{}, {}, {}]", v.x, v.y, v.z)
+}
+
 /// Rejects particles outside the walls and overlapping pairs.
 fn check_placement(
     world: &World,
@@ -1045,23 +1160,4 @@ fn check_placement(
         }
     }
     Ok(())
-}
-
-/// Maxwell–Boltzmann velocity of particle `i` at `kt`, keyed by the seed and its index.
-pub fn maxwell_velocity(seed: u64, i: u64, kt: f64, mass: f64) -> DVec3 {
-    if kt == 0.0 || mass.is_infinite() {
-        return DVec3::ZERO;
-    }
-    let mut rng = keyed_rng(seed, DrawKind::Velocity, i, 0, 0);
-    standard_normal3(&mut rng) * (kt / mass).sqrt()
-}
-
-/// A uniform point in the unit cube, keyed.
-pub fn uniform_point(seed: u64, stream: u64, i: u64, attempt: u64) -> DVec3 {
-    let mut rng = keyed_rng(seed, DrawKind::Placement, stream, i, attempt);
-    DVec3::new(
-        uniform01(&mut rng),
-        uniform01(&mut rng),
-        uniform01(&mut rng),
-    )
 }

@@ -275,6 +275,7 @@ pub(crate) fn window_stats(w: &Window, end: WindowEnd<'_>, provenance: Provenanc
         scene_hash: provenance.scene_hash,
         seed: end.world.seed,
         engine: provenance.engine,
+        engine_choice: provenance.engine_choice,
         threads: end.threads,
         parallel: None,
         interrupted: false,
@@ -611,7 +612,10 @@ fn kinetics(world: &World, parts: &[Particle]) -> (f64, DVec3, f64) {
 #[derive(Clone, Debug, Default)]
 pub struct Provenance {
     pub scene_hash: String,
+    /// The engine that ran: `sequential` or `parallel`.
     pub engine: String,
+    /// How `--engine auto` chose it, where it did.
+    pub engine_choice: Option<String>,
 }
 
 /// A run's statistics, as `stats.json` holds them. Non-finite values are null.
@@ -647,6 +651,9 @@ pub struct RunStats {
     pub scene_hash: String,
     pub seed: u64,
     pub engine: String,
+    /// How `--engine auto` chose the engine (absent where no choice was made).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub engine_choice: Option<String>,
     pub threads: usize,
     /// The sector-parallel engine's own figures; absent for sequential runs.
     #[serde(skip_serializing_if = "Option::is_none")]
