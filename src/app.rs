@@ -73,7 +73,6 @@ pub fn until_arg(t: f64) -> AppResult<f64> {
     }
 }
 
-
 /// How a run was asked to go.
 #[derive(Clone, Debug)]
 pub struct RunArgs {

@@ -257,7 +257,9 @@ fn run_tps(
     if let Some(b) = bar {
         b.finish_and_clear();
     }
-    let stats = session.run.stats(app::tps_provenance(&scene, &session.plan));
+    let stats = session
+        .run
+        .stats(app::tps_provenance(&scene, &session.plan));
     let mut files = Vec::new();
     if let Some(dir) = out {
         std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
