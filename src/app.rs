@@ -624,16 +624,43 @@ fn drive_session(
     quiet: bool,
 ) -> AppResult<RunEnd> {
     session.run.set_stop(stop);
-    let bar = (!quiet).then(indicatif::ProgressBar::new_spinner);
+    let bar = (!quiet).then(progress_bar);
+    let goal = session.plan.goal;
+    let warmup_target = session.plan.warmup_target;
+    // Where the goal counts from: the statistics window's start, once the warm-up is over.
+    let mut start = session.windowed.then(|| {
+        let w = session.run.window_state();
+        (w.t.as_f64(), w.physics_events)
+    });
+    let began = (std::time::Instant::now(), session.run.physics_events());
     let progress = |t: Time, events: u64| {
-        if let Some(b) = &bar {
-            b.set_message(format!("t = {:.4}, {events} physics events", t.as_f64()));
-            b.tick();
+        let Some(b) = &bar else { return };
+        let t = t.as_f64();
+        if start.is_none() && events >= warmup_target {
+            start = Some((t, events));
+        }
+        let rate = events.saturating_sub(began.1) as f64 / began.0.elapsed().as_secs_f64();
+        match start {
+            Some(from) => {
+                b.set_position((goal_fraction(goal, from, t, events) * 1000.0) as u64);
+                b.set_message(format!("t = {t:.4}, {events} physics events, {rate:.3e}/s"));
+            }
+            None => b.set_message(format!(
+                "warm-up: {events} of {warmup_target} physics events, {rate:.3e}/s"
+            )),
         }
     };
     session.drive(progress)?;
     if let Some(b) = bar {
         b.finish_and_clear();
+    }
+    let say = |p: &Path| {
+        if !quiet {
+            eprintln!("wrote {}", p.display());
+        }
+    };
+    for p in &session.written {
+        say(p);
     }
     if session.run.interrupted() {
         write_final_checkpoint(&mut session, quiet)?;
@@ -642,14 +669,18 @@ fn drive_session(
     let stats = session.run.stats(tps_provenance(scene, plan));
     let text = serde_json::to_string_pretty(&stats)? + "\n";
     std::fs::create_dir_all(&plan.out).map_err(|e| format!("{}: {e}", plan.out.display()))?;
-    output::write_atomic_bytes(&plan.out.join("stats.json"), text.as_bytes())?;
+    let path = plan.out.join("stats.json");
+    output::write_atomic_bytes(&path, text.as_bytes())?;
+    say(&path);
     if let Some(p) = &plan.stats {
         output::write_atomic_bytes(p, text.as_bytes())?;
+        say(p);
     }
     if let Some(p) = &plan.trace {
         let mut bytes = Vec::new();
         session.run.trace().write_bytes(&mut bytes)?;
         output::write_atomic_bytes(p, &bytes)?;
+        say(p);
     }
     emit(&format!("{}\n", serde_json::to_string(&stats)?))?;
     Ok(end_of(stats.interrupted, quiet))
@@ -663,6 +694,29 @@ pub fn tps_provenance(scene: &Scene, plan: &RunPlan) -> Provenance {
         engine: plan.engine.clone(),
         engine_choice: engine_choice(&plan.engine, &plan.engine_label),
     }
+}
+
+/// The bar of a run toward its goal: the fraction done (in thousandths), the time left and a
+/// message of the run's time, events and speed.
+fn progress_bar() -> indicatif::ProgressBar {
+    let b = indicatif::ProgressBar::new(1000);
+    b.set_style(
+        indicatif::ProgressStyle::with_template("{bar:40} {percent:>3}% {msg}, {eta} left")
+            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+    );
+    b
+}
+
+/// How far a TPS run at time `t` with `events` physics events has come toward `goal`,
+/// counted from `from` (the time and event count where the statistics window began), from
+/// 0 to 1.
+pub fn goal_fraction(goal: Goal, from: (f64, u64), t: f64, events: u64) -> f64 {
+    let f = match goal {
+        Goal::Until(dt) if dt > 0.0 => (t - from.0) / dt,
+        Goal::Events(n) if n > 0 => events.saturating_sub(from.1) as f64 / n as f64,
+        _ => 1.0,
+    };
+    f.clamp(0.0, 1.0)
 }
 
 /// Writes the final checkpoint of an interrupted TPS run, before its outputs, into the
@@ -1209,4 +1263,19 @@ pub fn accuracy(suite: &str, out: &Path, quick: bool, quiet: bool) -> AppResult<
         }
     }
     emit(&report.csv())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_progress_of_a_run_counts_from_the_end_of_its_warm_up() {
+        let from = (2.0, 1000);
+        assert_eq!(goal_fraction(Goal::Until(4.0), from, 3.0, 5000), 0.25);
+        assert_eq!(goal_fraction(Goal::Until(4.0), from, 7.0, 5000), 1.0);
+        assert_eq!(goal_fraction(Goal::Events(400), from, 9.0, 1100), 0.25);
+        assert_eq!(goal_fraction(Goal::Events(400), from, 9.0, 900), 0.0);
+        assert_eq!(goal_fraction(Goal::Events(0), from, 9.0, 900), 1.0);
+    }
 }

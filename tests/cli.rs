@@ -546,3 +546,30 @@ fn outputs_estimated_past_the_disk_limit_are_refused_unless_forced() {
     assert!(total <= 200_000, "{total} bytes written");
     assert_status(&limited(&["--force"]), 0, "the same run forced");
 }
+
+#[test]
+fn a_tps_run_names_each_file_it_writes() {
+    let dir = scratch("wrote");
+    let gas = gas_scene(&dir);
+    let out = dir.join("out");
+    let trace = dir.join("trace.bin");
+    let o = tps(&[
+        "run",
+        gas.to_str().unwrap(),
+        "--until",
+        "1",
+        "--checkpoint-every",
+        "0.5",
+        "--trace",
+        trace.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_status(&o, 0, "a TPS run");
+    let e = stderr(&o);
+    for f in [out.join("stats.json"), trace] {
+        assert!(e.contains(&format!("wrote {}", f.display())), "{e}");
+    }
+    let checkpoints = e.lines().filter(|l| l.ends_with(".tpsck")).count();
+    assert_eq!(checkpoints, 2, "{e}");
+}

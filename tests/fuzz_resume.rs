@@ -172,10 +172,14 @@ fn damaged_tps_checkpoints_resume_or_are_refused_without_a_panic() {
     std::fs::write(&scene, &text).unwrap();
     let scene = scene.to_str().unwrap();
     let good = checkpoint_of(&dir, scene, &["--until", "2", "--checkpoint-every", "1"]);
-    // Half a time unit on from the checkpoint at t = 1 (a goal the checkpoint is past is
-    // refused before the state is read).
+    // The goal is where the checkpoint stands (a goal it is past is refused before its
+    // state is used): the case reads, checks and builds the models from the damaged state.
+    let file = dir.join("good.tpsck");
+    std::fs::write(&file, &good).unwrap();
+    let (session, _) = tps_devs::app::resume_session(&file, &ResumeArgs::default()).unwrap();
+    let here = session.run.physics_events() - session.run.window_state().physics_events;
     let args = ResumeArgs {
-        until: Some(1.5),
+        events: Some(here),
         checkpoint_every: Some(1e6),
         quiet: true,
         ..ResumeArgs::default()
