@@ -291,6 +291,7 @@ pub fn pnt_run(scene: Scene, text: &str, args: &RunArgs) -> AppResult<(Pnt, PntR
     }
     let until = args.until.map(until_arg).transpose()?;
     let seed = args.seed;
+    scene.require_particles()?;
     let pnt = Pnt::from_scene(scene)?;
     warn_late_snapshots(&pnt, until.unwrap_or(pnt.spec.until));
     let plan = PntPlan {
@@ -502,6 +503,7 @@ pub fn tps_session(scene: &Scene, text: &str, args: &RunArgs) -> AppResult<Sessi
             scene.file
         )));
     }
+    scene.require_particles()?;
     let every = checkpoint_period(args.checkpoint_every, args.checkpoint.as_deref())?;
     let goal = match (args.until, args.events) {
         (Some(_), Some(_)) => return Err(usage("give --until or --events, not both")),

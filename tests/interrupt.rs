@@ -127,6 +127,8 @@ fn sigterm_stops_a_pnt_run_and_writes_whole_outputs() {
         "--xyz-every",
         "50",
         "--quiet",
+        // A run this long would write more than the disk limit: it is stopped long before.
+        "--force",
     ]);
     std::thread::sleep(Duration::from_millis(2000));
     signal(&c, "-TERM");
@@ -166,6 +168,7 @@ fn a_second_signal_exits_at_once_without_leaving_a_temporary_file() {
         "--xyz-every",
         "1",
         "--quiet",
+        "--force",
     ]);
     let t0 = Instant::now();
     while hidden(&out).is_empty() && t0.elapsed() < Duration::from_secs(30) {

@@ -298,6 +298,24 @@ impl Scene {
         )
     }
 
+    /// An error unless the scene has a particle: what a run needs (a scene without any is
+    /// valid to build models from, but a run of it measures nothing).
+    pub fn require_particles(&self) -> Result<(), SceneError> {
+        if self.system.n() > 0 {
+            return Ok(());
+        }
+        let key = if self.spec.generate.is_empty() {
+            "particles"
+        } else {
+            "generate"
+        };
+        Err(self.error(
+            key,
+            "the scene has no particles: give [[particles]] or a [[generate]] table with a \
+             count above 0",
+        ))
+    }
+
     pub fn error(&self, key: impl Into<String>, reason: impl Into<String>) -> SceneError {
         SceneError {
             file: self.file.clone(),
@@ -732,19 +750,6 @@ fn validate(spec: &SceneSpec, file: &str) -> Result<System, SceneError> {
             &mut particles,
         )
         .map_err(|reason| err(key("count"), reason))?;
-    }
-    if particles.is_empty() {
-        let key = if spec.generate.is_empty() {
-            "particles"
-        } else {
-            "generate"
-        };
-        return Err(err(
-            key.into(),
-            "the scene has no particles: give [[particles]] or a [[generate]] table with a \
-             count above 0"
-                .into(),
-        ));
     }
     // Tethers.
     let mut tethers = Vec::new();
