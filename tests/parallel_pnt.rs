@@ -100,25 +100,17 @@ fn assert_same(seq: &PntResult, par: &PntResult, what: &str) {
     assert_eq!(s.detachments, p.detachments, "{what}: detachments");
     assert_eq!(seq.action_potentials, par.action_potentials, "{what}: APs");
     assert_eq!(seq.samples.len(), par.samples.len(), "{what}: samples");
+    // Every field of every sample, bit for bit: the row of series.csv holds them all.
+    let columns = tps_devs::pnt::observe::SERIES_COLUMNS;
     for (a, b) in seq.samples.iter().zip(&par.samples) {
-        assert_eq!(a.docked, b.docked, "{what}: docked at {}", a.t);
-        assert_eq!(
-            a.released_total, b.released_total,
-            "{what}: released at {}",
-            a.t
-        );
-        assert_eq!(
-            a.recycled_total, b.recycled_total,
-            "{what}: recycled at {}",
-            a.t
-        );
-        assert_eq!(
-            a.mean_normalized_distance.to_bits(),
-            b.mean_normalized_distance.to_bits(),
-            "{what}: distance at {}",
-            a.t
-        );
-        assert_eq!(a.clusters, b.clusters, "{what}: clusters at {}", a.t);
+        for ((x, y), name) in a.row().iter().zip(b.row()).zip(columns) {
+            assert_eq!(
+                x.to_bits(),
+                y.to_bits(),
+                "{what}: {name} at {}: {x} vs {y}",
+                a.t
+            );
+        }
     }
 }
 

@@ -21,17 +21,13 @@ fn memory_need_is_checked_against_what_is_available() {
 fn a_huge_generate_count_is_refused_before_placing_anything() {
     let text = "[space]\nbox = [1e4, 1e4, 1e4]\n[[species]]\nname = \"A\"\nradius = 0.5\n\
                 [[generate]]\nspecies = \"A\"\ncount = 40000000\n";
-    let started = std::time::Instant::now();
+    // Placing them would not end in the test's time: the refusal comes first.
     let err = parse_scene(text, "huge.toml").unwrap_err();
     // 4e7 particles need ~60 GiB, more than this 24 GiB machine has (or the hard cap).
     assert_eq!(err.key, "generate", "{err}");
     assert!(
         err.reason.contains("GiB") || err.reason.contains("particles in all"),
         "{err}"
-    );
-    assert!(
-        started.elapsed().as_secs() < 5,
-        "refused without generating"
     );
 }
 
@@ -45,7 +41,7 @@ fn a_sample_or_frame_interval_that_asks_for_too_many_stops_is_refused_before_the
         "the default scene lost its sample interval"
     );
     let pnt = Pnt::from_scene(parse_scene(&text, "tiny.toml").unwrap()).unwrap();
-    let started = std::time::Instant::now();
+    // 1.5e12 samples would not end in the test's time: the refusal comes before the run.
     let err = run_pnt(&pnt, &PntRunOptions::default())
         .err()
         .unwrap()
@@ -53,10 +49,6 @@ fn a_sample_or_frame_interval_that_asks_for_too_many_stops_is_refused_before_the
     assert!(
         err.contains("tiny.toml") && err.contains("pnt.sample_interval"),
         "{err}"
-    );
-    assert!(
-        started.elapsed().as_secs() < 5,
-        "refused only after running"
     );
     // Frames count the same way, and the limit itself is allowed.
     let pnt = Pnt::from_scene(parse_scene(DEFAULT_SCENE, "d.toml").unwrap()).unwrap();

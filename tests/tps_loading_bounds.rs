@@ -21,7 +21,10 @@ fn heavy_and_light(restitution_time: f64, space: &str) -> String {
     )
 }
 
-fn check(restitution_time: f64, space: &str) {
+/// Runs 30 000 events of the heavy–light scene, checking the energy bound after every
+/// thousand and the overlap; returns the loads made. With restitution time 0 (exact
+/// collisions, no loading) the energy must also not fall, beyond rounding.
+fn check(restitution_time: f64, space: &str) -> u64 {
     let sc = scene(&heavy_and_light(restitution_time, space));
     let mut run = start(&sc);
     let (e0, _, _) = kinetics(&run);
@@ -35,25 +38,35 @@ fn check(restitution_time: f64, space: &str) {
             "restitution time {restitution_time}, {space}: kinetic energy {e0} -> {e} after {} events",
             1000 * (k + 1)
         );
+        if restitution_time == 0.0 {
+            assert!(
+                e >= e0 * (1.0 - 1e-9),
+                "exact collisions, {space}: kinetic energy {e0} -> {e} after {} events",
+                1000 * (k + 1)
+            );
+        }
         g.merge(geometry(&run, t));
     }
     assert!(g.overlap < 1e-9, "{g:?}");
+    run.responder().stats().loads
 }
 
 #[test]
 fn exact_loading_keeps_the_energy() {
-    // Restitution time 0 is exact collisions: passes.
-    check(0.0, "sphere = { radius = 6.0 }");
+    // Restitution time 0 is exact collisions: no load is made, and the energy stays.
+    assert_eq!(check(0.0, "sphere = { radius = 6.0 }"), 0);
 }
 
 #[test]
-
 fn loading_never_creates_energy() {
-    check(0.05, "sphere = { radius = 6.0 }");
-    check(
+    // Each scene loads, so the bound is tested where loads and restitutions happen.
+    let loads = check(0.05, "sphere = { radius = 6.0 }");
+    assert!(loads > 100, "only {loads} loads in the sphere");
+    let loads = check(
         0.5,
         "box = [10.0, 10.0, 10.0]\nperiodic = [true, true, true]",
     );
+    assert!(loads > 100, "only {loads} loads in the box");
 }
 
 #[test]

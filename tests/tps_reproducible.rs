@@ -1,12 +1,14 @@
-//! The physics trace is a function of the scene and its seed only: the same run twice, or
-//! on the parallel engine with any threshold, commits the identical trace (hash and
-//! counts); another seed gives another trace.
+//! The physics trace is a function of the scene and its seed only: the same run twice, on
+//! the simultaneous-event engine with any threshold, or on the sector engine with any
+//! number of threads, commits the identical trace (hash and counts); another seed gives
+//! another trace.
 
 mod tps_support;
 
 use tps_devs::devs::Engine;
 use tps_devs::scene::Scene;
 use tps_devs::tps::run::{Provenance, TpsRun};
+use tps_devs::tps::sector::{SectorOptions, SectorRun};
 use tps_support::*;
 
 /// Random impulses, binding with an off-rate and walls: every source of randomness and
@@ -25,6 +27,24 @@ fn busy(seed: u64) -> Scene {
 
 fn run(sc: &Scene, engine: Engine, events: u64) -> (String, u64, u64, u64, f64) {
     let mut r = TpsRun::new(sc.system.build("TPS"), engine, false).unwrap();
+    r.run_events(events, |_| {}).unwrap();
+    let s = r.stats(Provenance::default());
+    (
+        s.trace_hash,
+        s.events,
+        s.attachments,
+        s.impulses,
+        r.now().as_f64(),
+    )
+}
+
+/// As [`run`], on the sector engine with `threads` threads (one sector each).
+fn run_sectors(sc: &Scene, threads: usize, events: u64) -> (String, u64, u64, u64, f64) {
+    let opts = SectorOptions {
+        threads: Some(threads),
+        ..SectorOptions::default()
+    };
+    let mut r = SectorRun::new(&sc.system, &opts, false).unwrap();
     r.run_events(events, |_| {}).unwrap();
     let s = r.stats(Provenance::default());
     (
@@ -61,6 +81,13 @@ fn same_scene_same_trace_on_every_engine() {
         run(&sc, Engine::Sequential, 2_000),
         "parallel, threshold 1"
     );
+    for threads in [1, 2, 3] {
+        assert_eq!(
+            run_sectors(&sc, threads, 30_000),
+            seq,
+            "sector engine, {threads} threads"
+        );
+    }
     let other = run(&busy(4), Engine::Sequential, 30_000);
     assert_ne!(other.0, seq.0, "another seed must give another trace");
 }
