@@ -7,7 +7,12 @@
 use std::path::{Path, PathBuf};
 
 /// The docs this check covers; add a doc here once it describes the software as it is.
-const DOCS: &[&str] = &["README.md", "docs/accuracy.md", "docs/architecture.md"];
+const DOCS: &[&str] = &[
+    "README.md",
+    "docs/accuracy.md",
+    "docs/architecture.md",
+    "docs/tps.md",
+];
 
 /// Source files whose comments are being rewritten with the code they describe, left out of
 /// the comment check until then. Remove an entry once its file passes.
@@ -208,9 +213,17 @@ fn is_figure(cell: &str) -> bool {
 
 /// Whether `text` holds a command: in backticks, or a line of a shell block.
 fn has_command(text: &str) -> bool {
-    ["`tps-devs ", "`cargo ", "`bash ", "`python"]
-        .iter()
-        .any(|c| text.contains(c))
+    [
+        "`tps-devs ",
+        "`cargo ",
+        "`bash ",
+        "`python",
+        "`benches/",
+        "`../shared/",
+        "`valgrind ",
+    ]
+    .iter()
+    .any(|c| text.contains(c))
         || text.lines().any(|l| {
             let l = l.trim_start();
             l.starts_with("tps-devs ") || l.starts_with("cargo ") || l.starts_with("bash ")
