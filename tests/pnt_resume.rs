@@ -319,6 +319,8 @@ fn a_nerve_terminal_stopped_by_sigint_resumes_to_the_uninterrupted_end() {
             "--out",
             path(&a),
             "--quiet",
+            // Past the output estimate of a run this long; it is stopped within a second.
+            "--force",
         ])
         .stdout(std::process::Stdio::null())
         .stderr(std::process::Stdio::piped())
