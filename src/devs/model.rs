@@ -175,3 +175,21 @@ impl<M: Clone> Outgoing<M> {
         had
     }
 }
+
+/// Applies the transition that PDEVS prescribes and returns the model's next event time.
+/// Every engine calls this one function, so they cannot disagree on the rule.
+#[inline]
+pub(crate) fn transition<M: 'static>(
+    model: &mut dyn Atomic<M>,
+    kind: TransitionKind,
+    t: Time,
+    tl: Time,
+    bag: &[(PortId, M)],
+) -> Time {
+    match kind {
+        TransitionKind::Internal => model.internal(t),
+        TransitionKind::External => model.external(t, t.since(tl), bag),
+        TransitionKind::Confluent => model.confluent(t, bag),
+    }
+    model.next_event_time(t)
+}

@@ -51,8 +51,7 @@ use std::time::Instant;
 use devs_sync::{Job, Pool};
 use parking_lot::Mutex;
 
-use super::model::{Atomic, Bag, Outbox, PortId, TransitionKind};
-use super::simulator::transition;
+use super::model::{transition, Atomic, Bag, Outbox, PortId, TransitionKind};
 use super::time::Time;
 
 /// Fixed cost of one parallel transition phase with hot workers (ns): the generation bump,

@@ -13,7 +13,7 @@ use std::collections::BinaryHeap;
 
 use super::coupled::{Coupled, Dest, FlatModel};
 use super::error::DevsError;
-use super::model::{Atomic, CopyInPlace, Outbox, PortId, TransitionKind};
+use super::model::{transition, Atomic, CopyInPlace, Outbox, PortId, TransitionKind};
 use super::parallel::ParallelExec;
 use super::schedule::Schedule;
 use super::time::Time;
@@ -85,24 +85,6 @@ impl KernelStats {
 
 /// Default bound on transitions at one instant before the run is stopped as a livelock.
 pub const DEFAULT_LIVELOCK_BOUND: u64 = 1 << 40;
-
-/// Applies the transition that PDEVS prescribes and returns the model's next event time.
-/// Every engine calls this one function, so they cannot disagree on the rule.
-#[inline]
-pub(crate) fn transition<M: 'static>(
-    model: &mut dyn Atomic<M>,
-    kind: TransitionKind,
-    t: Time,
-    tl: Time,
-    bag: &[(PortId, M)],
-) -> Time {
-    match kind {
-        TransitionKind::Internal => model.internal(t),
-        TransitionKind::External => model.external(t, t.since(tl), bag),
-        TransitionKind::Confluent => model.confluent(t, bag),
-    }
-    model.next_event_time(t)
-}
 
 #[derive(Clone)]
 struct Injected<M> {
