@@ -12,7 +12,7 @@
 //! - **blocking**: a move closer than the blocking distance to any particle, where that one
 //!   stands now, is rejected (a cell list, [`super::bd::CellList`], finds the neighbours);
 //! - **binding**: each particle such a rejected move ran into is a contact; if the pair has a
-//!   binding rule, both have affinity and free valence, they are not tethered yet and the
+//!   binding rule, both have affinity and a free site, they are not tethered yet and the
 //!   mover's current centre is within the tether distance of the partner, they tether with
 //!   the rule's probability (so the binding rate per contact time grows as Δt shrinks: the
 //!   per-step probability is not rescaled with Δt, as in the simplest step-based codes);
@@ -52,7 +52,7 @@ use crate::pnt::models::{affinity_recovery_delay, fuses};
 use crate::pnt::observe::{run_pnt, sample_of, stop_grid, ParticleView, PntRunOptions, Sample};
 use crate::pnt::Pnt;
 use crate::tps::msg::{Tether, TetherEnd};
-use crate::tps::responder::{insertion_spot, Link};
+use crate::tps::responder::{docking_sites, has_free_site, insertion_spot, Link};
 use crate::tps::rng::{exponential, standard_normal3, uniform01};
 use crate::tps::theory::ri_diffusion_coefficient;
 use crate::tps::world::{Space, Wall, World};
@@ -386,9 +386,12 @@ impl BdPnt {
         self.log.push((self.time(), "insertion", id));
     }
 
-    fn free_valence(&self, i: usize) -> bool {
+    /// The responder's rule (`responder::has_free_site`).
+    fn free_site(&self, i: usize, to_wall: bool) -> bool {
         let p = &self.parts[i];
-        p.affinity && (p.links.len() as u32) < self.world.species[p.species as usize].valence
+        let valence = self.world.species[p.species as usize].valence;
+        let sites = docking_sites(&self.world, p.species);
+        has_free_site(&p.links, p.affinity, valence, sites, to_wall)
     }
 
     fn end_position(&self, end: TetherEnd) -> DVec3 {
@@ -500,7 +503,7 @@ impl BdPnt {
             .links
             .iter()
             .any(|l| l.tether.other == TetherEnd::Particle(j as u32));
-        if tethered || !self.free_valence(i) || !self.free_valence(j) {
+        if tethered || !self.free_site(i, false) || !self.free_site(j, false) {
             return;
         }
         // A tether made now must hold now.
@@ -530,7 +533,7 @@ impl BdPnt {
         else {
             return;
         };
-        if !self.free_valence(i) {
+        if !self.free_site(i, true) {
             return;
         }
         let wall = self.world.walls[w];

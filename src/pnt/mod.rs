@@ -271,6 +271,7 @@ impl Pnt {
             probability: 1.0,
             length: m.anchor,
             off_rate: 0.0,
+            sites: None,
         });
         for t in &mut spec.tethers {
             // Indices past the listed particles name generated ones, which now come later.

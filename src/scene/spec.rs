@@ -192,6 +192,10 @@ pub struct DockingSpec {
     pub length: f64,
     #[serde(default)]
     pub off_rate: f64,
+    /// Docking sites per particle of its own, apart from the species' valence; absent:
+    /// docking takes one of the valence sites.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub sites: Option<i64>,
 }
 
 /// Loading and restitution (off when absent).
@@ -649,7 +653,31 @@ fn validate(spec: &SceneSpec, file: &str) -> Result<System, SceneError> {
             ));
         };
         let s = species_of(key("species"), &d.species)?;
-        if world.species[s as usize].valence == 0 && d.probability > 0.0 {
+        let sites = match d.sites {
+            None => None,
+            Some(n) if (1..=i64::from(u32::MAX)).contains(&n) => Some(n as u32),
+            Some(n) => {
+                return Err(err(
+                    key("sites"),
+                    format!("docking sites per particle must be a positive count, got {n}"),
+                ))
+            }
+        };
+        if let Some((j, other)) = spec.docking[..k]
+            .iter()
+            .enumerate()
+            .find(|(_, o)| o.species == d.species && o.sites != d.sites)
+        {
+            return Err(err(
+                key("sites"),
+                format!(
+                    "docking[{j}] of species '{}' gives sites = {:?} and this rule {:?}; \
+                     a species' docking rules must give the same sites (or none)",
+                    d.species, other.sites, d.sites
+                ),
+            ));
+        }
+        if world.species[s as usize].valence == 0 && sites.is_none() && d.probability > 0.0 {
             return Err(err(
                 key("species"),
                 format!(
@@ -679,6 +707,7 @@ fn validate(spec: &SceneSpec, file: &str) -> Result<System, SceneError> {
             probability: check_probability(file, &key("probability"), d.probability)?,
             length: check_positive(file, &key("length"), d.length)?,
             off_rate: check_nonneg(file, &key("off_rate"), d.off_rate)?,
+            sites,
         });
     }
     // Particles: first what they will cost, so that a scene too big for the machine fails

@@ -187,6 +187,45 @@ pub fn broken_by_affinity_loss(links: &[Link]) -> Vec<u64> {
         .collect()
 }
 
+/// The docking sites a particle of `species` has apart from its valence: a docking rule's
+/// `sites`, if the species' rules give them (validation makes them agree).
+pub fn docking_sites(world: &World, species: u16) -> Option<u32> {
+    world
+        .wall_bindings
+        .iter()
+        .find(|b| b.species == species)
+        .and_then(|b| b.sites)
+}
+
+/// Whether a particle holding `links`, with `affinity`, can take one more tether: to a
+/// particle (`to_wall` false) or to a wall point (`to_wall` true: docking). Every tether
+/// takes one of the species' `valence` sites, unless the species has docking `sites` of
+/// its own: then its docking tethers take those and leave its valence to binding. Every
+/// model of a terminal applies this one rule.
+pub fn has_free_site(
+    links: &[Link],
+    affinity: bool,
+    valence: u32,
+    sites: Option<u32>,
+    to_wall: bool,
+) -> bool {
+    if !affinity {
+        return false;
+    }
+    let Some(sites) = sites else {
+        return (links.len() as u32) < valence;
+    };
+    let docked = links
+        .iter()
+        .filter(|l| l.dynamic && matches!(l.tether.other, TetherEnd::Anchor(_)))
+        .count() as u32;
+    if to_wall {
+        docked < sites
+    } else {
+        (links.len() as u32 - docked) < valence
+    }
+}
+
 /// The responder's own counters of the statistics window. Physics counts and diagnostics
 /// (collisions, virial, overlap, tether excess) are not here: they are reduced from the
 /// physics records in canonical order ([`super::observe::PhysicsTally`]), for every engine.
@@ -1073,9 +1112,11 @@ impl Responder {
         self.groups.iter().filter(|g| !g.members.is_empty())
     }
 
-    fn free_valence(&self, i: u32) -> bool {
+    fn free_site(&self, i: u32, to_wall: bool) -> bool {
         let p = &self.parts[i as usize];
-        p.affinity && (p.links.len() as u32) < self.world.species[p.species as usize].valence
+        let valence = self.world.species[p.species as usize].valence;
+        let sites = docking_sites(&self.world, p.species);
+        has_free_site(&p.links, p.affinity, valence, sites, to_wall)
     }
 
     fn try_bind(&mut self, i: u32, j: u32, t: Time) {
@@ -1086,7 +1127,7 @@ impl Responder {
         let Some(rule) = self.world.pair(si, sj).binding else {
             return;
         };
-        if !self.free_valence(i) || !self.free_valence(j) {
+        if !self.free_site(i, false) || !self.free_site(j, false) {
             return;
         }
         let key = self.parts[i as usize].counter as u64;
@@ -1108,7 +1149,7 @@ impl Responder {
         else {
             return;
         };
-        if !self.free_valence(i) {
+        if !self.free_site(i, true) {
             return;
         }
         if !rule.covers(&self.world.walls[wall as usize], x) {

@@ -167,6 +167,9 @@ pub struct WallBinding {
     pub probability: f64,
     pub length: f64,
     pub off_rate: f64,
+    /// Docking sites per particle apart from the species' valence (docking and priming
+    /// proteins are not the sites synapsin binds); `None`: docking takes a valence site.
+    pub sites: Option<u32>,
 }
 
 impl WallBinding {
