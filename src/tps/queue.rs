@@ -137,10 +137,16 @@ impl<K: QueueKey> SlotQueue<K> {
             None if queued => self.min = Some((t, k)),
             _ => {}
         }
+        self.adapt(&key);
+    }
+
+    /// Resizes the buckets when they are too many or too few for the keys, and changes
+    /// their width when searches look at too many slots or pass too many empty buckets.
+    fn adapt(&mut self, key: &impl Fn(u32) -> K) {
         if self.len > 2 * self.heads.len()
             || (self.heads.len() > MIN_BUCKETS && 4 * self.len < self.heads.len())
         {
-            self.rebuild(None, &key);
+            self.rebuild(None, key);
         } else if self.searches >= 1024 && self.searches as usize >= self.len {
             // Crowded buckets: narrower ones; long runs of empty ones: wider ones. A slot
             // looked at costs a key (two times, for the detector) and a compare, an empty
@@ -151,13 +157,46 @@ impl<K: QueueKey> SlotQueue<K> {
             // one instant crowd a bucket at any width).
             let scale = self.min.map_or(1.0, |m| m.0.time().as_f64().abs() + 1.0);
             if looked > 4.0 && passed < 2.0 && self.rate * 2.0 * scale < 1e15 {
-                self.rebuild(Some(self.rate * 2.0), &key);
+                self.rebuild(Some(self.rate * 2.0), key);
             } else if passed > 6.0 && looked < 3.0 {
-                self.rebuild(Some(self.rate * 0.5), &key);
+                self.rebuild(Some(self.rate * 0.5), key);
             } else {
                 (self.looked, self.passed, self.searches) = (0, 0, 0);
             }
         }
+    }
+
+    /// The keys of the slots in `changed` have changed, each from the key it was filed
+    /// under (given beside it) to `key(slot)`; a slot appears once. The same queue as
+    /// [`SlotQueue::set`] on each in turn, with one search for the least key at most.
+    pub fn set_many(&mut self, changed: &[(u32, K)], key: impl Fn(u32) -> K) {
+        let mut lost_min = false;
+        for &(k, old) in changed {
+            if self.nodes.len() <= k as usize {
+                self.nodes.resize(k as usize + 1, EMPTY);
+            }
+            if !old.time().is_infinite() {
+                self.unlink(k, old.time());
+            }
+            lost_min |= self.min.is_some_and(|(_, m)| m == k);
+        }
+        if lost_min {
+            self.min = None;
+        }
+        for &(k, _) in changed {
+            let t = key(k);
+            if t.time().is_infinite() {
+                continue;
+            }
+            self.link(k, t.time());
+            if !lost_min && self.min.map_or(true, |m| (t, k) < m) {
+                self.min = Some((t, k));
+            }
+        }
+        if lost_min {
+            self.search(&key);
+        }
+        self.adapt(&key);
     }
 
     /// Puts slot `k`, of key `t`, at the head of its bucket's list.
@@ -206,10 +245,14 @@ impl<K: QueueKey> SlotQueue<K> {
         for _ in 0..self.heads.len() {
             let mut best: Option<(K, u32)> = None;
             let mut s = self.heads[self.bucket(self.cur)];
+            // `number(t) == cur` without the floor: bucket numbers are integers far below
+            // 2^53 (the rate is capped so), exact in an f64, as is the next one.
+            let lo = self.cur as f64;
             while s != ABSENT {
                 let t = key(s);
                 self.looked += 1;
-                if self.number(t.time()) == self.cur && best.map_or(true, |b| (t, s) < b) {
+                let x = t.time().as_f64() * self.rate;
+                if x >= lo && x < lo + 1.0 && best.map_or(true, |b| (t, s) < b) {
                     best = Some((t, s));
                 }
                 s = self.nodes[s as usize].next;
@@ -627,6 +670,66 @@ mod tests {
                 }
             }
         }
+    }
+
+    /// Changes made in batches through [`SlotQueue::set_many`] (each slot once a batch,
+    /// its old key beside it), with pops of the least between batches, give the least key
+    /// of an ordered set after every batch: when the batch moves the least slot and when it
+    /// does not, through bucket resizes.
+    #[test]
+    fn batches_of_changes_agree_with_an_ordered_set() {
+        let mut keys: Vec<Time> = vec![Time::INFINITY; 2000];
+        let mut q: SlotQueue<Time> = SlotQueue::default();
+        let mut set: BTreeSet<(Time, u32)> = BTreeSet::new();
+        let mut state = 0x853c_49e6_748f_ea9bu64;
+        let mut rnd = move || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            (state >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let mut now = 0.0;
+        let mut moved_least = 0;
+        for batch in 0..20_000u32 {
+            // Few slots at first (the buckets grow), all of them later.
+            let slots = if batch < 2000 { 40 } else { 2000 };
+            let mut changed: Vec<(u32, Time)> = Vec::new();
+            for _ in 0..1 + (rnd() * 6.0) as usize {
+                let k = (rnd() * slots as f64) as u32;
+                if changed.iter().any(|c| c.0 == k) {
+                    continue;
+                }
+                let old = keys[k as usize];
+                // Several changes to one slot in a batch: only the last counts.
+                for _ in 0..1 + (rnd() * 3.0) as usize {
+                    keys[k as usize] = if rnd() < 0.2 {
+                        Time::INFINITY
+                    } else {
+                        t(now + rnd() * 3.0)
+                    };
+                }
+                set.remove(&(old, k));
+                if keys[k as usize].is_finite() {
+                    set.insert((keys[k as usize], k));
+                }
+                moved_least += q.peek().is_some_and(|m| m.1 == k) as u32;
+                changed.push((k, old));
+            }
+            q.set_many(&changed, |s| keys[s as usize]);
+            assert_eq!(q.peek(), set.first().copied(), "batch {batch}");
+            assert_eq!(q.len(), set.len());
+            if let Some((least, k)) = q.peek() {
+                now = least.as_f64();
+                set.remove(&(least, k));
+                keys[k as usize] = Time::INFINITY;
+                q.set(k, least, |s| keys[s as usize]);
+                assert_eq!(q.peek(), set.first().copied(), "pop after {batch}");
+            }
+        }
+        assert!(
+            moved_least > 100,
+            "the batches moved the least slot {moved_least} times"
+        );
     }
 
     /// A two-part key, with most keys tied in time (a few distinct times, each crowding a

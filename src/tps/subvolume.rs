@@ -134,6 +134,9 @@ struct Filing {
     other: u32,
     other_c: u32,
     tag: u32,
+    /// Whether the slot's key has changed since the queue last learned its keys (it is then
+    /// in [`Subvolume::changed`]). In the record's padding: no bytes of its own.
+    changed: bool,
 }
 
 const NO_FILING: Filing = Filing {
@@ -142,6 +145,7 @@ const NO_FILING: Filing = Filing {
     other: NONE,
     other_c: 0,
     tag: 0,
+    changed: false,
 };
 
 impl Filing {
@@ -501,6 +505,10 @@ pub struct Subvolume {
     ties: HashMap<u32, Vec<Entry>>,
     /// Slots by what they have due (the queue reads the keys from `filing`).
     queue: SlotQueue<Due>,
+    /// The slots whose keys changed since the queue last learned them, each with the key
+    /// the queue has it under. A collision changes each of its particles' keys three or
+    /// four times (cleared, predicted, its rebuild); the queue moves each once.
+    changed: Vec<(u32, Due)>,
     /// Tethers per slot; empty while the subvolume has never seen one.
     tethers: Vec<Vec<Tether>>,
     local: Vec<u32>,
@@ -513,6 +521,10 @@ pub struct Subvolume {
     scratch: Vec<Entry>,
     /// The slots a neighbour scan reads, gathered before any is read.
     candidates: Vec<u32>,
+    /// The slots the last list built has gained ([`Self::build_list`]).
+    gained: Vec<u32>,
+    /// One bit a slot, all clear between list builds: a build marks the old list in it.
+    marks: Vec<u64>,
     touched: Vec<u32>,
     species_of: Arc<SpeciesOf>,
     /// Blocking needs nothing but the nearest image and a fixed contact distance: the
@@ -600,6 +612,7 @@ impl Subvolume {
             filing: Vec::with_capacity(n),
             ties: HashMap::new(),
             queue: SlotQueue::with_capacity(n),
+            changed: Vec::new(),
             tethers: Vec::new(),
             local: vec![NONE; n_particles],
             free: Vec::new(),
@@ -608,6 +621,8 @@ impl Subvolume {
             handed: Vec::new(),
             scratch: Vec::new(),
             candidates: Vec::new(),
+            gained: Vec::new(),
+            marks: Vec::new(),
             touched: Vec::new(),
             species_of,
             since_sort: 0,
@@ -843,9 +858,22 @@ impl Subvolume {
     }
 
     /// Builds slot `k`'s neighbour list afresh from the cells around its own (filed at its
-    /// build position), and enters it in each neighbour's.
+    /// build position), and enters it in each neighbour's; `gained` becomes the slots in
+    /// the new list and not in the old.
     fn build_list(&mut self, k: u32) {
-        self.drop_list(k);
+        // The old list leaves its neighbours' lists, marked so that what is gained shows.
+        let old = std::mem::take(&mut self.lists[k as usize]);
+        let words = self.hot.len().div_ceil(64);
+        if self.marks.len() < words {
+            self.marks.resize(words, 0);
+        }
+        for &q in &old {
+            self.marks[q as usize >> 6] |= 1 << (q & 63);
+            let other = &mut self.lists[q as usize];
+            if let Some(pos) = other.iter().position(|&x| x == k) {
+                other.swap_remove(pos);
+            }
+        }
         let mut candidates = std::mem::take(&mut self.candidates);
         candidates.clear();
         let c = self.cold[k as usize].cell;
@@ -886,7 +914,8 @@ impl Subvolume {
             let l = cell_width(&self.world, d * self.grown + 2.0 * self.skin);
             l * l
         });
-        let mut list = std::mem::take(&mut self.lists[k as usize]);
+        let mut list = std::mem::take(&mut self.gained);
+        list.clear();
         for &q in &candidates {
             if q == k || (me_immovable && self.immovable(&self.meta[q as usize])) {
                 continue;
@@ -905,8 +934,22 @@ impl Subvolume {
         for &q in &list {
             self.lists[q as usize].push(k);
         }
-        self.lists[k as usize] = list;
-        self.candidates = candidates;
+        candidates.clear();
+        candidates.extend(
+            list.iter()
+                .copied()
+                .filter(|&q| self.marks[q as usize >> 6] & 1 << (q & 63) == 0),
+        );
+        for &q in &old {
+            self.marks[q as usize >> 6] = 0;
+        }
+        // The new list goes into the old one's buffer: no allocation per rebuild.
+        let mut kept = old;
+        kept.clear();
+        kept.extend_from_slice(&list);
+        self.lists[k as usize] = kept;
+        self.gained = candidates;
+        self.candidates = list;
     }
 
     fn update(&mut self, r: Response, now: Time) {
@@ -999,17 +1042,38 @@ impl Subvolume {
         self.refile(k, |r| r.rebuild = time);
     }
 
-    /// Changes slot `k`'s filing; the queue learns of it only if the slot's key moved (most
-    /// changes are to the later of the two times).
+    /// Changes slot `k`'s filing; the queue learns of it at its next reading, and only if
+    /// the slot's key moved (most changes are to the later of the two times).
     #[inline]
     fn refile(&mut self, k: u32, change: impl FnOnce(&mut Filing)) {
         let r = &mut self.filing[k as usize];
         let old = r.due();
         change(r);
-        if r.due() != old {
-            let filing = &self.filing;
-            self.queue.set(k, old, |s| filing[s as usize].due());
+        if !r.changed && r.due() != old {
+            r.changed = true;
+            self.changed.push((k, old));
         }
+    }
+
+    /// Tells the queue of the keys changed since it last learned them.
+    fn sync_queue(&mut self) {
+        if self.changed.is_empty() {
+            return;
+        }
+        for &(k, _) in &self.changed {
+            self.filing[k as usize].changed = false;
+        }
+        let filing = &self.filing;
+        self.queue
+            .set_many(&self.changed, |s| filing[s as usize].due());
+        self.changed.clear();
+    }
+
+    /// The slot with the least key, and the key.
+    #[inline]
+    fn peek(&mut self) -> Option<(Due, u32)> {
+        self.sync_queue();
+        self.queue.peek()
     }
 
     /// Slot `k`'s entry `e` as the slot files it.
@@ -1065,7 +1129,22 @@ impl Subvolume {
         self.stats.predictions += 1;
         let mut found = std::mem::take(&mut self.scratch);
         found.clear();
-        self.scan(k, now, &mut found);
+        self.scan(k, now, &self.lists[k as usize], true, &mut found);
+        self.file_events(k, &found);
+        self.scratch = found;
+    }
+
+    /// Predicts slot `k`'s events with the neighbours its list has just gained
+    /// ([`Self::build_list`]'s `gained`), and files them. Nothing else can have changed:
+    /// its trajectory is the one its filed events were predicted from, and each earlier
+    /// neighbour has been predicted with it since either last moved (by whichever moved
+    /// later, against its whole list), so a scan of the whole list would find those events
+    /// again, or ones later than an event that one of the two has filed.
+    fn predict_gained(&mut self, k: u32, now: Time) {
+        self.stats.predictions += 1;
+        let mut found = std::mem::take(&mut self.scratch);
+        found.clear();
+        self.scan(k, now, &self.gained, false, &mut found);
         self.file_events(k, &found);
         self.scratch = found;
     }
@@ -1095,10 +1174,11 @@ impl Subvolume {
         out.dedup();
     }
 
-    /// Every event of slot `k` at its earliest time, not only the least: which of a
-    /// particle's simultaneous events are filed must not depend on how space is cut, or
-    /// neither would the set the responder sees at that instant.
-    fn scan(&self, k: u32, now: Time, ties: &mut Vec<Entry>) {
+    /// Every event of slot `k` at its earliest time with the slots in `candidates` (and, if
+    /// `all`, with its tethers and walls), not only the least: which of a particle's
+    /// simultaneous events are filed must not depend on how space is cut, or neither would
+    /// the set the responder sees at that instant.
+    fn scan(&self, k: u32, now: Time, candidates: &[u32], all: bool, ties: &mut Vec<Entry>) {
         let w = &*self.world;
         let me = &self.hot[k as usize];
         let mm = self.meta[k as usize];
@@ -1117,7 +1197,6 @@ impl Subvolume {
         // start is then the one the pair law reads.
         let me_x0 = me.at(me.t0);
         let me_lag = now.since(me.t0);
-        let candidates = &self.lists[k as usize];
         // Every candidate's trajectory is touched before any is used: the loads are
         // independent and few instructions apart, so their cache misses (one per candidate
         // in a large system) are in flight together rather than one per loop turn.
@@ -1147,6 +1226,9 @@ impl Subvolume {
             if let Some(e) = e {
                 consider(ties, e);
             }
+        }
+        if !all {
+            return;
         }
         // Tethers.
         for (slot, t) in self.tethers_of(k).iter().enumerate() {
@@ -1504,7 +1586,7 @@ impl Subvolume {
         loop {
             self.unemit();
             let next = loop {
-                let Some((due, k)) = self.queue.peek() else {
+                let Some((due, k)) = self.peek() else {
                     break Due::NONE;
                 };
                 if due.rebuild || self.prune(k) {
@@ -1518,7 +1600,7 @@ impl Subvolume {
                 return;
             }
             let mut restart = false;
-            while let Some((due, k)) = self.queue.peek() {
+            while let Some((due, k)) = self.peek() {
                 if due.rebuild || due.time != t {
                     break;
                 }
@@ -1527,7 +1609,7 @@ impl Subvolume {
                 } else {
                     self.predict(k, now);
                     // A repaired prediction can come earlier than t: start over.
-                    if self.queue.peek().is_some_and(|p| p.0.time < t) {
+                    if self.peek().is_some_and(|p| p.0.time < t) {
                         restart = true;
                         break;
                     }
@@ -1556,12 +1638,12 @@ impl Subvolume {
     /// event ([`Due`]'s order). The particle then predicts against its whole new list: its
     /// new neighbours' events with it are filed nowhere else yet.
     fn rebuild_due(&mut self, t: Time) {
-        while let Some((due, k)) = self.queue.peek() {
+        while let Some((due, k)) = self.peek() {
             if !due.rebuild || due.time > t {
                 break;
             }
             self.rebuild(k, t);
-            self.predict(k, t);
+            self.predict_gained(k, t);
             self.predict_rebuild(k, t);
         }
     }
@@ -1609,6 +1691,10 @@ impl Subvolume {
         let n = self.hot.len();
         assert!(n < MARK as usize, "too many slots");
         // The queue is filed afresh below: its nodes (8 bytes a slot) make room for `order`.
+        for &(k, _) in &self.changed {
+            self.filing[k as usize].changed = false;
+        }
+        self.changed.clear();
         self.queue.release();
         let mut order: Vec<u32> = (0..n as u32).collect();
         // Fine slots in fine-cell order, then coarse ones in coarse-cell order.
@@ -1625,8 +1711,16 @@ impl Subvolume {
                 fine_len + self.grid.index(self.cold[k as usize].cell)
             }
         };
-        // Unstable (no buffer) is the same order: the keys are distinct.
-        order.sort_unstable_by_key(|&k| (key(k), k));
+        // Each slot's key once (a cell index costs some 30 instructions, and a sort asks for
+        // keys at every comparison), in 4 bytes a slot: with `order` as much as the nodes.
+        // Both grids have at most MAX_CELLS cells, so a cell's key fits; a free slot's is
+        // u32::MAX, after every cell's.
+        let keys: Vec<u32> = (0..n as u32)
+            .map(|k| key(k).min(u32::MAX as usize) as u32)
+            .collect();
+        // Unstable (no buffer) is the same order: the keys with their slots are distinct.
+        order.sort_unstable_by_key(|&k| (keys[k as usize], k));
+        drop(keys);
         // In place, one array at a time, with nothing beside the slots but `order`: a copy
         // of the slots, or lists the size of `order`, would set the run's peak memory.
         permute(&mut self.hot, &mut order);
@@ -1853,6 +1947,7 @@ impl Clone for Subvolume {
             filing: self.filing.clone(),
             ties: self.ties.clone(),
             queue: self.queue.clone(),
+            changed: self.changed.clone(),
             tethers: self.tethers.clone(),
             local: self.local.clone(),
             free: self.free.clone(),
@@ -1861,6 +1956,8 @@ impl Clone for Subvolume {
             handed: self.handed.clone(),
             scratch: self.scratch.clone(),
             candidates: self.candidates.clone(),
+            gained: self.gained.clone(),
+            marks: self.marks.clone(),
             touched: self.touched.clone(),
             species_of: Arc::clone(&self.species_of),
             plain_blocking: self.plain_blocking,
@@ -1889,6 +1986,7 @@ impl Clone for Subvolume {
             filing,
             ties,
             queue,
+            changed,
             tethers,
             local,
             free,
@@ -1897,6 +1995,8 @@ impl Clone for Subvolume {
             handed,
             scratch,
             candidates,
+            gained,
+            marks,
             touched,
             species_of,
             plain_blocking,
@@ -1920,6 +2020,7 @@ impl Clone for Subvolume {
         filing.clone_from(&src.filing);
         ties.clone_from(&src.ties);
         queue.clone_from(&src.queue);
+        changed.clone_from(&src.changed);
         tethers.clone_from(&src.tethers);
         local.clone_from(&src.local);
         free.clone_from(&src.free);
@@ -1928,6 +2029,8 @@ impl Clone for Subvolume {
         handed.clone_from(&src.handed);
         scratch.clone_from(&src.scratch);
         candidates.clone_from(&src.candidates);
+        gained.clone_from(&src.gained);
+        marks.clone_from(&src.marks);
         touched.clone_from(&src.touched);
         species_of.clone_from(&src.species_of);
         *plain_blocking = src.plain_blocking;
