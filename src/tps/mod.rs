@@ -5,6 +5,7 @@ pub mod build;
 pub mod grid;
 pub mod images;
 pub mod kinetics;
+pub mod lists;
 pub mod msg;
 pub mod observe;
 pub mod physics;

@@ -35,6 +35,7 @@ use glam::DVec3;
 
 use super::grid::CellGrid;
 use super::images::Images;
+use super::lists::NeighbourLists;
 use super::msg::{Collision, EventKind, Msg, Response, Tether, TetherEnd, NONE};
 use super::physics;
 use super::queue::{invert, permute, QueueKey, SlotQueue, MARK};
@@ -494,7 +495,7 @@ pub struct Subvolume {
     links: Vec<CellLink>,
     /// Each slot's neighbours: the slots whose build positions were within their pair's
     /// list distance of its own when either list was last built (symmetric).
-    lists: Vec<Vec<u32>>,
+    lists: NeighbourLists,
     /// How far a particle moves from its build position before its list is rebuilt.
     skin: f64,
     /// The scale of every blocking distance at its largest (compression grows them).
@@ -525,6 +526,8 @@ pub struct Subvolume {
     gained: Vec<u32>,
     /// One bit a slot, all clear between list builds: a build marks the old list in it.
     marks: Vec<u64>,
+    /// The old list, during a build.
+    old: Vec<u32>,
     touched: Vec<u32>,
     species_of: Arc<SpeciesOf>,
     /// Blocking needs nothing but the nearest image and a fixed contact distance: the
@@ -606,7 +609,7 @@ impl Subvolume {
             meta: Vec::with_capacity(n),
             cold: Vec::with_capacity(n),
             links: Vec::with_capacity(n),
-            lists: Vec::with_capacity(n),
+            lists: NeighbourLists::with_capacity(n),
             skin,
             grown,
             filing: Vec::with_capacity(n),
@@ -623,6 +626,7 @@ impl Subvolume {
             candidates: Vec::new(),
             gained: Vec::new(),
             marks: Vec::new(),
+            old: Vec::new(),
             touched: Vec::new(),
             species_of,
             since_sort: 0,
@@ -771,7 +775,7 @@ impl Subvolume {
                 self.meta.push(meta);
                 self.cold.push(cold);
                 self.links.push(UNLINKED);
-                self.lists.push(Vec::new());
+                self.lists.push_slot();
                 self.filing.push(NO_FILING);
                 if !self.tethers.is_empty() {
                     self.tethers.push(Vec::new());
@@ -846,15 +850,14 @@ impl Subvolume {
 
     /// Takes slot `k` out of its neighbours' lists and empties its own.
     fn drop_list(&mut self, k: u32) {
-        let mut list = std::mem::take(&mut self.lists[k as usize]);
-        for &q in &list {
-            let other = &mut self.lists[q as usize];
-            if let Some(pos) = other.iter().position(|&x| x == k) {
-                other.swap_remove(pos);
-            }
-        }
+        let mut list = std::mem::take(&mut self.candidates);
         list.clear();
-        self.lists[k as usize] = list;
+        self.lists.copy_into(k, &mut list);
+        self.lists.clear(k);
+        for &q in &list {
+            self.lists.remove(q, k);
+        }
+        self.candidates = list;
     }
 
     /// Builds slot `k`'s neighbour list afresh from the cells around its own (filed at its
@@ -862,17 +865,17 @@ impl Subvolume {
     /// the new list and not in the old.
     fn build_list(&mut self, k: u32) {
         // The old list leaves its neighbours' lists, marked so that what is gained shows.
-        let old = std::mem::take(&mut self.lists[k as usize]);
+        let mut old = std::mem::take(&mut self.old);
+        old.clear();
+        self.lists.copy_into(k, &mut old);
+        self.lists.clear(k);
         let words = self.hot.len().div_ceil(64);
         if self.marks.len() < words {
             self.marks.resize(words, 0);
         }
         for &q in &old {
             self.marks[q as usize >> 6] |= 1 << (q & 63);
-            let other = &mut self.lists[q as usize];
-            if let Some(pos) = other.iter().position(|&x| x == k) {
-                other.swap_remove(pos);
-            }
+            self.lists.remove(q, k);
         }
         let mut candidates = std::mem::take(&mut self.candidates);
         candidates.clear();
@@ -932,7 +935,7 @@ impl Subvolume {
             }
         }
         for &q in &list {
-            self.lists[q as usize].push(k);
+            self.lists.push(q, k);
         }
         candidates.clear();
         candidates.extend(
@@ -943,11 +946,8 @@ impl Subvolume {
         for &q in &old {
             self.marks[q as usize >> 6] = 0;
         }
-        // The new list goes into the old one's buffer: no allocation per rebuild.
-        let mut kept = old;
-        kept.clear();
-        kept.extend_from_slice(&list);
-        self.lists[k as usize] = kept;
+        self.lists.set(k, &list);
+        self.old = old;
         self.gained = candidates;
         self.candidates = list;
     }
@@ -1129,7 +1129,7 @@ impl Subvolume {
         self.stats.predictions += 1;
         let mut found = std::mem::take(&mut self.scratch);
         found.clear();
-        self.scan(k, now, &self.lists[k as usize], true, &mut found);
+        self.scan(k, now, self.lists.parts(k), true, &mut found);
         self.file_events(k, &found);
         self.scratch = found;
     }
@@ -1144,7 +1144,7 @@ impl Subvolume {
         self.stats.predictions += 1;
         let mut found = std::mem::take(&mut self.scratch);
         found.clear();
-        self.scan(k, now, &self.gained, false, &mut found);
+        self.scan(k, now, (&self.gained, &[]), false, &mut found);
         self.file_events(k, &found);
         self.scratch = found;
     }
@@ -1178,20 +1178,17 @@ impl Subvolume {
     /// `all`, with its tethers and walls), not only the least: which of a particle's
     /// simultaneous events are filed must not depend on how space is cut, or neither would
     /// the set the responder sees at that instant.
-    fn scan(&self, k: u32, now: Time, candidates: &[u32], all: bool, ties: &mut Vec<Entry>) {
+    fn scan(
+        &self,
+        k: u32,
+        now: Time,
+        (list, more): (&[u32], &[u32]),
+        all: bool,
+        ties: &mut Vec<Entry>,
+    ) {
         let w = &*self.world;
         let me = &self.hot[k as usize];
         let mm = self.meta[k as usize];
-        fn consider(ties: &mut Vec<Entry>, e: Entry) {
-            match ties.first() {
-                Some(b) if e.time > b.time => {}
-                Some(b) if e.time == b.time => ties.push(e),
-                _ => {
-                    ties.clear();
-                    ties.push(e);
-                }
-            }
-        }
         // Blocking against every neighbour.
         // Most candidates start before `me` (it has just moved): its position at its own
         // start is then the one the pair law reads.
@@ -1201,31 +1198,9 @@ impl Subvolume {
         // independent and few instructions apart, so their cache misses (one per candidate
         // in a large system) are in flight together rather than one per loop turn.
         // The fold's value means nothing; `black_box` keeps the loads.
-        let epochs = candidates
-            .iter()
-            .fold(0i64, |acc, &q| acc ^ self.hot[q as usize].t0.epoch());
-        std::hint::black_box(epochs);
-        for &q in candidates.iter() {
-            // A particle has one slot here, so its own slot is the one to skip. The other's
-            // record is read only where it is needed: in a large system it is a cache miss
-            // of its own, and most candidates are receding.
-            let other = &self.hot[q as usize];
-            // The later start (either if equal: equal times are equal bits).
-            let (tr, x_me, lag) = if other.t0 <= me.t0 {
-                (me.t0, me_x0, me_lag)
-            } else {
-                (other.t0, me.at(other.t0), now.since(other.t0))
-            };
-            let x_other = other.at(tr);
-            let e = if self.plain_blocking {
-                self.plain_blocking_event((me, mm), (other, q), x_other - x_me, tr, lag, now, ties)
-            } else {
-                let om = self.meta[q as usize];
-                self.general_blocking_event((me, mm), (other, om), (x_me, x_other), tr, lag, now)
-            };
-            if let Some(e) = e {
-                consider(ties, e);
-            }
+        self.scan_blocking((me, mm), me_x0, me_lag, now, list, ties);
+        if !more.is_empty() {
+            self.scan_blocking((me, mm), me_x0, me_lag, now, more, ties);
         }
         if !all {
             return;
@@ -1293,6 +1268,47 @@ impl Subvolume {
                         );
                     }
                 }
+            }
+        }
+    }
+
+    /// Blocking of slot `k` (`me`, `mm`, its position at its own start and now − its
+    /// start) against the slots of `part`, into `ties` (see [`Self::scan`]).
+    #[allow(clippy::too_many_arguments)]
+    #[inline(always)]
+    fn scan_blocking(
+        &self,
+        (me, mm): (&Hot, Meta),
+        me_x0: DVec3,
+        me_lag: f64,
+        now: Time,
+        part: &[u32],
+        ties: &mut Vec<Entry>,
+    ) {
+        let epochs = part
+            .iter()
+            .fold(0i64, |acc, &q| acc ^ self.hot[q as usize].t0.epoch());
+        std::hint::black_box(epochs);
+        for &q in part {
+            // A particle has one slot here, so its own slot is the one to skip. The
+            // other's record is read only where it is needed: in a large system it is a
+            // cache miss of its own, and most candidates are receding.
+            let other = &self.hot[q as usize];
+            // The later start (either if equal: equal times are equal bits).
+            let (tr, x_me, lag) = if other.t0 <= me.t0 {
+                (me.t0, me_x0, me_lag)
+            } else {
+                (other.t0, me.at(other.t0), now.since(other.t0))
+            };
+            let x_other = other.at(tr);
+            let e = if self.plain_blocking {
+                self.plain_blocking_event((me, mm), (other, q), x_other - x_me, tr, lag, now, ties)
+            } else {
+                let om = self.meta[q as usize];
+                self.general_blocking_event((me, mm), (other, om), (x_me, x_other), tr, lag, now)
+            };
+            if let Some(e) = e {
+                consider(ties, e);
             }
         }
     }
@@ -1727,7 +1743,7 @@ impl Subvolume {
         permute(&mut self.meta, &mut order);
         permute(&mut self.cold, &mut order);
         permute(&mut self.links, &mut order);
-        permute(&mut self.lists, &mut order);
+        self.lists.permute(&mut order);
         permute(&mut self.filing, &mut order);
         if !self.tethers.is_empty() {
             permute(&mut self.tethers, &mut order);
@@ -1738,11 +1754,7 @@ impl Subvolume {
         for l in &mut self.links {
             l.next = relink(l.next);
         }
-        for list in &mut self.lists {
-            for q in list.iter_mut() {
-                *q = map[*q as usize];
-            }
-        }
+        self.lists.rename(|q| map[q as usize]);
         self.ties = std::mem::take(&mut self.ties)
             .into_iter()
             .map(|(k, v)| (map[k as usize], v))
@@ -1918,6 +1930,19 @@ impl Atomic<Msg> for Subvolume {
     }
 }
 
+/// Adds `e` to a scan's events at its earliest time so far (`ties`, all at one time).
+#[inline(always)]
+fn consider(ties: &mut Vec<Entry>, e: Entry) {
+    match ties.first() {
+        Some(b) if e.time > b.time => {}
+        Some(b) if e.time == b.time => ties.push(e),
+        _ => {
+            ties.clear();
+            ties.push(e);
+        }
+    }
+}
+
 fn kind_of(k: u8) -> EventKind {
     match k {
         0 => EventKind::Collision,
@@ -1958,6 +1983,7 @@ impl Clone for Subvolume {
             candidates: self.candidates.clone(),
             gained: self.gained.clone(),
             marks: self.marks.clone(),
+            old: self.old.clone(),
             touched: self.touched.clone(),
             species_of: Arc::clone(&self.species_of),
             plain_blocking: self.plain_blocking,
@@ -1997,6 +2023,7 @@ impl Clone for Subvolume {
             candidates,
             gained,
             marks,
+            old,
             touched,
             species_of,
             plain_blocking,
@@ -2014,7 +2041,7 @@ impl Clone for Subvolume {
         meta.clone_from(&src.meta);
         cold.clone_from(&src.cold);
         links.clone_from(&src.links);
-        lists.clone_from(&src.lists);
+        lists.copy_from(&src.lists);
         *skin = src.skin;
         *grown = src.grown;
         filing.clone_from(&src.filing);
@@ -2031,6 +2058,7 @@ impl Clone for Subvolume {
         candidates.clone_from(&src.candidates);
         gained.clone_from(&src.gained);
         marks.clone_from(&src.marks);
+        old.clone_from(&src.old);
         touched.clone_from(&src.touched);
         species_of.clone_from(&src.species_of);
         *plain_blocking = src.plain_blocking;
