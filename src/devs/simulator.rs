@@ -32,11 +32,27 @@ pub trait Observer<M> {
     fn on_root_output(&mut self, t: Time, port: PortId, msg: &M) {}
     /// A committed transition, in canonical order.
     fn on_transition(&mut self, t: Time, model: u32, kind: TransitionKind) {}
+    /// Whether `on_output` and `on_root_output` do anything: false lets the simulator skip
+    /// the calls, one per message, and lets the parallel engine route on its workers.
+    fn observes_outputs(&self) -> bool {
+        true
+    }
+    /// Whether `on_transition` does anything: false lets the simulator skip the calls.
+    fn observes_transitions(&self) -> bool {
+        true
+    }
 }
 
 /// An observer that observes nothing.
 pub struct NoObserver;
-impl<M> Observer<M> for NoObserver {}
+impl<M> Observer<M> for NoObserver {
+    fn observes_outputs(&self) -> bool {
+        false
+    }
+    fn observes_transitions(&self) -> bool {
+        false
+    }
+}
 
 /// Which engine runs the steps.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -83,6 +99,13 @@ impl KernelStats {
     }
 }
 
+/// The transition of a model that is imminent only, a receiver only, or both.
+const KINDS: [TransitionKind; 3] = [
+    TransitionKind::Internal,
+    TransitionKind::External,
+    TransitionKind::Confluent,
+];
+
 /// Default bound on transitions at one instant before the run is stopped as a livelock.
 pub const DEFAULT_LIVELOCK_BOUND: u64 = 1 << 40;
 
@@ -126,14 +149,14 @@ pub struct Simulator<M: Message> {
     again: Vec<u32>,
     /// Scratch for merging `again` with heap entries due at the same instant.
     merge_scratch: Vec<u32>,
-    /// One bit per model, all zero between steps: sorts large receiver sets in linear time.
+    /// Two bits per model (receiver, imminent), all zero between steps: they plan large
+    /// active sets in linear time.
     receiver_bits: Vec<u64>,
     receivers: Vec<u32>,
     work: Vec<(u32, TransitionKind)>,
     next_times: Vec<Time>,
     outboxes: Vec<Outbox<M>>,
     digests: Vec<u64>,
-    root_out: Vec<(PortId, M)>,
     injected: BinaryHeap<Reverse<Injected<M>>>,
     injected_seq: u64,
     now: Time,
@@ -174,13 +197,12 @@ impl<M: Message> Simulator<M> {
             imminent: Vec::new(),
             again: Vec::new(),
             merge_scratch: Vec::new(),
-            receiver_bits: vec![0; n.div_ceil(64)],
+            receiver_bits: vec![0; 2 * n.div_ceil(64)],
             receivers: Vec::new(),
             work: Vec::new(),
             next_times: Vec::new(),
             outboxes: Vec::new(),
             digests: Vec::new(),
-            root_out: Vec::new(),
             injected: BinaryHeap::new(),
             injected_seq: 0,
             now: start,
@@ -219,7 +241,6 @@ impl<M: Message> Simulator<M> {
                 .map(|_| Outbox::default())
                 .collect(),
             digests: self.digests.clone(),
-            root_out: self.root_out.clone(),
             injected: self.injected.clone(),
             injected_seq: self.injected_seq,
             now: self.now,
@@ -264,7 +285,6 @@ impl<M: Message> Simulator<M> {
             next_times,
             outboxes,
             digests,
-            root_out,
             injected,
             injected_seq,
             now,
@@ -294,7 +314,6 @@ impl<M: Message> Simulator<M> {
         }
         outboxes.resize_with(self.outboxes.len(), Outbox::default);
         digests.clone_from(&self.digests);
-        root_out.clone_from(&self.root_out);
         injected.clone_from(&self.injected);
         *injected_seq = self.injected_seq;
         *now = self.now;
@@ -416,8 +435,8 @@ impl<M: Message> Simulator<M> {
         self.stepped = true;
 
         self.collect_imminent(t);
-        self.compute_outputs(t);
-        self.route(t, obs);
+        let computed = self.compute_outputs(t);
+        self.route(t, obs, computed);
         self.plan_transitions();
         self.run_transitions(t);
         self.commit(t, obs)?;
@@ -458,13 +477,16 @@ impl<M: Message> Simulator<M> {
                 self.again.clear();
             }
         }
-        if self.outboxes.len() < self.imminent.len() {
-            self.outboxes
-                .resize_with(self.imminent.len(), Outbox::default);
+        // One outbox per imminent model for λ on the workers; one reused otherwise.
+        let need = self.imminent.len().max(1);
+        if self.outboxes.len() < need {
+            self.outboxes.resize_with(need, Outbox::default);
         }
     }
 
-    fn compute_outputs(&mut self, t: Time) {
+    /// λ of the imminent set on the workers, if that pays; true if it ran. Otherwise
+    /// [`Self::route`] calls each λ itself, just before routing its outputs.
+    fn compute_outputs(&mut self, t: Time) -> bool {
         let n = self.imminent.len();
         match &mut self.exec {
             Some(exec) if exec.outputs_worth_it(n) => {
@@ -475,16 +497,17 @@ impl<M: Message> Simulator<M> {
                     &mut self.outboxes,
                 );
                 self.stats.parallel_phases += 1;
+                true
             }
-            _ => {
-                for (k, &i) in self.imminent.iter().enumerate() {
-                    self.flat.models[i as usize].output(t, &mut self.outboxes[k]);
-                }
-            }
+            _ => false,
         }
     }
 
-    fn route(&mut self, t: Time, obs: &mut dyn Observer<M>) {
+    /// Routes the root inputs due at `t`, then the outputs of the imminent set in flattened
+    /// order, into the receivers' bags. With `computed`, λ has filled `outboxes[k]` for
+    /// `imminent[k]`; without, each λ runs here into one reused outbox and is routed at once
+    /// (the same bags in the same order, with one pass over the imminent set).
+    fn route(&mut self, t: Time, obs: &mut dyn Observer<M>, computed: bool) {
         self.receivers.clear();
         // Root inputs come first: they are the environment, the first sender.
         while self.injected.peek().is_some_and(|r| r.0.time == t) {
@@ -501,23 +524,34 @@ impl<M: Message> Simulator<M> {
             }
         }
         let tracing = self.trace.is_some();
+        let watch = obs.observes_outputs();
         self.digests.clear();
-        for (k, &i) in self.imminent.iter().enumerate() {
-            let ob = &mut self.outboxes[k];
+        for k in 0..self.imminent.len() {
+            let i = self.imminent[k];
+            let ob = if computed {
+                &mut self.outboxes[k]
+            } else {
+                let ob = &mut self.outboxes[0];
+                self.flat.models[i as usize].output(t, ob);
+                ob
+            };
             if tracing {
                 self.digests.push(output_digest(ob.items()));
             }
             self.stats.outputs += ob.len() as u64;
             for (port, msg) in ob.drain() {
-                obs.on_output(t, i, port, &msg);
+                if watch {
+                    obs.on_output(t, i, port, &msg);
+                }
                 let dests = self.flat.dests(i as usize, port);
                 let Some((last, rest)) = dests.split_last() else {
                     continue;
                 };
                 for d in rest {
                     if d.model == Dest::ROOT {
-                        obs.on_root_output(t, d.port, &msg);
-                        self.root_out.push((d.port, msg.clone()));
+                        if watch {
+                            obs.on_root_output(t, d.port, &msg);
+                        }
                     } else {
                         Self::deliver(
                             &mut self.bags,
@@ -529,8 +563,9 @@ impl<M: Message> Simulator<M> {
                     }
                 }
                 if last.model == Dest::ROOT {
-                    obs.on_root_output(t, last.port, &msg);
-                    self.root_out.push((last.port, msg));
+                    if watch {
+                        obs.on_root_output(t, last.port, &msg);
+                    }
                 } else {
                     Self::deliver(
                         &mut self.bags,
@@ -560,33 +595,39 @@ impl<M: Message> Simulator<M> {
         stats.delivered += 1;
     }
 
-    /// Puts the receivers in ascending order. A dense set (at least one receiver per 256
-    /// models) goes through a bitmap, which costs one pass over n / 64 words instead of the
-    /// r log r of a comparison sort; DEVStone's steps are of that kind.
-    fn sort_receivers(&mut self) {
-        let r = self.receivers.len();
-        if r < 64 || r * 256 < self.flat.len() {
-            self.receivers.sort_unstable();
+    /// The active set in flattened order, each with the transition PDEVS prescribes: δint
+    /// for an imminent model without input, δext for a receiver that is not imminent, δconf
+    /// for both. A dense set (at least one active model per 256) goes through two bitmaps,
+    /// receivers and imminent, read out in one pass over n / 32 words: that costs a few
+    /// instructions per model instead of a comparison sort of the receivers and a merge;
+    /// DEVStone's steps are of that kind.
+    fn plan_transitions(&mut self) {
+        self.work.clear();
+        let (r, m) = (self.receivers.len(), self.imminent.len());
+        let n = self.flat.len();
+        if r + m >= 64 && (r + m) * 256 >= n {
+            let words = n.div_ceil(64);
+            let (rec_bits, imm_bits) = self.receiver_bits.split_at_mut(words);
+            for &i in &self.receivers {
+                rec_bits[i as usize / 64] |= 1 << (i % 64);
+            }
+            for &i in &self.imminent {
+                imm_bits[i as usize / 64] |= 1 << (i % 64);
+            }
+            for (w, (rw, iw)) in rec_bits.iter_mut().zip(imm_bits.iter_mut()).enumerate() {
+                let (rx, ix) = (std::mem::take(rw), std::mem::take(iw));
+                let mut x = rx | ix;
+                while x != 0 {
+                    let b = x.trailing_zeros();
+                    // 0 imminent only, 1 receiver only, 2 both.
+                    let kind = KINDS[(((rx >> b) & 1) + ((rx & ix) >> b & 1)) as usize];
+                    self.work.push((w as u32 * 64 + b, kind));
+                    x &= x - 1;
+                }
+            }
             return;
         }
-        let bits = &mut self.receiver_bits;
-        for &i in &self.receivers {
-            bits[i as usize / 64] |= 1 << (i % 64);
-        }
-        self.receivers.clear();
-        for (w, word) in bits.iter_mut().enumerate() {
-            let mut x = std::mem::take(word);
-            while x != 0 {
-                self.receivers.push(w as u32 * 64 + x.trailing_zeros());
-                x &= x - 1;
-            }
-        }
-    }
-
-    /// The active set in flattened order, each with the transition PDEVS prescribes.
-    fn plan_transitions(&mut self) {
-        self.sort_receivers();
-        self.work.clear();
+        self.receivers.sort_unstable();
         let (imm, rec) = (&self.imminent, &self.receivers);
         let (mut a, mut b) = (0, 0);
         while a < imm.len() || b < rec.len() {
@@ -637,6 +678,7 @@ impl<M: Message> Simulator<M> {
     }
 
     fn commit(&mut self, t: Time, obs: &mut dyn Observer<M>) -> Result<(), DevsError> {
+        let watch = obs.observes_transitions();
         let mut d = 0;
         for (k, &(i, kind)) in self.work.iter().enumerate() {
             let iu = i as usize;
@@ -674,9 +716,10 @@ impl<M: Message> Simulator<M> {
                     output_digest,
                 });
             }
-            obs.on_transition(t, i, kind);
+            if watch {
+                obs.on_transition(t, i, kind);
+            }
         }
-        self.root_out.clear();
         self.stats.steps += 1;
         self.at_instant += self.work.len() as u64;
         self.stats.max_transitions_at_one_instant = self
