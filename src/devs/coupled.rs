@@ -218,12 +218,13 @@ impl<M: 'static> FlatModel<M> {
         Ok(())
     }
 
+    /// Atomic models (counted by name: the parallel engine keeps the models themselves).
     pub fn len(&self) -> usize {
-        self.models.len()
+        self.names.len()
     }
 
     pub fn is_empty(&self) -> bool {
-        self.models.is_empty()
+        self.names.is_empty()
     }
 
     /// Full path of atomic model `i` (`coupled.sub.atomic`).

@@ -6,6 +6,7 @@ pub mod coupled;
 pub mod error;
 pub mod model;
 pub mod parallel;
+mod piece;
 pub mod schedule;
 pub mod simulator;
 pub mod time;

@@ -15,6 +15,7 @@ use super::coupled::{Coupled, Dest, FlatModel};
 use super::error::DevsError;
 use super::model::{transition, Atomic, CopyInPlace, Outbox, PortId, TransitionKind};
 use super::parallel::ParallelExec;
+use super::piece::{Routing, StepInfo};
 use super::schedule::Schedule;
 use super::time::Time;
 use super::trace::{output_digest, KernelRecord, KernelTrace, TraceDigest};
@@ -155,7 +156,8 @@ pub struct Simulator<M: Message> {
     receivers: Vec<u32>,
     work: Vec<(u32, TransitionKind)>,
     next_times: Vec<Time>,
-    outboxes: Vec<Outbox<M>>,
+    /// Where each λ writes, reused.
+    outbox: Outbox<M>,
     digests: Vec<u64>,
     injected: BinaryHeap<Reverse<Injected<M>>>,
     injected_seq: u64,
@@ -176,7 +178,11 @@ impl<M: Message> Simulator<M> {
     }
 
     /// Starts from an already flattened model at time `start`.
-    pub fn from_flat(flat: FlatModel<M>, engine: Engine, start: Time) -> Result<Self, DevsError> {
+    pub fn from_flat(
+        mut flat: FlatModel<M>,
+        engine: Engine,
+        start: Time,
+    ) -> Result<Self, DevsError> {
         let n = flat.len();
         let mut schedule = Schedule::new(n);
         let mut tn = Vec::with_capacity(n);
@@ -185,9 +191,18 @@ impl<M: Message> Simulator<M> {
             schedule.set(i as u32, t);
             tn.push(t);
         }
-        let exec = match engine {
-            Engine::Sequential => None,
-            Engine::Parallel { threads, threshold } => Some(ParallelExec::new(threads, threshold)),
+        // The parallel engine owns the models and their times from here on, in its pieces.
+        let (exec, n) = match engine {
+            Engine::Sequential => (None, n),
+            Engine::Parallel { threads, threshold } => {
+                let models = std::mem::take(&mut flat.models);
+                let routing = Routing::of(&flat);
+                let tl = vec![start; n];
+                let tn = std::mem::take(&mut tn);
+                schedule = Schedule::new(0);
+                let e = ParallelExec::new(threads, threshold, routing, models, tl, tn);
+                (Some(e), 0)
+            }
         };
         Ok(Simulator {
             tl: vec![start; n],
@@ -201,7 +216,7 @@ impl<M: Message> Simulator<M> {
             receivers: Vec::new(),
             work: Vec::new(),
             next_times: Vec::new(),
-            outboxes: Vec::new(),
+            outbox: Outbox::default(),
             digests: Vec::new(),
             injected: BinaryHeap::new(),
             injected_seq: 0,
@@ -237,9 +252,7 @@ impl<M: Message> Simulator<M> {
             receivers: self.receivers.clone(),
             work: self.work.clone(),
             next_times: self.next_times.clone(),
-            outboxes: (0..self.outboxes.len())
-                .map(|_| Outbox::default())
-                .collect(),
+            outbox: Outbox::default(),
             digests: self.digests.clone(),
             injected: self.injected.clone(),
             injected_seq: self.injected_seq,
@@ -250,7 +263,10 @@ impl<M: Message> Simulator<M> {
             livelock_bound: self.livelock_bound,
             stats: self.stats,
             trace: self.trace.clone(),
-            exec: self.exec.as_ref().map(ParallelExec::like),
+            exec: match &self.exec {
+                Some(e) => Some(e.try_fork(&self.flat.names)?),
+                None => None,
+            },
         })
     }
 
@@ -283,7 +299,7 @@ impl<M: Message> Simulator<M> {
             receivers,
             work,
             next_times,
-            outboxes,
+            outbox,
             digests,
             injected,
             injected_seq,
@@ -308,11 +324,7 @@ impl<M: Message> Simulator<M> {
         receivers.clone_from(&self.receivers);
         work.clone_from(&self.work);
         next_times.clone_from(&self.next_times);
-        outboxes.truncate(self.outboxes.len());
-        for o in outboxes.iter_mut() {
-            o.drain();
-        }
-        outboxes.resize_with(self.outboxes.len(), Outbox::default);
+        outbox.drain();
         digests.clone_from(&self.digests);
         injected.clone_from(&self.injected);
         *injected_seq = self.injected_seq;
@@ -375,6 +387,9 @@ impl<M: Message> Simulator<M> {
     /// Time of the next step, `+inf` if nothing will happen.
     pub fn next_time(&self) -> Time {
         let inj = self.injected.peek().map_or(Time::INFINITY, |r| r.0.time);
+        if let Some(exec) = &self.exec {
+            return exec.next_time(self.now).min(inj);
+        }
         let t = self.schedule.min_time().min(inj);
         if self.again.is_empty() {
             t
@@ -385,20 +400,29 @@ impl<M: Message> Simulator<M> {
 
     /// Atomic model `i`, if it is a `T`.
     pub fn model<T: Any>(&self, i: usize) -> Option<&T> {
-        let m: &dyn Atomic<M> = self.flat.models.get(i)?.as_ref();
+        let m: &dyn Atomic<M> = match &self.exec {
+            Some(exec) => exec.model(i)?,
+            None => self.flat.models.get(i)?.as_ref(),
+        };
         m.as_any().downcast_ref()
     }
 
     /// Atomic model `i`, mutably, if it is a `T`. Changing a model's state from outside
     /// takes effect at its next transition; its scheduled time is not recomputed.
     pub fn model_mut<T: Any>(&mut self, i: usize) -> Option<&mut T> {
-        let m: &mut dyn Atomic<M> = self.flat.models.get_mut(i)?.as_mut();
+        let m: &mut dyn Atomic<M> = match &mut self.exec {
+            Some(exec) => exec.model_mut(i)?,
+            None => self.flat.models.get_mut(i)?.as_mut(),
+        };
         m.as_any_mut().downcast_mut()
     }
 
     /// Last transition time and next event time of model `i`.
     pub fn model_times(&self, i: usize) -> (Time, Time) {
-        (self.tl[i], self.tn[i])
+        match &self.exec {
+            Some(exec) => exec.model_times(i),
+            None => (self.tl[i], self.tn[i]),
+        }
     }
 
     /// Queues `msg` for root input port `port` at time `t` (not before now).
@@ -434,9 +458,12 @@ impl<M: Message> Simulator<M> {
         self.now = t;
         self.stepped = true;
 
+        if self.exec.is_some() {
+            self.step_in_pieces(t, obs)?;
+            return Ok(Some(t));
+        }
         self.collect_imminent(t);
-        let computed = self.compute_outputs(t);
-        self.route(t, obs, computed);
+        self.route(t, obs);
         self.plan_transitions();
         self.run_transitions(t);
         self.commit(t, obs)?;
@@ -477,37 +504,13 @@ impl<M: Message> Simulator<M> {
                 self.again.clear();
             }
         }
-        // One outbox per imminent model for λ on the workers; one reused otherwise.
-        let need = self.imminent.len().max(1);
-        if self.outboxes.len() < need {
-            self.outboxes.resize_with(need, Outbox::default);
-        }
-    }
-
-    /// λ of the imminent set on the workers, if that pays; true if it ran. Otherwise
-    /// [`Self::route`] calls each λ itself, just before routing its outputs.
-    fn compute_outputs(&mut self, t: Time) -> bool {
-        let n = self.imminent.len();
-        match &mut self.exec {
-            Some(exec) if exec.outputs_worth_it(n) => {
-                exec.outputs(
-                    t,
-                    &mut self.flat.models,
-                    &mut self.imminent,
-                    &mut self.outboxes,
-                );
-                self.stats.parallel_phases += 1;
-                true
-            }
-            _ => false,
-        }
     }
 
     /// Routes the root inputs due at `t`, then the outputs of the imminent set in flattened
-    /// order, into the receivers' bags. With `computed`, λ has filled `outboxes[k]` for
-    /// `imminent[k]`; without, each λ runs here into one reused outbox and is routed at once
-    /// (the same bags in the same order, with one pass over the imminent set).
-    fn route(&mut self, t: Time, obs: &mut dyn Observer<M>, computed: bool) {
+    /// order, into the receivers' bags. Each λ runs here, into one reused outbox, and is
+    /// routed at once: the bags are those of computing every λ first (λ reads only its own
+    /// model, routing writes only bags), with one pass over the imminent set.
+    fn route(&mut self, t: Time, obs: &mut dyn Observer<M>) {
         self.receivers.clear();
         // Root inputs come first: they are the environment, the first sender.
         while self.injected.peek().is_some_and(|r| r.0.time == t) {
@@ -528,13 +531,8 @@ impl<M: Message> Simulator<M> {
         self.digests.clear();
         for k in 0..self.imminent.len() {
             let i = self.imminent[k];
-            let ob = if computed {
-                &mut self.outboxes[k]
-            } else {
-                let ob = &mut self.outboxes[0];
-                self.flat.models[i as usize].output(t, ob);
-                ob
-            };
+            let ob = &mut self.outbox;
+            self.flat.models[i as usize].output(t, ob);
             if tracing {
                 self.digests.push(output_digest(ob.items()));
             }
@@ -650,30 +648,15 @@ impl<M: Message> Simulator<M> {
     fn run_transitions(&mut self, t: Time) {
         self.next_times.clear();
         self.next_times.resize(self.work.len(), Time::INFINITY);
-        match &mut self.exec {
-            Some(exec) if exec.worth_it(self.work.len()) => {
-                exec.transitions(
-                    t,
-                    &mut self.flat.models,
-                    &mut self.work,
-                    &mut self.bags,
-                    &mut self.tl,
-                    &mut self.next_times,
-                );
-                self.stats.parallel_phases += 1;
-            }
-            _ => {
-                for (k, &(i, kind)) in self.work.iter().enumerate() {
-                    let i = i as usize;
-                    self.next_times[k] = transition(
-                        self.flat.models[i].as_mut(),
-                        kind,
-                        t,
-                        self.tl[i],
-                        &self.bags[i],
-                    );
-                }
-            }
+        for (k, &(i, kind)) in self.work.iter().enumerate() {
+            let i = i as usize;
+            self.next_times[k] = transition(
+                self.flat.models[i].as_mut(),
+                kind,
+                t,
+                self.tl[i],
+                &self.bags[i],
+            );
         }
     }
 
@@ -720,30 +703,136 @@ impl<M: Message> Simulator<M> {
                 obs.on_transition(t, i, kind);
             }
         }
-        self.stats.steps += 1;
-        self.at_instant += self.work.len() as u64;
-        self.stats.max_transitions_at_one_instant = self
-            .stats
-            .max_transitions_at_one_instant
-            .max(self.at_instant);
-        if self.at_instant > self.livelock_bound {
-            let mut models: Vec<String> = self
-                .work
-                .iter()
-                .take(10)
-                .map(|&(i, _)| self.flat.names[i as usize].clone())
-                .collect();
-            if self.work.len() > 10 {
-                models.push(format!("and {} more", self.work.len() - 10));
-            }
-            return Err(DevsError::Livelock {
-                time: t,
-                transitions: self.at_instant,
-                models,
-                cause: None,
-            });
+        let names = self.work.iter().map(|&(i, _)| self.flat.name(i as usize));
+        Self::count_instant(
+            &mut self.stats,
+            &mut self.at_instant,
+            self.livelock_bound,
+            t,
+            self.work.len(),
+            names,
+        )
+    }
+
+    /// Counts a step of `committed` transitions at instant `t` and fails with `Livelock`,
+    /// naming the first ten of `models` (this step's, in order), if the instant is over
+    /// its bound.
+    fn count_instant<'a>(
+        stats: &mut KernelStats,
+        at_instant: &mut u64,
+        bound: u64,
+        t: Time,
+        committed: usize,
+        models: impl Iterator<Item = &'a str>,
+    ) -> Result<(), DevsError> {
+        stats.steps += 1;
+        *at_instant += committed as u64;
+        stats.max_transitions_at_one_instant =
+            stats.max_transitions_at_one_instant.max(*at_instant);
+        if *at_instant <= bound {
+            return Ok(());
         }
-        Ok(())
+        let mut names: Vec<String> = models.take(10).map(str::to_owned).collect();
+        if committed > 10 {
+            names.push(format!("and {} more", committed - 10));
+        }
+        Err(DevsError::Livelock {
+            time: t,
+            transitions: *at_instant,
+            models: names,
+            cause: None,
+        })
+    }
+
+    /// One step on the parallel engine's pieces (see [`super::parallel`]): the pieces route
+    /// and commit; the simulator posts the root inputs, calls the observer and folds the
+    /// trace in flattened order, and counts.
+    fn step_in_pieces(&mut self, t: Time, obs: &mut dyn Observer<M>) -> Result<(), DevsError> {
+        let Simulator {
+            exec,
+            flat,
+            trace,
+            stats,
+            injected,
+            micro,
+            at_instant,
+            livelock_bound,
+            ..
+        } = self;
+        let exec = exec.as_mut().expect("a parallel engine");
+        let watch = obs.observes_outputs();
+        let info = StepInfo {
+            t,
+            tracing: trace.is_some(),
+            watch,
+        };
+        if exec.output_phase(info) {
+            stats.parallel_phases += 1;
+        }
+        if watch {
+            for piece in exec.pieces() {
+                for (i, port, msg) in &piece.log {
+                    obs.on_output(t, *i, *port, msg);
+                    for d in flat.dests(*i as usize, *port) {
+                        if d.model == Dest::ROOT {
+                            obs.on_root_output(t, d.port, msg);
+                        }
+                    }
+                }
+            }
+        }
+        // Root inputs come first in every bag: they are the environment, the first sender.
+        let mut inputs = 0;
+        while injected.peek().is_some_and(|r| r.0.time == t) {
+            let Reverse(inj) = injected.pop().expect("peeked");
+            for d in &flat.root_input_routes[inj.port as usize] {
+                exec.post_root_input(*d, inj.msg.clone());
+                inputs += 1;
+            }
+        }
+        if exec.transition_phase(t, inputs) {
+            stats.parallel_phases += 1;
+        }
+        let watch = obs.observes_transitions();
+        let mut committed = 0;
+        for piece in exec.pieces() {
+            stats.outputs += piece.outputs;
+            stats.delivered += piece.delivered;
+            stats.internal += piece.kinds[TransitionKind::Internal as usize];
+            stats.external += piece.kinds[TransitionKind::External as usize];
+            stats.confluent += piece.kinds[TransitionKind::Confluent as usize];
+            committed += piece.work.len();
+            if trace.is_none() && !watch {
+                continue;
+            }
+            let mut d = 0;
+            for &(i, kind) in &piece.work {
+                if let Some(tr) = trace.as_mut() {
+                    let output_digest = if kind == TransitionKind::External {
+                        0
+                    } else {
+                        d += 1;
+                        piece.digests[d - 1]
+                    };
+                    tr.record(KernelRecord {
+                        time: t,
+                        micro_step: *micro,
+                        model: i,
+                        kind,
+                        output_digest,
+                    });
+                }
+                if watch {
+                    obs.on_transition(t, i, kind);
+                }
+            }
+        }
+        let names = exec
+            .pieces()
+            .iter()
+            .flat_map(|p| p.work.iter())
+            .map(|&(i, _)| flat.name(i as usize));
+        Self::count_instant(stats, at_instant, *livelock_bound, t, committed, names)
     }
 
     /// Runs every step with time `<= until`.

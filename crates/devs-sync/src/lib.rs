@@ -13,6 +13,9 @@
 //! - [`Board`]: per-slot inputs and results of a round, stamped with the round's number:
 //!   how the sector engine hands each sector its window (carrying the last commit) and takes
 //!   back what the sector found, after the pool's join.
+//! - [`Mail`]: a grid of message slots, one per (sender, receiver) pair of parts: how the
+//!   simultaneous-event engine hands the messages its parts routed in one run of the pool
+//!   to the parts that deliver them in the next.
 //! - [`default_threads`]: the machine's available parallelism.
 //!
 //! # The protocol of [`Pool::run`]
@@ -112,8 +115,10 @@
 #![warn(missing_docs)]
 
 mod board;
+mod mail;
 mod pool;
 mod sync;
 
 pub use board::Board;
+pub use mail::Mail;
 pub use pool::{default_threads, Job, Pool};
