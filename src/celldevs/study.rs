@@ -10,6 +10,7 @@ use serde_json::json;
 use super::observe::totals;
 use super::pnt::{ApSchedule, PntLayout};
 use super::scene::{self, CdResult, Model, RunOptions, SceneFile};
+use crate::devs::parallel::{thread_cpu_ns, PhaseProfile};
 use crate::devs::{hex16, Engine, NoObserver, Time};
 use crate::output::{write_atomic, xy_plot, SeriesTable, XySeries};
 
@@ -193,10 +194,22 @@ fn loadavg() -> Option<f64> {
         .ok()
 }
 
-/// One timed run: (wall seconds, cell updates, kernel trace hash, parallel phases).
-fn timed(m: &Model, engine: Engine, until: u64) -> CdResult<(f64, u64, u64, u64)> {
+/// One timed run.
+struct Timed {
+    wall: f64,
+    updates: u64,
+    hash: u64,
+    parallel_phases: u64,
+    /// CPU time of the calling thread over the run (s).
+    main_cpu: f64,
+    profile: Option<PhaseProfile>,
+}
+
+fn timed(m: &Model, engine: Engine, until: u64) -> CdResult<Timed> {
     let mut sim = scene::simulator(m, engine)?;
+    sim.profile_parallel(true);
     let base = totals(&sim, &m.space, 0).updates;
+    let cpu = thread_cpu_ns();
     let start = Instant::now();
     sim.run_until(
         Time::new(until as f64).map_err(|e| e.to_string())?,
@@ -204,13 +217,39 @@ fn timed(m: &Model, engine: Engine, until: u64) -> CdResult<(f64, u64, u64, u64)
     )
     .map_err(|e| e.to_string())?;
     let wall = start.elapsed().as_secs_f64();
+    let main_cpu = thread_cpu_ns().saturating_sub(cpu) as f64 * 1e-9;
     let updates = totals(&sim, &m.space, 0).updates - base;
-    Ok((
+    Ok(Timed {
         wall,
         updates,
-        sim.trace().map_or(0, |t| t.hash()),
-        sim.stats().parallel_phases,
-    ))
+        hash: sim.trace().map_or(0, |t| t.hash()),
+        parallel_phases: sim.stats().parallel_phases,
+        main_cpu,
+        profile: sim.parallel_profile(),
+    })
+}
+
+/// What the CPU times of a parallel run say it would take with a core per thread: the
+/// calling thread's time outside the worker phases (the sequential part), plus each
+/// phase's longest part; and the sequential run's CPU time over that (an Amdahl bound
+/// that counts the phases' imbalance, and does not move with the load of the machine).
+fn cpu_bound(seq: &Timed, par: &Timed) -> serde_json::Value {
+    let Some(p) = par.profile else {
+        return serde_json::Value::Null;
+    };
+    let ns = 1e-9;
+    let outside = (par.main_cpu - p.caller_ns as f64 * ns).max(0.0);
+    let critical = outside + p.critical_ns as f64 * ns;
+    json!({
+        "sequential_cpu_seconds": seq.main_cpu,
+        "parallel_main_cpu_seconds": par.main_cpu,
+        "outside_phases_cpu_seconds": outside,
+        "phases_parts_cpu_seconds": p.parts_ns as f64 * ns,
+        "phases_critical_cpu_seconds": p.critical_ns as f64 * ns,
+        "critical_path_cpu_seconds": critical,
+        "sequential_fraction": outside / (outside + p.parts_ns as f64 * ns),
+        "speedup_bound": if critical > 0.0 { json!(seq.main_cpu / critical) } else { serde_json::Value::Null },
+    })
 }
 
 fn median(mut v: Vec<f64>) -> f64 {
@@ -265,22 +304,34 @@ pub fn bench(
             }
         }
     }
-    let side = |runs: &[(f64, u64, u64, u64)]| {
+    let side = |runs: &[Timed]| {
         if runs.is_empty() {
             return serde_json::Value::Null;
         }
-        let secs = median(runs.iter().map(|r| r.0).collect());
+        let secs = median(runs.iter().map(|r| r.wall).collect());
         json!({
-            "cell_updates_per_second": runs[0].1 as f64 / secs,
+            "cell_updates_per_second": runs[0].updates as f64 / secs,
             "median_seconds": secs,
-            "seconds": runs.iter().map(|r| r.0).collect::<Vec<_>>(),
-            "cell_updates": runs[0].1,
-            "trace_hash": hex16(runs[0].2),
-            "parallel_phases": runs[0].3,
+            "seconds": runs.iter().map(|r| r.wall).collect::<Vec<_>>(),
+            "main_thread_cpu_seconds": runs.iter().map(|r| r.main_cpu).collect::<Vec<_>>(),
+            "cell_updates": runs[0].updates,
+            "trace_hash": hex16(runs[0].hash),
+            "parallel_phases": runs[0].parallel_phases,
         })
     };
-    let all: Vec<u64> = s.iter().chain(&p).map(|r| r.2).collect();
-    let speedups: Vec<f64> = s.iter().zip(&p).map(|(a, b)| a.0 / b.0).collect();
+    let all: Vec<u64> = s.iter().chain(&p).map(|r| r.hash).collect();
+    let speedups: Vec<f64> = s.iter().zip(&p).map(|(a, b)| a.wall / b.wall).collect();
+    // The CPU-time bound of the pair whose bound is the median.
+    let mut bounds: Vec<serde_json::Value> =
+        s.iter().zip(&p).map(|(a, b)| cpu_bound(a, b)).collect();
+    bounds.sort_by(|a, b| {
+        let f = |v: &serde_json::Value| v["speedup_bound"].as_f64().unwrap_or(0.0);
+        f(a).total_cmp(&f(b))
+    });
+    let cpu = bounds
+        .get(bounds.len() / 2)
+        .cloned()
+        .unwrap_or(serde_json::Value::Null);
     let cells = m.space.cells();
     let v = json!({
         "size": size,
@@ -295,7 +346,8 @@ pub fn bench(
         "speedup": if speedups.is_empty() { serde_json::Value::Null } else { json!(median(speedups.clone())) },
         "speedups": speedups,
         "hashes_match": all.windows(2).all(|w| w[0] == w[1])
-            && s.iter().chain(&p).all(|r| r.1 == s.first().or(p.first()).map_or(0, |f| f.1)),
+            && s.iter().chain(&p).all(|r| r.updates == s.first().or(p.first()).map_or(0, |f| f.updates)),
+        "cpu": cpu,
         "loadavg_before": load_before,
         "loadavg_after": loadavg(),
         "vesicles": m.pnt.as_ref().map(|p| p.compartment.vesicles),

@@ -31,12 +31,14 @@
 //!
 //! The cuts start even and, after each transition phase long enough to time (over
 //! `LEARN_NS` in all: heavy items, such as the blocks of a cell space), move halfway to
-//! where the parts' measured times say the cost splits evenly ([`rebalance`]); when a cut
+//! where the parts' measured times say the cost splits evenly ([`rebalance`]). Once phases
+//! are that long, the parts read their threads' CPU clocks, so that a part another program
+//! preempted does not look slow (on a shared machine wall times mislead). When a cut
 //! has moved by more than 1/256 of the models, the pieces are cut again there (a move of
 //! models between neighbouring pieces, their schedules rebuilt). Which thread runs a model
 //! never enters the results.
 
-use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::Arc;
 use std::time::Instant;
 
@@ -90,10 +92,17 @@ struct Work<M> {
     /// Nanoseconds each part spent on its piece in the last run (the pool's join orders
     /// these relaxed stores before the caller's loads).
     elapsed: Vec<AtomicU64>,
+    /// Each part's CPU time on its piece in the last run (ns), when `cpu_clock` is on.
+    cpu: Vec<AtomicU64>,
+    /// Read the parts' CPU clocks (a system call each): when profiling, and in phases
+    /// long enough to learn the cuts from.
+    cpu_clock: AtomicBool,
 }
 
 impl<M: TraceDigest + Clone + Send + 'static> Job for Work<M> {
     fn run(&self, part: usize, _parts: usize) {
+        let profiling = self.cpu_clock.load(Ordering::Relaxed);
+        let cpu = if profiling { thread_cpu_ns() } else { 0 };
         let start = Instant::now();
         let phase = *self.phase.lock();
         let mut piece = self.chunks[part].lock();
@@ -101,6 +110,9 @@ impl<M: TraceDigest + Clone + Send + 'static> Job for Work<M> {
         drop(piece);
         let ns = start.elapsed().as_nanos().min(u64::MAX as u128) as u64;
         self.elapsed[part].store(ns, Ordering::Relaxed);
+        if profiling {
+            self.cpu[part].store(thread_cpu_ns().saturating_sub(cpu), Ordering::Relaxed);
+        }
     }
 }
 
@@ -115,6 +127,41 @@ fn run_phase<M: TraceDigest + Clone + Send + 'static>(
         Phase::Outputs(s) => piece.output_phase(&s, routing, mail, me),
         Phase::Transitions(t) => piece.transition_phase(t, mail, me),
     }
+}
+
+/// CPU time of the calling thread (ns), 0 where the platform does not give it.
+pub fn thread_cpu_ns() -> u64 {
+    #[cfg(unix)]
+    {
+        use nix::time::{clock_gettime, ClockId};
+        clock_gettime(ClockId::CLOCK_THREAD_CPUTIME_ID).map_or(0, |t| {
+            (t.tv_sec() as u64)
+                .saturating_mul(1_000_000_000)
+                .saturating_add(t.tv_nsec() as u64)
+        })
+    }
+    #[cfg(not(unix))]
+    {
+        0
+    }
+}
+
+/// Where the CPU time of the phases that ran on the workers went (see
+/// [`crate::devs::Simulator::profile_parallel`]). CPU time, unlike wall time, does not
+/// grow when other programs take the cores, so on a shared machine it still says what a
+/// run would take with the cores to itself.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct PhaseProfile {
+    /// Phases that ran on the workers.
+    pub phases: u64,
+    /// CPU time of all parts on their pieces (ns).
+    pub parts_ns: u64,
+    /// Sum over phases of the longest part's CPU time (ns): the phases' share of the
+    /// critical path.
+    pub critical_ns: u64,
+    /// CPU time of the calling thread inside those phases (ns): its own part, and waiting
+    /// for the others.
+    pub caller_ns: u64,
 }
 
 /// A transition phase whose parts took this long in all (ns) is long enough for its
@@ -196,6 +243,11 @@ pub struct ParallelExec<M: Message> {
     last_imminent: usize,
     /// The cuts moved in the last step.
     learned: bool,
+    /// The last transition phase on the workers was long enough to learn the cuts from:
+    /// the next one reads the parts' CPU clocks, which, unlike wall time, a part that
+    /// another program preempted does not inflate.
+    long_phases: bool,
+    profile: Option<PhaseProfile>,
 }
 
 impl<M: Message> ParallelExec<M> {
@@ -251,6 +303,8 @@ impl<M: Message> ParallelExec<M> {
                     routing: Arc::clone(&routing),
                     phase: Mutex::new(Phase::Transitions(Time::ZERO)),
                     elapsed: (0..threads).map(|_| AtomicU64::new(0)).collect(),
+                    cpu: (0..threads).map(|_| AtomicU64::new(0)).collect(),
+                    cpu_clock: AtomicBool::new(false),
                 }),
             )
         });
@@ -266,6 +320,8 @@ impl<M: Message> ParallelExec<M> {
             cuts,
             last_imminent: 0,
             learned: false,
+            long_phases: false,
+            profile: None,
         }
     }
 
@@ -304,6 +360,15 @@ impl<M: Message> ParallelExec<M> {
     /// Sets the threshold of λ phases alone (`new` sets both to the same value).
     pub fn set_output_threshold(&mut self, threshold: usize) {
         self.output_threshold = threshold;
+    }
+
+    /// Starts (or stops) profiling the phases that run on the workers.
+    pub(crate) fn set_profiling(&mut self, on: bool) {
+        self.profile = on.then(PhaseProfile::default);
+    }
+
+    pub(crate) fn profile(&self) -> Option<PhaseProfile> {
+        self.profile
     }
 
     /// The pieces, in flattened order, as the last phase left them.
@@ -349,6 +414,8 @@ impl<M: Message> ParallelExec<M> {
     }
 
     /// Runs `phase` on every piece: on the pool if `parallel`, else inline in piece order.
+    /// Returns the parts' times if it ran on the pool: CPU times where they were read,
+    /// else wall times.
     fn run(&mut self, phase: Phase, parallel: bool) -> Option<Vec<u64>> {
         let pool = match &mut self.pool {
             Some(pool) if parallel => pool,
@@ -361,20 +428,39 @@ impl<M: Message> ParallelExec<M> {
         };
         let job = pool.job();
         *job.phase.lock() = phase;
+        let cpu_clock =
+            self.profile.is_some() || (self.long_phases && matches!(phase, Phase::Transitions(_)));
+        job.cpu_clock.store(cpu_clock, Ordering::Relaxed);
         for (slot, piece) in job.chunks.iter().zip(&mut self.pieces) {
             std::mem::swap(&mut *slot.lock(), piece);
         }
+        let caller = if self.profile.is_some() {
+            thread_cpu_ns()
+        } else {
+            0
+        };
         pool.run();
         let job = pool.job();
         for (slot, piece) in job.chunks.iter().zip(&mut self.pieces) {
             std::mem::swap(&mut *slot.lock(), piece);
         }
-        Some(
-            job.elapsed
-                .iter()
-                .map(|e| e.load(Ordering::Relaxed))
-                .collect(),
-        )
+        if let Some(p) = &mut self.profile {
+            let cpu = job.cpu.iter().map(|c| c.load(Ordering::Relaxed));
+            p.phases += 1;
+            p.caller_ns += thread_cpu_ns().saturating_sub(caller);
+            p.parts_ns += cpu.clone().sum::<u64>();
+            p.critical_ns += cpu.max().unwrap_or(0);
+        }
+        let times = if cpu_clock && thread_cpu_ns() > 0 {
+            &job.cpu
+        } else {
+            &job.elapsed
+        };
+        if matches!(phase, Phase::Transitions(_)) {
+            let wall: u64 = job.elapsed.iter().map(|e| e.load(Ordering::Relaxed)).sum();
+            self.long_phases = wall >= LEARN_NS;
+        }
+        Some(times.iter().map(|e| e.load(Ordering::Relaxed)).collect())
     }
 
     /// Phase one of a step: λ and routing in every piece. True if it ran on the workers.

@@ -14,7 +14,7 @@ use std::collections::BinaryHeap;
 use super::coupled::{Coupled, Dest, FlatModel};
 use super::error::DevsError;
 use super::model::{transition, Atomic, CopyInPlace, Outbox, PortId, TransitionKind};
-use super::parallel::ParallelExec;
+use super::parallel::{ParallelExec, PhaseProfile};
 use super::piece::{Routing, StepInfo};
 use super::schedule::Schedule;
 use super::time::Time;
@@ -359,6 +359,19 @@ impl<M: Message> Simulator<M> {
         if let Some(exec) = &mut self.exec {
             exec.set_output_threshold(threshold);
         }
+    }
+
+    /// Starts (or stops) recording where the CPU time of the parallel engine's phases goes
+    /// ([`Self::parallel_profile`]); no effect on the sequential engine, nor on results.
+    pub fn profile_parallel(&mut self, on: bool) {
+        if let Some(exec) = &mut self.exec {
+            exec.set_profiling(on);
+        }
+    }
+
+    /// The parallel engine's phase profile since [`Self::profile_parallel`] started it.
+    pub fn parallel_profile(&self) -> Option<PhaseProfile> {
+        self.exec.as_ref().and_then(|e| e.profile())
     }
 
     /// Bounds the transitions at one instant; beyond it a step fails with `Livelock`.
