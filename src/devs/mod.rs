@@ -15,6 +15,7 @@ pub mod trace;
 pub use coupled::{Coupled, Dest, FlatModel};
 pub use error::DevsError;
 pub use model::{AsAny, Atomic, Bag, Outbox, Outgoing, PortId, TransitionKind};
+pub use parallel::PhaseProfile;
 pub use simulator::{Engine, KernelStats, Message, NoObserver, Observer, Simulator};
 pub use time::{Time, TimeError};
 pub use trace::{hex16, Fnv64, KernelRecord, KernelTrace, TraceDigest};

@@ -162,6 +162,8 @@ pub struct PhaseProfile {
     /// CPU time of the calling thread inside those phases (ns): its own part, and waiting
     /// for the others.
     pub caller_ns: u64,
+    /// Times the pieces were cut again where the learned cuts fell.
+    pub recuts: u64,
 }
 
 /// A transition phase whose parts took this long in all (ns) is long enough for its
@@ -524,6 +526,9 @@ impl<M: Message> ParallelExec<M> {
         let (models, tl, tn, again) = join_pieces(pieces);
         self.pieces = split_into_pieces(&bounds, models, tl, tn, &again);
         self.bounds = bounds;
+        if let Some(p) = &mut self.profile {
+            p.recuts += 1;
+        }
     }
 }
 

@@ -42,6 +42,10 @@ impl Atomic<Msg> for Seeder {
     }
 
     fn external(&mut self, _t: Time, _elapsed: f64, _bag: &Bag<Msg>) {}
+
+    fn fork(&self) -> Option<Box<dyn Atomic<Msg>>> {
+        Some(Box::new(self.clone()))
+    }
 }
 
 /// The DEVStone atom: on input it counts the transition and the values received and becomes
@@ -108,6 +112,10 @@ impl Atomic<Msg> for Atom {
         self.events += bag.len() as u64;
         self.sigma_zero = true;
         busy_work(self.ext_work);
+    }
+
+    fn fork(&self) -> Option<Box<dyn Atomic<Msg>>> {
+        Some(Box::new(self.clone()))
     }
 }
 
