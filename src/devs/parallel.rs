@@ -33,10 +33,12 @@
 //! `LEARN_NS` in all: heavy items, such as the blocks of a cell space), move halfway to
 //! where the parts' measured times say the cost splits evenly ([`rebalance`]). Once phases
 //! are that long, the parts read their threads' CPU clocks, so that a part another program
-//! preempted does not look slow (on a shared machine wall times mislead). When a cut
-//! has moved by more than 1/256 of the models, the pieces are cut again there (a move of
-//! models between neighbouring pieces, their schedules rebuilt). Which thread runs a model
-//! never enters the results.
+//! preempted does not look slow (on a shared machine wall times mislead). After 1, 2, 4,
+//! ... 64 such phases, if a cut has moved by more than 1/256 of the models, the pieces are
+//! cut again there (the models gathered and split anew, their schedules rebuilt). Which
+//! thread runs a model never enters the results. A piece is a stretch of indices, so a
+//! step whose active models all sit in one stretch (DEVStone HO's levels, one at a time)
+//! runs on one thread.
 
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::Arc;
@@ -243,8 +245,11 @@ pub struct ParallelExec<M: Message> {
     cuts: Vec<f64>,
     /// Imminent models of the last step: the λ phase's size is known only once it ran.
     last_imminent: usize,
-    /// The cuts moved in the last step.
+    /// Cut the pieces again before the next step.
     learned: bool,
+    /// Learned phases since the last cut, and how many to wait for before the next.
+    learned_phases: u64,
+    recut_gap: u64,
     /// The last transition phase on the workers was long enough to learn the cuts from:
     /// the next one reads the parts' CPU clocks, which, unlike wall time, a part that
     /// another program preempted does not inflate.
@@ -322,6 +327,8 @@ impl<M: Message> ParallelExec<M> {
             cuts,
             last_imminent: 0,
             learned: false,
+            learned_phases: 0,
+            recut_gap: 1,
             long_phases: false,
             profile: None,
         }
@@ -500,10 +507,18 @@ impl<M: Message> ParallelExec<M> {
             return false;
         };
         if times.iter().sum::<u64>() >= LEARN_NS {
-            // The pieces are cut again before the next step, once the simulator has read
-            // this step's work lists and counters out of them.
             rebalance(&mut self.cuts, &times);
-            self.learned = true;
+            // The pieces are cut again before the next step (once the simulator has read
+            // this step's work lists and counters out of them), after 1, 2, 4, ... 64
+            // learned phases: quickly at first, and seldom where the active models move
+            // from stretch to stretch (as in DEVStone HO), so that cutting cannot cost
+            // more than it saves.
+            self.learned_phases += 1;
+            if self.learned_phases >= self.recut_gap {
+                self.learned_phases = 0;
+                self.recut_gap = (2 * self.recut_gap).min(64);
+                self.learned = true;
+            }
         }
         true
     }
