@@ -55,12 +55,16 @@ use super::simulator::Message;
 use super::time::Time;
 use super::trace::TraceDigest;
 
-/// Fixed cost of one parallel transition phase with hot workers (ns): the generation bump,
-/// the worker's pick-up, the final wait. Fitted on the reference machine (see module docs).
+/// Fixed cost of one parallel phase with hot workers (ns): the generation bump, the
+/// worker's pick-up, the final wait. Fitted on the reference machine.
 pub const PHASE_OVERHEAD_NS: f64 = 2000.0;
-/// Net cost per item of a parallel phase (ns): moving the item to a worker's chunk and back
-/// and the cross-core cache traffic of its model and bag, less the half of the bare call
-/// the calling thread no longer makes. Fitted on the reference machine (see module docs).
+/// Net cost per item of a parallel step (ns): staging and draining its messages through
+/// the mail grid, and the cross-core cache traffic of messages between pieces. By
+/// instruction counts the pieces do about 100 instructions per transition more than the
+/// sequential simulator (DEVStone HI 100 x 100 on two threads with threshold 1: 227 M
+/// against 176 M for 0.5 M transitions, `valgrind --tool=callgrind --separate-threads=yes
+/// tps-devs devstone --model HI --width 100 --depth 100 --engine parallel --threads 2
+/// --threshold 1 --no-trace`), about 30 ns on the reference machine.
 pub const ITEM_OVERHEAD_NS: f64 = 30.0;
 
 /// The active-set size from which a transition phase runs faster on two threads than
@@ -258,8 +262,8 @@ pub struct ParallelExec<M: Message> {
 }
 
 impl<M: Message> ParallelExec<M> {
-    /// The threshold for models of unknown cost: the crossover measured on the reference
-    /// machine for transitions of about 100 ns (see the module docs). Heavier models gain
+    /// The threshold for models of unknown cost: above the crossover [`threshold_for_work`]
+    /// gives for transitions of about 100 ns (100), for a margin. Heavier models gain
     /// from smaller sizes on; models whose transitions take 60 ns or less never gain and
     /// should use the sequential engine, or a threshold from [`threshold_for_work`].
     pub const DEFAULT_THRESHOLD: usize = 256;
