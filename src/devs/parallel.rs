@@ -33,9 +33,9 @@
 //! `LEARN_NS` in all: heavy items, such as the blocks of a cell space), move halfway to
 //! where the parts' measured times say the cost splits evenly ([`rebalance`]). Once phases
 //! are that long, the parts read their threads' CPU clocks, so that a part another program
-//! preempted does not look slow (on a shared machine wall times mislead). After 1, 2, 4,
-//! ... 64 such phases, if a cut has moved by more than 1/256 of the models, the pieces are
-//! cut again there (the models gathered and split anew, their schedules rebuilt). Which
+//! preempted does not look slow (on a shared machine wall times mislead). After each such
+//! phase if that is cheap beside the phase, else after 1, 2, 4, ... 64 of them, if a cut
+//! has moved by more than 1/256 of the models, the pieces are cut again there (the models gathered and split anew, their schedules rebuilt). Which
 //! thread runs a model never enters the results. A piece is a stretch of indices, so a
 //! step whose active models all sit in one stretch (DEVStone HO's levels, one at a time)
 //! runs on one thread.
@@ -171,6 +171,10 @@ pub struct PhaseProfile {
     /// Times the pieces were cut again where the learned cuts fell.
     pub recuts: u64,
 }
+
+/// What cutting the pieces again costs per model (ns, an estimate: moving its box and
+/// times, and its schedule entry rebuilt).
+const RECUT_NS_PER_MODEL: u64 = 100;
 
 /// A transition phase whose parts took this long in all (ns) is long enough for its
 /// per-part times to say where the cost lies, against timer and scheduling noise.
@@ -510,15 +514,20 @@ impl<M: Message> ParallelExec<M> {
         let Some(times) = self.run(Phase::Transitions(t), parallel) else {
             return false;
         };
-        if times.iter().sum::<u64>() >= LEARN_NS {
+        let spent: u64 = times.iter().sum();
+        if spent >= LEARN_NS {
             rebalance(&mut self.cuts, &times);
             // The pieces are cut again before the next step (once the simulator has read
-            // this step's work lists and counters out of them), after 1, 2, 4, ... 64
-            // learned phases: quickly at first, and seldom where the active models move
-            // from stretch to stretch (as in DEVStone HO), so that cutting cannot cost
-            // more than it saves.
+            // this step's work lists and counters out of them). Where a cut costs little
+            // beside a phase (a cell space's blocks), after every learned phase, so that
+            // the cuts follow a load that shifts (an action potential disperses the
+            // clusters); else after 1, 2, 4, ... 64 learned phases, seldom where the
+            // active models move from stretch to stretch (as in DEVStone HO), so that
+            // cutting cannot cost more than it saves.
+            let models = *self.bounds.last().expect("at least one piece") as u64;
+            let cheap = spent >= 16 * RECUT_NS_PER_MODEL * models;
             self.learned_phases += 1;
-            if self.learned_phases >= self.recut_gap {
+            if cheap || self.learned_phases >= self.recut_gap {
                 self.learned_phases = 0;
                 self.recut_gap = (2 * self.recut_gap).min(64);
                 self.learned = true;
