@@ -1,10 +1,12 @@
 #!/usr/bin/env bash
-# Instructions per physics event, counted by valgrind (callgrind), for four kinds of scene:
-# a hard-sphere gas, a gas with random impulses, a tethered scene and the default nerve
-# terminal. Each is the difference of two runs of different lengths, so set-up cancels.
+# Instructions per physics event, counted by valgrind (callgrind), for five kinds of scene:
+# a hard-sphere gas, a gas with random impulses, a tethered scene, the default nerve
+# terminal and the terminal with its vesicles packed at the active zone. Each is the
+# difference of two runs of different lengths, so set-up cancels.
 # Instruction counts do not move with the load of a shared machine, unlike times.
 #
-#   benches/instructions.sh [KIND ...]     KIND: gas, ri-gas, tethered, pnt (default: all)
+#   benches/instructions.sh [KIND ...]     KIND: gas, ri-gas, tethered, pnt, pnt-compact
+#                                          (default: all)
 #
 # Prints one JSON line per kind: kind, events (the difference), instructions_per_event.
 # BIN=path measures another build of the program instead of this tree's release build.
@@ -67,10 +69,18 @@ pnt() { # the default nerve terminal (embedded), to t = 100 and to t = 300
   report pnt "$a" "$b"
 }
 
-kinds=("$@"); [ ${#kinds[@]} -eq 0 ] && kinds=(gas ri-gas tethered pnt)
+pnt_compact() { # the terminal with its vesicles packed at the active zone, t = 100 to 300
+  local a b
+  a=$(measure "$bin" bench pnt --scene "$here/scenes/pnt-compact.toml" --until 100)
+  b=$(measure "$bin" bench pnt --scene "$here/scenes/pnt-compact.toml" --until 300)
+  report pnt-compact "$a" "$b"
+}
+
+kinds=("$@"); [ ${#kinds[@]} -eq 0 ] && kinds=(gas ri-gas tethered pnt pnt-compact)
 for k in "${kinds[@]}"; do
   case $k in
-    gas) gas ;; ri-gas) ri_gas ;; tethered) tethered ;; pnt) pnt ;;
-    *) echo "benches/instructions.sh: unknown kind '$k' (gas, ri-gas, tethered, pnt)" >&2; exit 2 ;;
+    gas) gas ;; ri-gas) ri_gas ;; tethered) tethered ;; pnt) pnt ;; pnt-compact) pnt_compact ;;
+    *) echo "benches/instructions.sh: unknown kind '$k' (gas, ri-gas, tethered, pnt, pnt-compact)" >&2
+       exit 2 ;;
   esac
 done

@@ -175,6 +175,8 @@ impl Pnt {
         if let Some(m) = spec.membrane.clone() {
             return Pnt::with_membrane(scene, m, center, radius, axis, cap);
         }
+        let mut scene = scene;
+        scene.system.within_upper_models = true;
         Ok(Pnt {
             vesicle,
             synapsin,

@@ -855,6 +855,7 @@ fn validate(spec: &SceneSpec, file: &str) -> Result<System, SceneError> {
         world: Arc::new(world),
         particles,
         tethers,
+        within_upper_models: false,
     })
 }
 

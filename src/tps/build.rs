@@ -38,6 +38,14 @@ pub struct System {
     pub world: Arc<World>,
     pub particles: Vec<ParticleInit>,
     pub tethers: Vec<TetherInit>,
+    /// TPS is a component of a larger model whose other models act at TPS's instants (the
+    /// nerve terminal's action, fusion and kinase). Its detector then keeps the tracker
+    /// even with one subvolume, so that the subvolume hears of a response one micro-step
+    /// after the responder gives it, as in the decomposition of the paper's Figure 9: the
+    /// order of what happens within an instant, which the upper models' inputs join, is
+    /// that structure's. A TPS on its own has nothing to join an instant, and its one
+    /// subvolume hears the responder directly (two transitions fewer per event).
+    pub within_upper_models: bool,
 }
 
 /// Names of the TPS coupled model's ports.
@@ -215,6 +223,13 @@ impl System {
         let lattice = Lattice::new(&world, dims)?;
         let mut detector = Coupled::new("detector");
         detector.input("response").output("collision");
+        if lattice.count() == 1 && !self.within_upper_models {
+            let sub = Subvolume::new(world.clone(), Region::Whole, species_of, initial);
+            detector.add_atomic("sub0", sub);
+            detector.eic("response", "sub0", "in");
+            detector.eoc("sub0", "collision", "collision");
+            return Ok(self.couple(name, detector, responder, ri));
+        }
         let (tracker, subvolumes) = if lattice.count() == 1 {
             // The one subvolume reads the particles straight from the responder: a list of
             // them beside its own records would set the run's peak memory (104 bytes a

@@ -955,6 +955,10 @@ impl Subvolume {
     fn update(&mut self, r: Response, now: Time) {
         let k = self.local[r.id as usize];
         if k == NONE {
+            // Put back (recycling), heard without a tracker: it joins afresh, untethered.
+            if r.present {
+                self.join(r, Vec::new(), now);
+            }
             return;
         }
         if !r.present {
@@ -1139,7 +1143,11 @@ impl Subvolume {
     /// its trajectory is the one its filed events were predicted from, and each earlier
     /// neighbour has been predicted with it since either last moved (by whichever moved
     /// later, against its whole list), so a scan of the whole list would find those events
-    /// again, or ones later than an event that one of the two has filed.
+    /// again, or ones later than an event that one of the two has filed. That holds where
+    /// a pair's prediction does not depend on when it is made, which is where
+    /// [`Self::plain_blocking`] holds: elsewhere the instant picks the periodic images a
+    /// pair is tried through, and in a small box a pair can come to meet through another
+    /// image while neither moves, so a rebuild predicts against the whole list.
     fn predict_gained(&mut self, k: u32, now: Time) {
         self.stats.predictions += 1;
         let mut found = std::mem::take(&mut self.scratch);
@@ -1659,7 +1667,11 @@ impl Subvolume {
                 break;
             }
             self.rebuild(k, t);
-            self.predict_gained(k, t);
+            if self.plain_blocking {
+                self.predict_gained(k, t);
+            } else {
+                self.predict(k, t);
+            }
             self.predict_rebuild(k, t);
         }
     }
