@@ -2,8 +2,12 @@
 //! process, so that each side can be timed or counted by valgrind on its own.
 //!
 //! ```text
-//! cargo run --release --example devstone_peer -- ours|xdevs MODEL WIDTH DEPTH [build|run] [REPEAT]
+//! cargo run --release --example devstone_peer -- ours|par2|xdevs MODEL WIDTH DEPTH [build|run] [REPEAT]
 //! ```
+//!
+//! `par2` is the kernel's parallel engine on two threads with every phase on the workers
+//! (threshold 1); it also prints the CPU times of its phases and the CPU-time bound on
+//! its speed-up they give (see `tps-devs bench celldevs`).
 //!
 //! `run` (the default) builds the model and runs it to the end `REPEAT` times (default 1);
 //! `build` only builds it. The difference of `valgrind --tool=callgrind` counts of the two
@@ -12,8 +16,9 @@
 
 use std::time::Instant;
 
+use tps_devs::devs::parallel::thread_cpu_ns;
 use tps_devs::devs::NoObserver;
-use tps_devs::devstone::{self, DevstoneConfig, ModelKind};
+use tps_devs::devstone::{self, DevstoneConfig, EngineKind, ModelKind};
 
 fn xdevs_model(kind: ModelKind, w: usize, d: usize) -> xdevs::modeling::Coupled {
     use xdevs::devstone::{HOmod, HI, HO, LI};
@@ -27,7 +32,7 @@ fn xdevs_model(kind: ModelKind, w: usize, d: usize) -> xdevs::modeling::Coupled 
 
 fn main() {
     let args: Vec<String> = std::env::args().skip(1).collect();
-    let usage = "usage: devstone_peer ours|xdevs MODEL WIDTH DEPTH [build|run] [REPEAT]";
+    let usage = "usage: devstone_peer ours|par2|xdevs MODEL WIDTH DEPTH [build|run] [REPEAT]";
     if args.len() < 4 {
         eprintln!("{usage}");
         std::process::exit(2);
@@ -54,12 +59,41 @@ fn main() {
                     ..DevstoneConfig::new(kind, w, d)
                 };
                 let mut sim = devstone::simulator(&cfg).expect("valid DEVStone config");
+                let cpu = thread_cpu_ns();
                 let start = Instant::now();
                 if run {
                     sim.run(&mut NoObserver).expect("DEVStone runs");
                 }
                 let s = start.elapsed().as_secs_f64();
+                println!("{{\"main_cpu_ns\": {}}}", thread_cpu_ns() - cpu);
                 std::hint::black_box(&sim);
+                s
+            }
+            "par2" => {
+                let cfg = DevstoneConfig {
+                    trace: false,
+                    engine: EngineKind::Parallel,
+                    threads: Some(2),
+                    threshold: Some(1),
+                    ..DevstoneConfig::new(kind, w, d)
+                };
+                let mut sim = devstone::simulator(&cfg).expect("valid DEVStone config");
+                sim.profile_parallel(true);
+                let cpu = thread_cpu_ns();
+                let start = Instant::now();
+                if run {
+                    sim.run(&mut NoObserver).expect("DEVStone runs");
+                }
+                let s = start.elapsed().as_secs_f64();
+                let main = thread_cpu_ns() - cpu;
+                if let Some(p) = sim.parallel_profile() {
+                    let outside = main.saturating_sub(p.caller_ns);
+                    println!(
+                        "{{\"main_cpu_ns\": {main}, \"outside_phases_cpu_ns\": {outside}, \
+                         \"parts_cpu_ns\": {}, \"critical_cpu_ns\": {}, \"phases\": {}}}",
+                        p.parts_ns, p.critical_ns, p.phases
+                    );
+                }
                 s
             }
             "xdevs" => {
