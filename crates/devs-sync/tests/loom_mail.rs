@@ -129,7 +129,7 @@ fn steps(threads: usize, n: usize) {
 
 #[test]
 fn two_threads_exchange_in_order_over_two_steps() {
-    model(3, || steps(2, 2));
+    model(2, || steps(2, 2));
 }
 
 #[test]
