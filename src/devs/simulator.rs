@@ -1,11 +1,13 @@
-//! The PDEVS simulator: the sequential reference, and the same loop with its two parallel
-//! phases (λ of the imminent set, transitions of the active set) on worker threads.
+//! The PDEVS simulator: the sequential reference, and the front of the simultaneous-event
+//! parallel engine, whose pieces run every phase of a step on worker threads
+//! ([`super::parallel`]).
 //!
 //! One step at time t: λ of every imminent model in flattened order; outputs routed through
 //! the flattened couplings into bags, in sender order then emission order; then δconf for
 //! imminent models with input, δint for imminent models without, δext for receivers that are
-//! not imminent. The parallel engine runs λ and the transitions of one step on workers but
-//! routes and commits in the same order, so it produces the same bags, states and trace.
+//! not imminent. The parallel engine's pieces fill every bag in that order and commit each
+//! model's times as this loop does, and the simulator folds their work lists into the trace
+//! in flattened order, so it produces the same bags, states and trace.
 
 use std::any::Any;
 use std::cmp::Reverse;
