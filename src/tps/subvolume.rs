@@ -1673,6 +1673,13 @@ impl Subvolume {
                 self.predict(k, t);
             }
             self.predict_rebuild(k, t);
+            // A particle that crosses its skin as soon as it is built (a speed so large that
+            // the root rounds to 0, as in a damaged state) would rebuild here forever: its
+            // next rebuild is at the next instant at the earliest, so that time moves on and
+            // a run can be stopped between steps.
+            if self.filing[k as usize].rebuild <= t {
+                self.set_rebuild(k, t.next_up());
+            }
         }
     }
 
