@@ -65,7 +65,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     // are replaced by the bursts.
     let text = DEFAULT_SCENE
         .replace("count = 200", "count = 50")
-        .replace("count = 600", "count = 150");
+        .replace("count = 1000", "count = 250");
     let pnt = Pnt::from_scene(parse_scene(&text, "embed example")?)?;
     let bursts = Bursts {
         start: 300.0,

@@ -1204,13 +1204,26 @@ pub fn sweep(
     key: &str,
     values: &str,
     seeds: u64,
+    until: Option<f64>,
     out: &Path,
     threads: Option<usize>,
     quiet: bool,
 ) -> AppResult<()> {
+    if let Some(u) = until {
+        if !(u.is_finite() && u >= 0.0) {
+            return Err(format!("--until must be a non-negative number, got {u}").into());
+        }
+    }
     let text = std::fs::read_to_string(scene)
         .map_err(|e| format!("{}: cannot read: {e}", scene.display()))?;
     if crate::scene::is_celldevs(&text) {
+        if until.is_some() {
+            return Err(format!(
+                "{}: --until: a Cell-DEVS sweep runs to the scene's celldevs.until; set it there",
+                scene.display()
+            )
+            .into());
+        }
         let values: Vec<String> = values.split(',').map(|v| v.trim().to_owned()).collect();
         let engine = match threads {
             Some(t) if t > 1 => engine("parallel", Some(t))?,
@@ -1233,7 +1246,7 @@ pub fn sweep(
         key: key.to_owned(),
         values: values.split(',').map(|v| v.trim().to_owned()).collect(),
         seeds,
-        until: None,
+        until,
         threads,
     };
     let res = crate::pnt::sweep::run_sweep(&spec, !quiet).map_err(|e| e.to_string())?;

@@ -82,13 +82,17 @@ struct SweepCli {
     /// Seeds per value: the scene's seed plus 0..K−1.
     #[arg(long, default_value_t = 3)]
     seeds: u64,
+    /// Simulated time of each run [default: the scene's pnt.until]; a warning says when no
+    /// action potential fires before it.
+    #[arg(long, allow_negative_numbers = true)]
+    until: Option<f64>,
     /// Output folder.
     #[arg(long, default_value = "out")]
     out: std::path::PathBuf,
     /// Worker threads [default: available cores].
     #[arg(long, value_parser = clap::value_parser!(u32).range(1..=1024))]
     threads: Option<u32>,
-    /// No progress lines on stderr.
+    /// No progress lines on stderr (warnings still).
     #[arg(long)]
     quiet: bool,
 }
@@ -480,6 +484,7 @@ fn run(command: Option<Command>) -> Result<ExitCode, Box<dyn std::error::Error>>
             &s.param,
             &s.values,
             s.seeds,
+            s.until,
             &s.out,
             s.threads.map(|t| t as usize),
             s.quiet,

@@ -11,6 +11,7 @@ const DOCS: &[&str] = &[
     "README.md",
     "docs/accuracy.md",
     "docs/architecture.md",
+    "docs/pnt.md",
     "docs/tps.md",
 ];
 

@@ -281,7 +281,7 @@ fn a_scene_asking_for_1e12_particles_fails_before_allocating() {
     // Two generators whose counts overflow an i64 when added.
     let text = tps_devs::pnt::DEFAULT_SCENE
         .replace("count = 200", "count = 9223372036854775807")
-        .replace("count = 600", "count = 9223372036854775807");
+        .replace("count = 1000", "count = 9223372036854775807");
     let e = parse_scene(&text, FILE).unwrap_err();
     assert_eq!(e.key, "generate", "{e}");
 }

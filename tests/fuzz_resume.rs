@@ -15,7 +15,7 @@ use tps_devs::scene::gas::GasOptions;
 use tps_devs::scene::spec::Lattice;
 
 const BIN: &str = env!("CARGO_BIN_EXE_tps-devs");
-const PNT: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/scenes/pnt-default.toml");
+const PNT: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/scenes/pnt-compact.toml");
 
 fn scratch(tag: &str) -> PathBuf {
     let d = std::env::temp_dir().join(format!("tps-devs-fzres-{tag}-{}", std::process::id()));

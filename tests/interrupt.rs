@@ -8,7 +8,7 @@ use std::process::{Child, Command, Output, Stdio};
 use std::time::{Duration, Instant};
 
 const BIN: &str = env!("CARGO_BIN_EXE_tps-devs");
-const DEFAULT_SCENE: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/scenes/pnt-default.toml");
+const COMPACT_SCENE: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/scenes/pnt-compact.toml");
 
 fn scratch(tag: &str) -> PathBuf {
     let d = std::env::temp_dir().join(format!("tps-devs-int-{tag}-{}", std::process::id()));
@@ -119,7 +119,7 @@ fn sigterm_stops_a_pnt_run_and_writes_whole_outputs() {
     let out = dir.join("out");
     let c = start(&[
         "run",
-        DEFAULT_SCENE,
+        COMPACT_SCENE,
         "--until",
         "10000000",
         "--out",
@@ -160,7 +160,7 @@ fn a_second_signal_exits_at_once_without_leaving_a_temporary_file() {
     // A trajectory streams into a temporary file for the whole run.
     let c = start(&[
         "run",
-        DEFAULT_SCENE,
+        COMPACT_SCENE,
         "--until",
         "1000000",
         "--out",

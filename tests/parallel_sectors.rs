@@ -240,7 +240,7 @@ fn a_scene_at_rest_ends() {
 /// windows split it (no serial rounds), and tethers were made and broken in the run.
 #[test]
 fn binding_and_docking_match_sequential() {
-    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/scenes/pnt-default.toml");
+    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/scenes/pnt-compact.toml");
     let s = tps_devs::scene::load_scene(std::path::Path::new(path)).unwrap();
     for threads in [1, 2, 3, 4, 8] {
         let par = check(&s, 20_000, opts(threads), &format!("{threads} threads"));
@@ -256,7 +256,7 @@ fn binding_and_docking_match_sequential() {
 /// The default nerve terminal's TPS with fast off-rates: tethers made and broken all the
 /// time (valence counts change near sector edges), over seeds.
 fn fast_binding(seed: u64) -> Scene {
-    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/scenes/pnt-default.toml");
+    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/scenes/pnt-compact.toml");
     let text = std::fs::read_to_string(path)
         .unwrap()
         .replace("seed = 1", &format!("seed = {seed}"))

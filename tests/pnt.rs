@@ -1,12 +1,16 @@
 //! The nerve terminal: conservation of vesicles, release only from docked vesicles and only
 //! at action potentials, the synapsin cycle, and scene validation.
 
-use std::path::{Path, PathBuf};
+mod pnt_support;
+
+use std::path::Path;
+
+use pnt_support::{decode_png, scratch, TINY};
 
 use tps_devs::devs::{Engine, Time};
 use tps_devs::output::{read_csv, read_series_table, read_xyz};
-use tps_devs::pnt::observe::{mean_over, run_pnt, sample, PntRunOptions, SERIES_COLUMNS};
-use tps_devs::pnt::sweep::{mean_interval, run_sweep, RunSummary, SweepResult, SweepSpec};
+use tps_devs::pnt::observe::{mean_over, run_pnt, sample, PntRunOptions, Sample, SERIES_COLUMNS};
+use tps_devs::pnt::sweep::RunSummary;
 use tps_devs::pnt::{Pnt, DEFAULT_SCENE};
 use tps_devs::scene::{load_scene, parse_scene};
 use tps_devs::tps::run::{Provenance, TpsRun};
@@ -18,176 +22,207 @@ fn opts(until: f64) -> PntRunOptions {
     }
 }
 
-fn default_with(edit: &str, with: &str) -> Pnt {
-    assert!(
-        DEFAULT_SCENE.contains(edit),
-        "the default scene has '{edit}'"
-    );
-    let text = DEFAULT_SCENE.replace(edit, with);
+/// The compact terminal (vesicles packed at the active zone): the scene of the tests of
+/// mechanics below, which need a cluster at the zone from the start.
+const COMPACT: &str = include_str!("../scenes/pnt-compact.toml");
+
+fn compact_with(edit: &str, with: &str) -> Pnt {
+    assert!(COMPACT.contains(edit), "the compact scene has '{edit}'");
+    let text = COMPACT.replace(edit, with);
     Pnt::from_scene(parse_scene(&text, "pnt.toml").unwrap()).unwrap()
 }
 
-fn scratch(tag: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("tps-devs-pnt-{tag}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    dir
+/// Sample statistics of the mean normalized distance over `[a, b)`: (mean, standard
+/// deviation).
+fn distance_stats(samples: &[Sample], a: f64, b: f64) -> (f64, f64) {
+    let v: Vec<f64> = samples
+        .iter()
+        .filter(|s| s.t >= a && s.t < b)
+        .map(|s| s.mean_normalized_distance)
+        .collect();
+    let m = v.iter().sum::<f64>() / v.len() as f64;
+    let var = v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / v.len() as f64;
+    (m, var.sqrt())
 }
 
-fn decode_png(path: &Path) -> (u32, u32) {
-    let file = std::fs::File::open(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
-    let mut reader = png::Decoder::new(std::io::BufReader::new(file))
-        .read_info()
-        .unwrap();
-    let mut buf = vec![0; reader.output_buffer_size().unwrap()];
-    let info = reader.next_frame(&mut buf).unwrap();
-    (info.width, info.height)
-}
-
-/// The default scene's behaviour as docs/pnt.md states it, and its outputs read back.
-/// Tolerances come from the spread over seeds 1..8 measured with
-/// `tps-devs sweep scenes/pnt-default.toml --param pnt.release_probability --values 0.5
-/// --seeds 8` (docs/pnt.md, "Behaviour"): any seed should pass, not just this one.
-#[test]
-fn default_scene_numbers_and_outputs() {
-    let pnt = Pnt::from_scene(parse_scene(DEFAULT_SCENE, "default").unwrap()).unwrap();
-    let dir = scratch("default");
-    // Past the first AP and its recovery (half of it by ~100 tau), short of the second.
-    let until = 760.0;
-    let res = run_pnt(
-        &pnt,
-        &PntRunOptions {
-            out: Some(dir.clone()),
-            xyz_every: Some(100.0),
-            ..opts(until)
-        },
-    )
-    .unwrap();
-    let initial = res.samples[0].vesicles_remaining;
-    assert_eq!(initial, 200, "the scene asks for 200 vesicles");
-    for s in &res.samples {
-        // No recycling in the default scene: remaining + released = initial at every row.
-        assert_eq!(
-            s.vesicles_remaining + s.released_total,
-            initial,
-            "at t = {}",
-            s.t
+/// The four behaviours of the paper's Figure 15 in one run's series, each as the issue of
+/// the model states it: what fails, in words (empty if all hold), and a line of figures.
+///
+/// - fall: the mean normalized distance just before the first action potential is at
+///   least 20% below its value at t = 0;
+/// - temporary rise: after each action potential it rises by at least 0.02 and by at least
+///   3 standard deviations of its fluctuation over the 100 time units before it, and peaks
+///   within the first third of the interval to the next one (or to the end);
+/// - recovery: before the next action potential (the end, after the last) it is back down
+///   by at least half the rise;
+/// - depletion: vesicles remaining fall at each action potential.
+fn four_behaviours(samples: &[Sample], aps: &[f64]) -> (Vec<String>, String) {
+    let mut fails = Vec::new();
+    let mut line = String::new();
+    let d = |s: &Sample| s.mean_normalized_distance;
+    let last_before = |t: f64| samples.iter().rev().find(|s| s.t < t).unwrap();
+    let end = samples.last().unwrap().t;
+    let d0 = d(&samples[0]);
+    let pre = d(last_before(aps[0]));
+    let fall = 1.0 - pre / d0;
+    line += &format!("fall {:.0}% ({d0:.3} -> {pre:.3})", 100.0 * fall);
+    if fall < 0.2 {
+        fails.push(format!("fall: {:.1}% < 20%", 100.0 * fall));
+    }
+    for (k, &a) in aps.iter().enumerate() {
+        let next = aps.get(k + 1).copied().unwrap_or(end + 1e-9);
+        let (base, sd) = distance_stats(samples, a - 100.0, a);
+        let after: Vec<&Sample> = samples.iter().filter(|s| s.t > a && s.t < next).collect();
+        let peak = *after.iter().max_by(|x, y| d(x).total_cmp(&d(y))).unwrap();
+        let rise = d(peak) - base;
+        let back = d(peak) - d(after.last().unwrap());
+        let ap = k + 1;
+        line += &format!(
+            "; AP{ap}: rise {rise:.3} ({:.1} sd) at +{:.0}, back {:.0}%",
+            rise / sd,
+            peak.t - a,
+            100.0 * back / rise
         );
-        if s.t < 600.0 {
-            assert_eq!(
-                s.released_total, 0,
-                "no action potential, no release (t = {})",
-                s.t
-            );
+        if rise < 0.02 || rise < 3.0 * sd {
+            fails.push(format!("rise at AP{ap}: {rise:.4} (sd before {sd:.4})"));
+        }
+        if peak.t - a > (next.min(end) - a) / 3.0 {
+            fails.push(format!("rise at AP{ap}: peak at +{:.0}", peak.t - a));
+        }
+        if back < 0.5 * rise {
+            fails.push(format!("recovery after AP{ap}: {back:.4} of {rise:.4}"));
+        }
+        let (before, after) = (
+            last_before(a).vesicles_remaining,
+            after.last().unwrap().vesicles_remaining,
+        );
+        if after >= before {
+            fails.push(format!("depletion at AP{ap}: {before} -> {after}"));
         }
     }
-    assert_eq!(res.action_potentials, vec![600.0], "APs within the run");
-    let sum = RunSummary::of(&res.samples, &res.action_potentials);
-    // Measured over 8 seeds: 0.909, sd 0.006, all within 0.900..0.918.
-    assert!(
-        (sum.bound_before - 0.909).abs() < 0.03,
-        "bound synapsin fraction before the first AP: {}",
-        sum.bound_before
-    );
-    // Every synapsin loses its affinity at an action potential: all its tethers break.
-    assert_eq!(
-        sum.bound_after, 0.0,
-        "bound fraction right after the first AP"
-    );
-    // Measured: 96 tau, sd 6, all within 90..105 (5-tau samples).
-    assert!(
-        (70.0..=130.0).contains(&sum.half_recovery_time),
-        "time to recover half the bound fraction: {}",
-        sum.half_recovery_time
-    );
-    // Synapsin holds the vesicles at the active zone: without it the packed start spreads
-    // out by diffusion and the mean distance grows. Measured before the first AP, same
-    // seeds: 0.30..0.36 with synapsin, 0.39..0.44 without (docs/pnt.md).
-    let knockout = default_with("count = 600", "count = 0");
-    let ko = run_pnt(&knockout, &opts(600.0)).unwrap();
-    assert!(ko
-        .samples
-        .iter()
-        .all(|s| s.clusters == 0 && s.largest_cluster == 0 && s.bound_synapsin_fraction == 0.0));
-    let ko_sum = RunSummary::of(&ko.samples, &ko.action_potentials);
-    assert!(
-        sum.distance_before < ko_sum.distance_before,
-        "distance to the active zone with synapsin {} vs without {}",
-        sum.distance_before,
-        ko_sum.distance_before
-    );
-    assert!(
-        ko_sum.half_recovery_time.is_nan(),
-        "nothing bound, nothing recovers"
-    );
-    // One cluster holds most vesicles before the AP (Figure 14a). Measured: 150 of 200,
-    // sd 14, all within 129..166.
-    assert!(
-        sum.largest_cluster_before > 90.0,
-        "largest cluster before the first AP: {}",
-        sum.largest_cluster_before
-    );
-    // Measured: 4.75 docked vesicles, sd 1.6, all within 2..7.
-    assert!(
-        (1.0..=11.0).contains(&sum.docked_before_first_ap),
-        "docked before the first AP: {}",
-        sum.docked_before_first_ap
-    );
-    // Only docked vesicles fuse: the first AP (its fusions land at 602) releases at most the
-    // vesicles docked at it.
-    let released = res.samples.last().unwrap().released_total;
-    assert!(
-        released as f64 <= sum.docked_before_first_ap,
-        "released {released} of {} docked",
-        sum.docked_before_first_ap
-    );
-    let later = mean_over(&res.samples, 700.0, 760.0, |s| s.bound_synapsin_fraction);
-    assert!(later > 0.5 * sum.bound_before, "synapsin rebinds: {later}");
-    assert!(
-        res.stats.max_overlap < 1e-9,
-        "overlap {}",
-        res.stats.max_overlap
-    );
+    (fails, line)
+}
 
-    // series.csv: the documented columns, one row per sample interval and the end.
+/// Runs the default scene for each of `seeds` (in parallel on the test's threads), each to
+/// its end; the first seed also writes its outputs into `out`.
+fn default_runs(seeds: &[u64], out: &Path) -> Vec<(u64, tps_devs::pnt::observe::PntResult)> {
+    let threads = std::thread::available_parallelism().map_or(2, |n| n.get().min(seeds.len()));
+    let next = std::sync::atomic::AtomicUsize::new(0);
+    let results = parking_lot::Mutex::new(Vec::new());
+    std::thread::scope(|s| {
+        for _ in 0..threads {
+            s.spawn(|| loop {
+                let k = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                let Some(&seed) = seeds.get(k) else {
+                    break;
+                };
+                let text = DEFAULT_SCENE.replace("seed = 1", &format!("seed = {seed}"));
+                let pnt = Pnt::from_scene(parse_scene(&text, "pnt-default.toml").unwrap()).unwrap();
+                let o = PntRunOptions {
+                    out: (k == 0).then(|| out.to_path_buf()),
+                    xyz_every: (k == 0).then_some(300.0),
+                    ..PntRunOptions::default()
+                };
+                let res = run_pnt(&pnt, &o).unwrap();
+                results.lock().push((seed, res));
+            });
+        }
+    });
+    let mut results = results.into_inner();
+    results.sort_by_key(|r| r.0);
+    results
+}
+
+/// The four behaviours on each of `seeds` of the default scene (each seed on its own), and
+/// what every run must do anyway: the failures, one line each.
+fn default_scene_behaviour(
+    seeds: &[u64],
+    out: &Path,
+) -> (Vec<String>, Vec<(u64, tps_devs::pnt::observe::PntResult)>) {
+    let results = default_runs(seeds, out);
+    let mut fails = Vec::new();
+    for (seed, res) in &results {
+        assert_eq!(
+            res.action_potentials,
+            vec![600.0, 900.0, 1200.0],
+            "seed {seed}"
+        );
+        let initial = res.samples[0].vesicles_remaining;
+        assert_eq!(initial, 200, "the scene asks for 200 vesicles");
+        for s in &res.samples {
+            // No recycling in the default scene: remaining + released = initial.
+            assert_eq!(
+                s.vesicles_remaining + s.released_total,
+                initial,
+                "t = {}",
+                s.t
+            );
+            if s.t < 600.0 {
+                assert_eq!(s.released_total, 0, "no release before the first AP");
+            }
+        }
+        assert!(
+            res.stats.max_overlap < 1e-9,
+            "overlap {}",
+            res.stats.max_overlap
+        );
+        let (f, line) = four_behaviours(&res.samples, &res.action_potentials);
+        eprintln!("seed {seed}: {line}");
+        fails.extend(f.into_iter().map(|f| format!("seed {seed}: {f}")));
+    }
+    (fails, results)
+}
+
+/// The default scene shows Figure 15's four behaviours ([`four_behaviours`]) on seeds 1–8,
+/// each seed on its own, from each run's series: the acceptance check of docs/pnt.md, run
+/// with `cargo test --release --test pnt -- --ignored`. It takes ~4 CPU-minutes (8 runs
+/// of ~5·10⁶ events, in parallel on the test's threads), more than the test suite may.
+#[test]
+#[ignore = "8 full runs of the default scene, ~4 CPU-minutes; docs/pnt.md gives its outcome"]
+fn default_scene_falls_rises_recovers_and_depletes_on_seeds_1_to_8() {
+    let dir = scratch("default-8");
+    let (fails, _) = default_scene_behaviour(&[1, 2, 3, 4, 5, 6, 7, 8], &dir);
+    let _ = std::fs::remove_dir_all(&dir);
+    assert!(fails.is_empty(), "{}", fails.join("\n"));
+}
+
+/// The default scene's first seed shows the four behaviours, and its outputs read back
+/// whole: the check the test suite affords of the default scene (one run of ~5·10⁶ events).
+#[test]
+fn default_scene_seed_1_falls_rises_recovers_and_depletes_and_writes_its_outputs() {
+    let dir = scratch("default");
+    let (fails, results) = default_scene_behaviour(&[1], &dir);
+    assert!(fails.is_empty(), "{}", fails.join("\n"));
+
+    // The outputs of seed 1, read back.
+    let (_, res) = &results[0];
+    let released = res.samples.last().unwrap().released_total;
     let table = read_series_table(&dir.join("series.csv")).unwrap();
     assert_eq!(table.columns, SERIES_COLUMNS);
-    assert_eq!(table.rows.len(), (until / 5.0) as usize + 1);
-    let remaining = table.column("vesicles_remaining").unwrap();
-    assert_eq!(remaining[0], 200.0);
-    // events.csv: the action potential, and one fusion per released vesicle.
+    assert_eq!(table.rows.len(), (1450.0 / 5.0) as usize + 1);
     let (header, rows) = read_csv(&dir.join("events.csv")).unwrap();
     assert_eq!(header[..2], ["t".to_string(), "kind".to_string()]);
-    let aps: Vec<f64> = rows
-        .iter()
-        .filter(|r| r[1] == "action_potential")
-        .map(|r| r[0].parse().unwrap())
-        .collect();
-    assert_eq!(aps, vec![600.0]);
+    assert_eq!(
+        rows.iter().filter(|r| r[1] == "action_potential").count(),
+        3
+    );
     assert_eq!(rows.iter().filter(|r| r[1] == "fusion").count(), released);
-    // Figure 15 and the snapshots the scene asks for (Figure 14's times) within the run.
     for f in [
         "figure15.png",
         "snapshot_t600.png",
         "snapshot_t620.png",
         "snapshot_t680.png",
+        "snapshot_t900.png",
     ] {
         let (w, h) = decode_png(&dir.join(f));
         assert!(w > 100 && h > 100, "{f}: {w}x{h}");
     }
     assert!(dir.join("figure15.svg").exists());
-    assert!(
-        !dir.join("snapshot_t900.png").exists(),
-        "900 is past the run"
-    );
-    // trajectory.xyz: a frame at 0, 100, ..., 700 and the end, every particle in each,
-    // removed vesicles kept with present = 0.
     let frames = read_xyz(&dir.join("trajectory.xyz")).unwrap();
     let times: Vec<f64> = frames.iter().map(|f| f.time.unwrap()).collect();
-    assert_eq!(times, [0., 100., 200., 300., 400., 500., 600., 700., 760.]);
-    for (k, f) in frames.iter().enumerate() {
-        assert_eq!(f.atoms.len(), 800, "frame {k}");
-    }
-    let gone = frames[8].atoms.iter().filter(|a| !a.3).count();
+    assert_eq!(times, [0., 300., 600., 900., 1200., 1450.]);
+    assert!(frames.iter().all(|f| f.atoms.len() == 1200));
+    let gone = frames[5].atoms.iter().filter(|a| !a.3).count();
     assert_eq!(gone, released, "removed particles are flagged, not dropped");
     let stats: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(dir.join("stats.json")).unwrap()).unwrap();
@@ -195,10 +230,48 @@ fn default_scene_numbers_and_outputs() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
+/// The synapsin cycle on the compact terminal: every tether breaks at an action potential,
+/// half the bound fraction is back within the time affinity recovery and rebinding take,
+/// and without synapsin nothing binds.
+#[test]
+fn synapsin_lets_go_at_an_action_potential_and_binds_again() {
+    let pnt = compact_with("count = 3 }", "count = 1 }");
+    let res = run_pnt(&pnt, &opts(760.0)).unwrap();
+    let sum = RunSummary::of(&res.samples, &res.action_potentials);
+    assert!(sum.bound_before > 0.5, "bound before: {}", sum.bound_before);
+    assert_eq!(
+        sum.bound_after, 0.0,
+        "bound fraction right after the first AP"
+    );
+    // Affinity returns at 0.02 per tau: half the synapsin may bind again after
+    // ln 2 / 0.02 = 35 tau, and the bound fraction cannot be half back before that.
+    assert!(
+        sum.half_recovery_time > 2f64.ln() / 0.02 * 0.5 && sum.half_recovery_time < 300.0,
+        "half recovery after {}",
+        sum.half_recovery_time
+    );
+    let later = mean_over(&res.samples, 700.0, 760.0, |s| s.bound_synapsin_fraction);
+    assert!(later > 0.5 * sum.bound_before, "synapsin rebinds: {later}");
+    // Only docked vesicles fuse: at most the vesicles docked at the AP are released.
+    let released = res.samples.last().unwrap().released_total;
+    assert!(released as f64 <= sum.docked_before_first_ap);
+    let knockout = compact_with("count = 600", "count = 0");
+    let ko = run_pnt(&knockout, &opts(620.0)).unwrap();
+    assert!(ko
+        .samples
+        .iter()
+        .all(|s| s.clusters == 0 && s.largest_cluster == 0 && s.bound_synapsin_fraction == 0.0));
+    let ko_sum = RunSummary::of(&ko.samples, &ko.action_potentials);
+    assert!(
+        ko_sum.half_recovery_time.is_nan(),
+        "nothing bound, nothing recovers"
+    );
+}
+
 #[test]
 fn without_docking_nothing_is_released() {
     // Only docked vesicles fuse: with docking impossible, action potentials release nothing.
-    let pnt = default_with(
+    let pnt = compact_with(
         "probability = 1.0\nlength = 6.0",
         "probability = 0.0\nlength = 6.0",
     );
@@ -233,157 +306,6 @@ fn bad_pnt_scenes_name_the_key() {
         assert_eq!(err.key, key, "{err}");
         assert!(err.to_string().starts_with("bad.toml: "), "{err}");
     }
-}
-
-/// A small terminal for sweeps and options: 20 vesicles and 60 synapsin near the active
-/// zone of a 200 nm sphere, one action potential at 100.
-const TINY: &str = r#"
-seed = 7
-
-[space]
-sphere = { radius = 200.0 }
-
-[[species]]
-name = "vesicle"
-radius = 20.0
-valence = 6
-ri = { rate = 1.0, kt = 30.0 }
-
-[[species]]
-name = "synapsin"
-radius = 5.0
-mass = 0.25
-valence = 2
-ri = { rate = 1.0, kt = 30.0 }
-
-[[generate]]
-species = "vesicle"
-count = 20
-kt = 30.0
-within = { center = [0.0, 0.0, -80.0], radius = 110.0 }
-
-[[generate]]
-species = "synapsin"
-count = 60
-kt = 30.0
-within = { center = [0.0, 0.0, -80.0], radius = 110.0 }
-
-[[binding]]
-species = ["synapsin", "vesicle"]
-probability = 0.5
-length = 31.0
-off_rate = 0.0005
-
-[[docking]]
-species = "vesicle"
-axis = [0.0, 0.0, -1.0]
-cap_radius = 80.0
-probability = 1.0
-length = 6.0
-off_rate = 0.0005
-
-[pnt]
-vesicle = "vesicle"
-synapsin = "synapsin"
-until = 140.0
-sample_interval = 5.0
-action_potential_times = [100.0]
-release_probability = 1.0
-fusion_delay = 2.0
-affinity_recovery_rate = 0.05
-"#;
-
-fn tiny_sweep(key: &str, values: &[&str], seeds: u64) -> Result<SweepResult, String> {
-    run_sweep(
-        &SweepSpec {
-            text: TINY.into(),
-            file: "tiny.toml".into(),
-            key: key.into(),
-            values: values.iter().map(|v| v.to_string()).collect(),
-            seeds,
-            until: None,
-            threads: Some(2),
-        },
-        false,
-    )
-    .map_err(|e| e.to_string())
-}
-
-#[test]
-fn sweep_over_synapsin_count_writes_its_table_and_plot() {
-    let res = tiny_sweep("generate.1.count", &["0", "60"], 2).unwrap();
-    assert_eq!(res.runs.len(), 4);
-    let seeds: Vec<u64> = res.runs.iter().map(|r| r.seed).collect();
-    assert_eq!(seeds, vec![7, 8, 7, 8], "seeds are the scene's plus 0..K-1");
-    for r in &res.runs {
-        let s = r.summary;
-        if r.value == 0.0 {
-            assert_eq!(s.bound_before, 0.0, "no synapsin, nothing bound");
-        } else {
-            assert!(s.bound_before > 0.0, "synapsin binds: {s:?}");
-        }
-        // Release probability 1: every vesicle docked at the AP fuses, and the AP is the
-        // run's only one.
-        assert_eq!(s.release_per_ap, s.docked_before_first_ap, "{s:?}");
-    }
-    let dir = scratch("sweep");
-    let files = res.write(&dir).unwrap();
-    assert!(files.iter().any(|f| f.ends_with("sweep.svg")));
-    let t = read_series_table(&dir.join("sweep.csv")).unwrap();
-    assert_eq!(t.rows.len(), 2);
-    assert_eq!(t.column("value").unwrap(), vec![0.0, 60.0]);
-    assert_eq!(t.column("seeds").unwrap(), vec![2.0, 2.0]);
-    for c in ["docked_before_first_ap", "release_per_ap", "bound_before"] {
-        let m = t.column(&format!("{c}_mean")).unwrap();
-        let lo = t.column(&format!("{c}_lo95")).unwrap();
-        let hi = t.column(&format!("{c}_hi95")).unwrap();
-        for i in 0..2 {
-            assert!(
-                lo[i] <= m[i] && m[i] <= hi[i],
-                "{c}: {} {} {}",
-                lo[i],
-                m[i],
-                hi[i]
-            );
-        }
-    }
-    let (header, runs) = read_csv(&dir.join("sweep_runs.csv")).unwrap();
-    assert_eq!(runs.len(), 4);
-    assert_eq!(header.last().map(String::as_str), Some("trace_hash"));
-    for (row, run) in runs.iter().zip(&res.runs) {
-        assert_eq!(row.last(), Some(&run.trace_hash));
-        assert_eq!(run.trace_hash.len(), 16, "{}", run.trace_hash);
-    }
-    let (w, h) = decode_png(&dir.join("sweep.png"));
-    assert!(w > 100 && h > 100);
-    let _ = std::fs::remove_dir_all(&dir);
-}
-
-#[test]
-fn sweep_rejects_unknown_keys_and_bad_values() {
-    for (key, values, wanted) in [
-        ("generate.5.count", "1", "has 2 entries, no index 5"),
-        ("pnt.no_such_key", "1", "unknown field `no_such_key`"),
-        ("nothing.count", "1", "the scene has no key 'nothing'"),
-        ("generate.x.count", "1", "must be an index"),
-        ("generate.1.count", "many", "'many' is not a number"),
-        ("generate.1.count", "2.5", "not an integer"),
-        ("pnt.release_probability", "1.5", "pnt.release_probability"),
-    ] {
-        let err = tiny_sweep(key, &[values], 1).unwrap_err();
-        assert!(err.contains(wanted), "{key} = {values}: {err}");
-    }
-}
-
-#[test]
-fn mean_interval_is_students_t() {
-    // 1, 2, 3: mean 2, s = 1, t(0.975, 2) = 4.303, half width 4.303 / sqrt(3).
-    let (m, lo, hi, n) = mean_interval(&[1.0, 2.0, 3.0]);
-    let half = 4.303 / 3f64.sqrt();
-    assert_eq!((m, n), (2.0, 3));
-    assert!((lo - (2.0 - half)).abs() < 1e-12 && (hi - (2.0 + half)).abs() < 1e-12);
-    // NaN (a run without the event) is left out, not averaged in.
-    assert_eq!(mean_interval(&[f64::NAN, 4.0]), (4.0, 4.0, 4.0, 1));
 }
 
 #[test]
@@ -436,8 +358,8 @@ fn binding_rates_convert_to_a_per_collision_probability() {
     };
     const RULE: &str = "probability = 0.5\nlength = 31.0\noff_rate = 0.0005\n";
     let with = |rule: &str| {
-        assert!(DEFAULT_SCENE.contains(RULE));
-        DEFAULT_SCENE.replace(RULE, &format!("{rule}\nlength = 31.0\n"))
+        assert!(COMPACT.contains(RULE));
+        COMPACT.replace(RULE, &format!("{rule}\nlength = 31.0\n"))
     };
     let k = k_on(0.3);
     let (p, off) = probability(&with(&format!("k_on = {k}\noff_rate = 0.0005")));
@@ -669,7 +591,7 @@ fn parallel_engine_commits_the_same_pnt_trace() {
 fn recycled_vesicles_come_back_and_are_counted() {
     // Released vesicles return 20 τ after fusing: remaining + released − recycled = initial
     // at every row, and the vesicles that come back are really in the compartment again.
-    let text = DEFAULT_SCENE.replace(
+    let text = COMPACT.replace(
         "fusion_delay = 2.0",
         "fusion_delay = 2.0\nrecycle_delay = 20.0",
     );

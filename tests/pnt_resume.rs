@@ -48,10 +48,10 @@ fn scratch(tag: &str) -> PathBuf {
     d
 }
 
-/// The default nerve terminal, shortened: action potentials at 30, 60 and 90, recycling
+/// The compact nerve terminal, shortened: action potentials at 30, 60 and 90, recycling
 /// after 15, snapshots at 30 and 55.5, to t = 110.
 fn short_scene(dir: &Path) -> PathBuf {
-    let text = tps_devs::pnt::DEFAULT_SCENE;
+    let text = include_str!("../scenes/pnt-compact.toml");
     let mut out = String::new();
     for line in text.lines() {
         let l = if line.starts_with("until =") {
@@ -307,7 +307,7 @@ fn a_nerve_terminal_stopped_by_sigint_resumes_to_the_uninterrupted_end() {
     use std::time::{Duration, Instant};
     let dir = scratch("sigint");
     let a = dir.join("a");
-    let scene = concat!(env!("CARGO_MANIFEST_DIR"), "/scenes/pnt-default.toml");
+    let scene = concat!(env!("CARGO_MANIFEST_DIR"), "/scenes/pnt-compact.toml");
     let mut c = Command::new(BIN)
         .args([
             "run",

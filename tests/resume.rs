@@ -18,7 +18,7 @@ use tps_devs::tps::run::Provenance;
 
 const BIN: &str = env!("CARGO_BIN_EXE_tps-devs");
 const TAUT: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/scenes/stiff/taut_chains.toml");
-const PNT: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/scenes/pnt-default.toml");
+const PNT: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/scenes/pnt-compact.toml");
 
 /// The stats that are functions of the committed trace and the state it leads to; wall
 /// time, transition and stale counts and the sector engine's figures are the engine's own.

@@ -912,7 +912,7 @@ fn grazing_collisions_predicted_from_far_away() {
     assert!(missed.is_empty(), "{name}: grazes missed: {missed:?}");
 }
 
-/// The default PNT scene with loading (restitution time 0.001) and `seed`, run to t = 400.
+/// The compact PNT scene with loading (restitution time 0.001) and `seed`, run to t = 400.
 /// Vesicles (mass 1) and synapsin (0.25) in a sphere, tethered by binding and docking:
 /// loading meets tethers. Seed 3 used to stand still at t = 162.78: a docked vesicle loaded
 /// with a neighbour was pulled out of its group by its anchor tether, re-loaded with it at
@@ -920,11 +920,11 @@ fn grazing_collisions_predicted_from_far_away() {
 /// member's group whole (`Responder::body_group`). About 8 s a seed here.
 fn pnt_with_loading(seed: u64) {
     let what = format!("pnt + loading, seed {seed}");
-    let text = tps_devs::pnt::DEFAULT_SCENE.replace(
+    let text = include_str!("../scenes/pnt-compact.toml").replace(
         "seed = 1",
         &format!("seed = {seed}\n[loading]\nrestitution_time = 0.001"),
     );
-    let s = tps_devs::scene::parse_scene(&text, "pnt-default.toml + loading").unwrap();
+    let s = tps_devs::scene::parse_scene(&text, "pnt-compact.toml + loading").unwrap();
     let mut r = start(&s, [1, 1, 1], INSTANT_BOUND);
     run_to(&mut r, 400.0, 10_000_000).unwrap_or_else(|e| panic!("{what}: {e}"));
     assert!(

@@ -41,7 +41,7 @@ class Train(tps_devs.Atomic):
 def main() -> None:
     scene = tps_devs.default_pnt()
     scene.set("generate.0.count", 50)  # vesicles
-    scene.set("generate.1.count", 150)  # synapsin
+    scene.set("generate.1.count", 250)  # synapsin
     train = Train(start=300.0, rate=0.05, count=5)
     res = scene.run(until=600.0, models={"action": train})
     aps = res.events[res.events.kind == "action_potential"].t.tolist()

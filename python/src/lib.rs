@@ -191,21 +191,13 @@ fn sweep_table(
 ) -> PyResult<(Vec<String>, Vec<Vec<f64>>)> {
     let mut out = Vec::with_capacity(runs.len());
     for (value, seed, v, trace_hash) in runs {
-        let v: [f64; 7] = v
-            .try_into()
-            .map_err(|_| PyValueError::new_err("a run's summary has 7 values"))?;
+        let n = SUMMARY_COLUMNS.len();
+        let summary = RunSummary::from_values(&v)
+            .ok_or_else(|| PyValueError::new_err(format!("a run's summary has {n} values")))?;
         out.push(SweepRun {
             value,
             seed,
-            summary: RunSummary {
-                docked_before_first_ap: v[0],
-                release_per_ap: v[1],
-                bound_before: v[2],
-                bound_after: v[3],
-                half_recovery_time: v[4],
-                distance_before: v[5],
-                largest_cluster_before: v[6],
-            },
+            summary,
             trace_hash,
         });
     }
@@ -213,6 +205,8 @@ fn sweep_table(
         key,
         values,
         runs: out,
+        warnings: Vec::new(),
+        x_label: String::new(),
     }
     .table();
     Ok((t.columns, t.rows))

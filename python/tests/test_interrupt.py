@@ -28,7 +28,7 @@ def test_ctrl_c_stops_the_run_cleanly(tmp_path):
     p = subprocess.Popen([sys.executable, "-c", SCRIPT, str(out)], stdout=subprocess.PIPE,
                          stderr=subprocess.PIPE, text=True)
     assert p.stdout.readline().strip() == "running"
-    # The default terminal runs to t = 1500, tens of seconds here: well past this.
+    # The default terminal runs to t = 1450, tens of seconds here: well past this.
     time.sleep(2.0)
     p.send_signal(signal.SIGINT)
     stdout, stderr = p.communicate(timeout=120)

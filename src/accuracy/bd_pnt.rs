@@ -645,7 +645,7 @@ pub fn run_bd_pnt(pnt: &Pnt, dt: f64, seed: u64, until: f64) -> Result<BdPntRun,
     })
 }
 
-/// The runs of the `brownian-pnt` suite: the default PNT scene shortened to `until` with
+/// The runs of the `brownian-pnt` suite: the compact PNT scene shortened to `until` with
 /// its action potentials moved inside that span.
 #[derive(Clone, Debug, PartialEq)]
 pub struct BdPntPlan {
@@ -679,7 +679,7 @@ pub fn bd_pnt_plan(quick: bool) -> BdPntPlan {
     }
 }
 
-/// The default PNT scene with `plan`'s span and action potentials, at scene seed `seed`.
+/// The compact PNT scene with `plan`'s span and action potentials, at scene seed `seed`.
 pub fn bd_pnt_scene(plan: &BdPntPlan, seed: u64) -> Result<Pnt, String> {
     bd_pnt_scene_with(plan, seed, &[])
 }
@@ -690,9 +690,9 @@ pub fn bd_pnt_scene_with(
     seed: u64,
     edits: &[(&str, &str)],
 ) -> Result<Pnt, String> {
-    let file = "the default PNT scene";
+    let file = "the compact PNT scene";
     let mut doc =
-        super::default_pnt_document(file, seed, plan.until, Some(plan.action_potentials))?;
+        super::compact_pnt_document(file, seed, plan.until, Some(plan.action_potentials))?;
     for (k, v) in edits {
         crate::pnt::sweep::set_key(&mut doc, file, k, v)?;
     }

@@ -34,17 +34,17 @@ pub enum Suite {
     BrownianPnt,
 }
 
-/// The default nerve terminal as a TOML document with `seed`, `pnt.until` and, if given,
+/// The compact nerve terminal as a TOML document with `seed`, `pnt.until` and, if given,
 /// the action potentials `(start, interval, count)` set: the scene the PNT suites edit
 /// further. `file` names it in errors.
-fn default_pnt_document(
+fn compact_pnt_document(
     file: &str,
     seed: u64,
     until: f64,
     action_potentials: Option<(f64, f64, u32)>,
 ) -> Result<toml::Value, String> {
     let mut doc: toml::Value =
-        toml::from_str(crate::pnt::DEFAULT_SCENE).map_err(|e| format!("{file}: {e}"))?;
+        toml::from_str(crate::pnt::COMPACT_SCENE).map_err(|e| format!("{file}: {e}"))?;
     let mut set =
         |key: &str, value: String| crate::pnt::sweep::set_key(&mut doc, file, key, &value);
     set("seed", seed.to_string())?;

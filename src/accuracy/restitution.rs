@@ -3,7 +3,7 @@
 //! 0.45, started on an fcc lattice) in a periodic box, the case loading is meant for;
 //! observables the compressibility Z of the collision virial (loads and restitutions
 //! exchange momentum too, and the responder counts it) and the mean free time of the light
-//! species. The nerve terminal: the default PNT scene, whose Figure-15 series (vesicles
+//! species. The nerve terminal: the compact PNT scene, whose Figure-15 series (vesicles
 //! remaining, mean normalized distance from the active zone) is compared with the exact
 //! run's sample by sample.
 
@@ -129,7 +129,7 @@ pub fn measure(
     })
 }
 
-/// The nerve terminal of the suite: the default PNT scene (`crate::pnt::DEFAULT_SCENE`) with
+/// The nerve terminal of the suite: the compact PNT scene (`crate::pnt::COMPACT_SCENE`) with
 /// its seed, end and action potentials set here.
 #[derive(Clone, Debug, PartialEq)]
 pub struct PntLoadingSetup {
@@ -162,9 +162,9 @@ pub struct SeriesError {
 impl PntLoadingSetup {
     /// The scene text: the default scene edited, with a `[loading]` table unless `None`.
     pub fn scene(&self, restitution_time: Option<f64>) -> Result<String, String> {
-        let file = "pnt-default.toml";
+        let file = "pnt-compact.toml";
         let mut doc =
-            super::default_pnt_document(file, self.seed, self.until, self.action_potentials)?;
+            super::compact_pnt_document(file, self.seed, self.until, self.action_potentials)?;
         if let (Some(tau), toml::Value::Table(t)) = (restitution_time, &mut doc) {
             let mut loading = toml::map::Map::new();
             loading.insert("restitution_time".into(), toml::Value::Float(tau));
@@ -179,7 +179,7 @@ pub fn measure_pnt(
     setup: &PntLoadingSetup,
     restitution_time: Option<f64>,
 ) -> Result<PntMeasured, String> {
-    let name = format!("pnt-default.toml, seed {}", setup.seed);
+    let name = format!("pnt-compact.toml, seed {}", setup.seed);
     let scene = parse_scene(&setup.scene(restitution_time)?, &name).map_err(|e| e.to_string())?;
     let pnt = Pnt::from_scene(scene).map_err(|e| e.to_string())?;
     let r = run_pnt(&pnt, &PntRunOptions::default()).map_err(|e| e.to_string())?;

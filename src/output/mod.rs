@@ -22,7 +22,7 @@ pub use atomic::{remove_pending_temps, write_atomic, write_atomic_bytes};
 pub use cellgrid::render_cell_grid;
 pub use csv::{read_csv, read_series_table, EventLog, EventRecord, SeriesTable};
 pub use error::OutputError;
-pub use numfmt::format_f64;
+pub use numfmt::{format_f64, number_text, seconds_text};
 pub use plot::{figure15, xy_plot, Figure15Data, XySeries, PLOT_SIZE};
 pub use snapshot::{render_snapshot, SnapParticle, SnapshotData};
 pub use xyz::{read_xyz, XyzAtom, XyzCell, XyzFrame, XyzProgress, XyzWriter};

@@ -17,9 +17,63 @@ pub fn format_f64(v: f64) -> String {
     }
 }
 
+/// A number as a person reads it on a figure: up to 6 significant digits, no float noise.
+pub fn number_text(t: f64) -> String {
+    if t == 0.0 {
+        return "0".into();
+    }
+    let a = t.abs();
+    if !(1e-3..1e7).contains(&a) {
+        return format!("{t:.4e}");
+    }
+    let decimals = (5 - a.log10().floor() as i32).clamp(0, 8) as usize;
+    let s = format!("{t:.decimals$}");
+    if s.contains('.') {
+        s.trim_end_matches('0').trim_end_matches('.').to_string()
+    } else {
+        s
+    }
+}
+
+/// A duration in seconds in the unit that reads best: ms below 1 s, s below 2 min, min
+/// below 2 h, else h; three significant digits.
+pub fn seconds_text(s: f64) -> String {
+    let (v, unit) = match s.abs() {
+        a if a < 1.0 => (s * 1e3, "ms"),
+        a if a < 120.0 => (s, "s"),
+        a if a < 7200.0 => (s / 60.0, "min"),
+        _ => (s / 3600.0, "h"),
+    };
+    let a = v.abs();
+    let decimals = if a == 0.0 || a >= 100.0 {
+        0
+    } else if a >= 10.0 {
+        1
+    } else {
+        2
+    };
+    let t = format!("{v:.decimals$}");
+    let t = if t.contains('.') {
+        t.trim_end_matches('0').trim_end_matches('.').to_string()
+    } else {
+        t
+    };
+    format!("{t} {unit}")
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn durations_read_in_their_unit() {
+        assert_eq!(seconds_text(0.05), "50 ms");
+        assert_eq!(seconds_text(12.0), "12 s");
+        assert_eq!(seconds_text(600.0), "10 min");
+        assert_eq!(seconds_text(9000.0), "2.5 h");
+        assert_eq!(number_text(600.0), "600");
+        assert_eq!(number_text(0.025), "0.025");
+    }
 
     #[test]
     fn integral_values_have_no_fraction() {

@@ -33,6 +33,41 @@ pub struct Figure15Data {
     pub action_potentials: Vec<f64>,
     /// Label of the time axis with its unit, e.g. `time (µs)`.
     pub time_label: String,
+    /// Real seconds per unit of `t`: the time axis then shows real time, in the unit that
+    /// reads best (ms, s, min or h), and its label says so.
+    pub seconds_per_time_unit: Option<f64>,
+}
+
+/// The data on a real time axis, if it has a scale to seconds: (data, label).
+fn in_real_time(data: &Figure15Data) -> Figure15Data {
+    let Some(sec) = data
+        .seconds_per_time_unit
+        .filter(|s| s.is_finite() && *s > 0.0)
+    else {
+        return data.clone();
+    };
+    let end = data
+        .t
+        .iter()
+        .chain(&data.action_potentials)
+        .copied()
+        .filter(|v| v.is_finite())
+        .fold(0.0f64, |a, v| a.max(v.abs()))
+        * sec;
+    let (per_second, unit) = match end {
+        e if e < 2.0 => (1e3, "ms"),
+        e if e < 300.0 => (1.0, "s"),
+        e if e < 18000.0 => (1.0 / 60.0, "min"),
+        _ => (1.0 / 3600.0, "h"),
+    };
+    let k = sec * per_second;
+    Figure15Data {
+        t: data.t.iter().map(|t| t * k).collect(),
+        action_potentials: data.action_potentials.iter().map(|t| t * k).collect(),
+        time_label: format!("time ({unit})"),
+        seconds_per_time_unit: None,
+        ..data.clone()
+    }
 }
 
 /// One named series of an [`xy_plot`].
@@ -65,6 +100,7 @@ const PALETTE: [RGBColor; 8] = [
 /// vertical mark at each action potential. Non-finite samples leave gaps in the curves.
 /// Returns the two paths written.
 pub fn figure15(path_stem: &Path, data: &Figure15Data) -> Result<Vec<PathBuf>, OutputError> {
+    let data = &in_real_time(data);
     let n = data.t.len();
     if data.vesicles.len() != n || data.distance.len() != n {
         return Err(OutputError::new(
@@ -89,13 +125,21 @@ pub fn figure15(path_stem: &Path, data: &Figure15Data) -> Result<Vec<PathBuf>, O
             "figure 15 has no finite sample or action potential time",
         )
     })?);
-    let vmax = max_or(&data.vesicles, 1.0).max(1.0) * 1.08;
+    // The vesicle axis spans its data (a fall of a few vesicles in 200 must show).
+    let (vlo, vhi) = min_max(data.vesicles.iter().copied().filter(|v| v.is_finite()))
+        .unwrap_or((0.0f64, 1.0f64));
+    let pad = (0.15 * (vhi - vlo)).max(1.0);
+    let vrange = (vlo - pad).max(0.0).floor()..(vhi + pad).ceil();
     let dmax = max_or(&data.distance, 1.0) * 1.12;
     let dmax = if dmax > 0.0 { dmax } else { 1.0 };
     let fx = |t: f64| (t - x.start) / (x.end - x.start);
     let tracks: Vec<Vec<(f64, f64)>> = segments(&data.t, &data.vesicles)
         .into_iter()
-        .map(|s| s.into_iter().map(|(t, v)| (fx(t), v / vmax)).collect())
+        .map(|s| {
+            s.into_iter()
+                .map(|(t, v)| (fx(t), (v - vrange.start) / (vrange.end - vrange.start)))
+                .collect()
+        })
         .chain(
             segments(&data.t, &data.distance)
                 .into_iter()
@@ -103,11 +147,11 @@ pub fn figure15(path_stem: &Path, data: &Figure15Data) -> Result<Vec<PathBuf>, O
         )
         .collect();
     check_range(path_stem, "time", &x)?;
-    check_range(path_stem, "vesicle", &(0.0..vmax))?;
+    check_range(path_stem, "vesicle", &vrange)?;
     check_range(path_stem, "distance", &(0.0..dmax))?;
     let corner = legend_corner(&tracks);
     render_both(path_stem, |root| {
-        draw_figure15(root, data, x.clone(), vmax, dmax, corner.clone())
+        draw_figure15(root, data, x.clone(), vrange.clone(), dmax, corner.clone())
     })
 }
 
@@ -261,11 +305,18 @@ fn draw_figure15(
     area: AnyArea<'_, '_>,
     data: &Figure15Data,
     x: Range<f64>,
-    vmax: f64,
+    v: Range<f64>,
     dmax: f64,
     legend: SeriesLabelPosition,
 ) -> Result<(), String> {
-    on_area!(area, |root| figure15_on(root, data, x, vmax, dmax, legend))
+    on_area!(area, |root| figure15_on(
+        root,
+        data,
+        x,
+        v.clone(),
+        dmax,
+        legend
+    ))
 }
 
 fn draw_xy<X, Y>(
@@ -288,7 +339,7 @@ fn figure15_on<DB: DrawingBackend>(
     root: &DrawingArea<DB, Shift>,
     data: &Figure15Data,
     x: Range<f64>,
-    vmax: f64,
+    v: Range<f64>,
     dmax: f64,
     legend: SeriesLabelPosition,
 ) -> Result<(), String> {
@@ -306,7 +357,7 @@ fn figure15_on<DB: DrawingBackend>(
         .x_label_area_size(56)
         .y_label_area_size(76)
         .right_y_label_area_size(84)
-        .build_cartesian_2d(x.clone(), 0.0..vmax)
+        .build_cartesian_2d(x.clone(), v.clone())
         .map_err(e)?
         .set_secondary_coord(x, 0.0..dmax);
     chart
@@ -323,7 +374,7 @@ fn figure15_on<DB: DrawingBackend>(
         .map_err(e)?;
     chart
         .configure_secondary_axes()
-        .y_desc("mean normalized distance to active zone")
+        .y_desc("mean distance to active zone / compartment diameter")
         .label_style((FAMILY, 16).into_font().color(&distance_color))
         .axis_desc_style((FAMILY, 19).into_font().color(&distance_color))
         .y_label_formatter(&|v| tick_label(*v))
@@ -341,7 +392,7 @@ fn figure15_on<DB: DrawingBackend>(
         chart
             .draw_series(
                 aps.iter()
-                    .map(|&t| PathElement::new(vec![(t, 0.0), (t, vmax)], style)),
+                    .map(|&t| PathElement::new(vec![(t, v.start), (t, v.end)], style)),
             )
             .map_err(e)?
             .label("action potential")
@@ -364,7 +415,7 @@ fn figure15_on<DB: DrawingBackend>(
             .draw_secondary_series(LineSeries::new(seg, dstyle))
             .map_err(e)?;
         if std::mem::take(&mut first) {
-            anno.label("mean normalized distance (right)")
+            anno.label("mean distance to active zone (right)")
                 .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], dstyle));
         }
     }
@@ -770,6 +821,7 @@ mod tests {
             distance: vec![0.0, 0.0, f64::NAN, 0.0],
             action_potentials: vec![],
             time_label: "t".into(),
+            seconds_per_time_unit: None,
         };
         let paths = figure15(&dir.join("f"), &d).unwrap();
         assert_png_ok(&paths[0]);

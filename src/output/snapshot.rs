@@ -9,6 +9,7 @@
 
 use super::atomic::write_atomic_bytes;
 use super::fonts::{ensure_fonts, FAMILY};
+use super::numfmt::number_text as time_text;
 use super::plot::encode_png;
 use super::OutputError;
 use plotters::prelude::*;
@@ -41,6 +42,18 @@ pub struct SnapshotData {
     pub time: f64,
     /// Printed before the time (e.g. a run name, or the time unit as `µs`); may be empty.
     pub label: String,
+    /// Printed in place of `t = ...` when given (the time with its unit, say).
+    #[serde(default)]
+    pub caption: Option<String>,
+    /// Legend entries, drawn as discs of their colour with their names, bottom left.
+    #[serde(default)]
+    pub legend: Vec<(String, [u8; 3])>,
+    /// A scale bar of this length in world units, labelled (e.g. `200 nm`), bottom right.
+    #[serde(default)]
+    pub scale_bar: Option<(f64, String)>,
+    /// Written beside the active zone (e.g. `active zone`).
+    #[serde(default)]
+    pub active_zone_label: Option<String>,
 }
 
 const BACKGROUND: [u8; 3] = [255, 255, 255];
@@ -95,22 +108,87 @@ pub fn render_snapshot(
         img.sphere(cx, cy, p.radius * view.scale, p.color, shade);
     }
 
+    let time = scene
+        .caption
+        .clone()
+        .unwrap_or_else(|| format!("t = {}", time_text(scene.time)));
     let text = if scene.label.is_empty() {
-        format!("t = {}", time_text(scene.time))
+        time
     } else {
-        format!("{}   t = {}", scene.label, time_text(scene.time))
+        format!("{}   {time}", scene.label)
     };
+    let size = (width_px as f64 / 32.0).max(12.0);
+    let small = (width_px as f64 / 42.0).max(10.0);
+    // Legend swatches and the scale bar are pixels; their words are text, drawn below.
+    let mut words: Vec<(String, (i32, i32), f64)> = Vec::new();
+    for (k, (name, color)) in scene.legend.iter().enumerate() {
+        let y = w as f64 - small * (1.6 * (scene.legend.len() - k) as f64);
+        let x = small * 1.2;
+        img.sphere(x, y, 0.45 * small, *color, 1.0);
+        words.push((
+            name.clone(),
+            ((x + small) as i32, (y - 0.6 * small) as i32),
+            small,
+        ));
+    }
+    if let Some((len, label)) = &scene.scale_bar {
+        let px = len * view.scale;
+        if px.is_finite() && px > 0.0 && px < 0.8 * w as f64 {
+            let (x1, y) = (w as f64 - small * 1.2, w as f64 - small * 1.4);
+            let x0 = x1 - px;
+            let thick = (w as f64 / 200.0).max(2.0);
+            let mut x = x0;
+            while x <= x1 {
+                img.disc(x, y, 0.5 * thick, [0, 0, 0]);
+                x += 0.5 * thick;
+            }
+            for xe in [x0, x1] {
+                for dy in [-1.0, 1.0] {
+                    img.disc(xe, y + dy * thick, 0.5 * thick, [0, 0, 0]);
+                }
+            }
+            words.push((label.clone(), (x0 as i32, (y - 1.6 * small) as i32), small));
+        }
+    }
+    if let (Some(label), Some((m, r)), Some((az, _))) =
+        (&scene.active_zone_label, scene.membrane, scene.active_zone)
+    {
+        // Beside the cap, just outside the membrane on the zone's side of the picture.
+        let d = [az[0] - m[0], az[1] - m[1], az[2] - m[2]];
+        let len = (d[0] * d[0] + d[2] * d[2]).sqrt().max(1e-300);
+        let out = [
+            m[0] + d[0] / len * 1.04 * r,
+            m[1],
+            m[2] + d[2] / len * 1.04 * r,
+        ];
+        let (x, y) = view.to_px(out);
+        let below = y > view.half_px;
+        let ty = if below {
+            y - 0.2 * small
+        } else {
+            y - 0.8 * small
+        };
+        words.push((
+            label.clone(),
+            ((x + 0.3 * w as f64 / 10.0) as i32, ty as i32),
+            small,
+        ));
+    }
     {
         let root =
             BitMapBackend::with_buffer(&mut img.px, (width_px, width_px)).into_drawing_area();
-        let size = (width_px as f64 / 32.0).max(12.0);
         root.draw_text(
             &text,
             &(FAMILY, size).into_font().color(&BLACK),
             ((size * 0.6) as i32, (size * 0.5) as i32),
         )
-        .and_then(|()| root.present())
         .map_err(|e| OutputError::new(path, format!("drawing snapshot text: {e}")))?;
+        for (t, at, sz) in &words {
+            root.draw_text(t, &(FAMILY, *sz).into_font().color(&BLACK), *at)
+                .map_err(|e| OutputError::new(path, format!("drawing snapshot text: {e}")))?;
+        }
+        root.present()
+            .map_err(|e| OutputError::new(path, format!("drawing snapshot text: {e}")))?;
     }
     let png = encode_png(width_px, width_px, &img.px).map_err(|e| OutputError::new(path, e))?;
     write_atomic_bytes(path, &png)
@@ -150,24 +228,6 @@ fn validate(path: &Path, scene: &SnapshotData) -> Result<(), OutputError> {
         return Err(OutputError::new(path, "snapshot time is not finite"));
     }
     Ok(())
-}
-
-/// Time as a person reads it: up to 6 significant digits, no float noise.
-fn time_text(t: f64) -> String {
-    if t == 0.0 {
-        return "0".into();
-    }
-    let a = t.abs();
-    if !(1e-3..1e7).contains(&a) {
-        return format!("{t:.4e}");
-    }
-    let decimals = (5 - a.log10().floor() as i32).clamp(0, 8) as usize;
-    let s = format!("{t:.decimals$}");
-    if s.contains('.') {
-        s.trim_end_matches('0').trim_end_matches('.').to_string()
-    } else {
-        s
-    }
 }
 
 /// World-to-pixel mapping of the x–z projection and the depth range along y.
@@ -456,6 +516,7 @@ mod tests {
             active_zone: Some(([0.0, 0.0, -500.0], 113.0)),
             time: 600.0,
             label: "Figure 14a".into(),
+            ..Default::default()
         }
     }
 
@@ -489,6 +550,7 @@ mod tests {
             active_zone: Some(([0.0, 0.0, -500.0], 120.0)),
             time: 620.0,
             label: String::new(),
+            ..Default::default()
         };
         render_snapshot(&path, &scene, 400).unwrap();
         let (w, h, px) = decode_png(&path);

@@ -21,6 +21,10 @@ use models::{Action, Fusion, Kinase, Recycle};
 /// The default scene, embedded in the binary (`tps-devs scene pnt` prints it).
 pub const DEFAULT_SCENE: &str = include_str!("../../scenes/pnt-default.toml");
 
+/// The compact terminal (`scenes/pnt-compact.toml`): vesicles packed at the active zone
+/// from the start; the work-precision suites and the benchmarks of the event core run it.
+pub const COMPACT_SCENE: &str = include_str!("../../scenes/pnt-compact.toml");
+
 #[derive(Debug, Clone, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct TrainSpec {
@@ -53,6 +57,13 @@ pub struct PntSpec {
     pub snapshots: Vec<f64>,
     #[serde(default = "default_time_label")]
     pub time_label: String,
+    /// The unit of the scene's time as figures print it (e.g. `τ`); none if absent.
+    #[serde(default)]
+    pub time_unit: Option<String>,
+    /// Real seconds per unit of the scene's time: figures then show real time (the series
+    /// stays in the scene's units).
+    #[serde(default)]
+    pub seconds_per_time_unit: Option<f64>,
     /// Write `trajectory.xyz` with one frame every this much simulated time (none if absent).
     #[serde(default)]
     pub trajectory_interval: Option<f64>,
@@ -158,6 +169,9 @@ impl Pnt {
         }
         if let Some(dt) = spec.trajectory_interval {
             positive("pnt.trajectory_interval", dt)?;
+        }
+        if let Some(s) = spec.seconds_per_time_unit {
+            positive("pnt.seconds_per_time_unit", s)?;
         }
         let Space::Sphere { center, radius } = scene.system.world.space else {
             return Err(scene.error(
@@ -302,6 +316,19 @@ impl Pnt {
     /// diameters: the quantity whose mean over remaining vesicles Figure 15 plots.
     pub fn normalized_distance(&self, x: DVec3) -> f64 {
         (x - self.active_zone).length() / (2.0 * self.radius)
+    }
+
+    /// Time `t` of the scene as a person reads it on a figure: `600 τ (12 s)` with a unit
+    /// and a real-time scale, `600 τ` with a unit, `600` with neither.
+    pub fn time_text(&self, t: f64) -> String {
+        let mut s = crate::output::number_text(t);
+        if let Some(u) = &self.spec.time_unit {
+            s = format!("{s} {u}");
+        }
+        if let Some(sec) = self.spec.seconds_per_time_unit {
+            s = format!("{s} ({})", crate::output::seconds_text(t * sec));
+        }
+        s
     }
 
     /// The ball recycled vesicles come back in: the compartment less a vesicle radius.

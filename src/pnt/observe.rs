@@ -785,32 +785,68 @@ fn write_frame(w: &mut XyzWriter, r: &Responder, t: Time) -> Result<(), OutputEr
     w.write_frame(t.as_f64(), &atoms)
 }
 
+/// Colours of the snapshots: vesicles, docked vesicles, synapsin, membrane particles.
+const VESICLE: [u8; 3] = [40, 90, 220];
+const DOCKED: [u8; 3] = [240, 160, 20];
+const SYNAPSIN: [u8; 3] = [220, 40, 40];
+const MEMBRANE: [u8; 3] = [170, 170, 170];
+
 fn snapshot(pnt: &Pnt, r: &Responder, t: Time) -> SnapshotData {
     let particles = r
         .particles()
         .iter()
         .map(|p| {
             let x = p.traj.at(t);
+            let docked = p
+                .links
+                .iter()
+                .any(|l| matches!(l.tether.other, TetherEnd::Anchor(_)));
             SnapParticle {
                 pos: x.to_array(),
                 radius: r.world().species[p.species as usize].radius,
                 color: if p.species == pnt.vesicle {
-                    [40, 90, 220]
+                    if docked {
+                        DOCKED
+                    } else {
+                        VESICLE
+                    }
                 } else if Some(p.species) == pnt.membrane {
-                    [170, 170, 170]
+                    MEMBRANE
                 } else {
-                    [220, 40, 40]
+                    SYNAPSIN
                 },
                 present: p.present,
             }
         })
         .collect();
+    let mut legend = vec![
+        ("vesicle".to_owned(), VESICLE),
+        ("docked vesicle".to_owned(), DOCKED),
+    ];
+    if pnt.synapsin.is_some() {
+        legend.push(("synapsin".to_owned(), SYNAPSIN));
+    }
+    if pnt.membrane.is_some() {
+        legend.push(("membrane particle".to_owned(), MEMBRANE));
+    }
+    // A bar of a round length near a fifth of the compartment's diameter.
+    let target = 0.4 * pnt.radius;
+    let bar = [
+        10.0, 20.0, 50.0, 100.0, 200.0, 500.0, 1000.0, 2000.0, 5000.0,
+    ]
+    .into_iter()
+    .min_by(|a: &f64, b: &f64| (a - target).abs().total_cmp(&(b - target).abs()))
+    .unwrap_or(target);
     SnapshotData {
         particles,
         membrane: Some((pnt.center.to_array(), pnt.radius)),
         active_zone: Some((pnt.active_zone.to_array(), pnt.active_zone_radius)),
         time: t.as_f64(),
-        label: "PNT".into(),
+        label: String::new(),
+        caption: Some(format!("t = {}", pnt.time_text(t.as_f64()))),
+        legend,
+        scale_bar: Some((bar, format!("{} nm", crate::output::number_text(bar)))),
+        active_zone_label: (pnt.active_zone_radius > 0.0).then(|| "active zone".to_owned()),
     }
 }
 
@@ -853,6 +889,7 @@ fn write_outputs(
         distance: samples.iter().map(|s| s.mean_normalized_distance).collect(),
         action_potentials: action_potentials.to_vec(),
         time_label: pnt.spec.time_label.clone(),
+        seconds_per_time_unit: pnt.spec.seconds_per_time_unit,
     };
     files.extend(output::figure15(&dir.join("figure15"), &fig)?);
     for (t, snap) in snapshots {

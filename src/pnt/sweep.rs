@@ -13,6 +13,10 @@ use super::Pnt;
 use crate::output::{self, SeriesTable, XySeries};
 use crate::scene::parse_scene;
 
+/// Action potentials of a train whose release a run reports one by one
+/// ([`RunSummary::release_at_ap`]): depression shows in how release falls along them.
+pub const TRAIN: usize = 10;
+
 /// What one run says about the questions a sweep asks.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct RunSummary {
@@ -35,10 +39,13 @@ pub struct RunSummary {
     pub distance_before: f64,
     /// Vesicles in the largest cluster at the last sample before the first action potential.
     pub largest_cluster_before: f64,
+    /// Vesicles released by action potential k = 1..[`TRAIN`] (index k − 1; NaN for one
+    /// that did not fire, and where the fusions are not known: [`RunSummary::of`] alone).
+    pub release_at_ap: [f64; TRAIN],
 }
 
 /// Names of the [`RunSummary`] fields, in the order of [`RunSummary::values`].
-pub const SUMMARY_COLUMNS: [&str; 7] = [
+pub const SUMMARY_COLUMNS: [&str; 7 + TRAIN] = [
     "docked_before_first_ap",
     "release_per_ap",
     "bound_before",
@@ -46,6 +53,16 @@ pub const SUMMARY_COLUMNS: [&str; 7] = [
     "half_recovery_time",
     "distance_before",
     "largest_cluster_before",
+    "release_ap1",
+    "release_ap2",
+    "release_ap3",
+    "release_ap4",
+    "release_ap5",
+    "release_ap6",
+    "release_ap7",
+    "release_ap8",
+    "release_ap9",
+    "release_ap10",
 ];
 
 impl RunSummary {
@@ -108,11 +125,42 @@ impl RunSummary {
             half_recovery_time,
             distance_before,
             largest_cluster_before,
+            release_at_ap: [f64::NAN; TRAIN],
         }
     }
 
-    pub fn values(&self) -> [f64; 7] {
-        [
+    /// The summary with the release at each of the first [`TRAIN`] action potentials,
+    /// from the times of the run's fusions: a fusion at t belongs to the last action
+    /// potential at or before t − `fusion_delay` (fusion follows its action potential by
+    /// exactly that delay, so a train faster than the samples is still resolved).
+    pub fn with_fusions(
+        mut self,
+        fusions: &[f64],
+        action_potentials: &[f64],
+        fusion_delay: f64,
+    ) -> RunSummary {
+        let mut counts = [0usize; TRAIN];
+        for &t in fusions {
+            let cause = t - fusion_delay;
+            let slack = 1e-9 * t.abs().max(1.0);
+            let k = action_potentials.partition_point(|&a| a <= cause + slack);
+            if (1..=TRAIN).contains(&k) {
+                counts[k - 1] += 1;
+            }
+        }
+        for (k, r) in self.release_at_ap.iter_mut().enumerate() {
+            *r = if k < action_potentials.len() {
+                counts[k] as f64
+            } else {
+                f64::NAN
+            };
+        }
+        self
+    }
+
+    pub fn values(&self) -> [f64; 7 + TRAIN] {
+        let mut v = [f64::NAN; 7 + TRAIN];
+        v[..7].copy_from_slice(&[
             self.docked_before_first_ap,
             self.release_per_ap,
             self.bound_before,
@@ -120,7 +168,29 @@ impl RunSummary {
             self.half_recovery_time,
             self.distance_before,
             self.largest_cluster_before,
-        ]
+        ]);
+        v[7..].copy_from_slice(&self.release_at_ap);
+        v
+    }
+
+    /// The summary whose [`RunSummary::values`] are `v` (None unless there are as many as
+    /// [`SUMMARY_COLUMNS`]).
+    pub fn from_values(v: &[f64]) -> Option<RunSummary> {
+        if v.len() != SUMMARY_COLUMNS.len() {
+            return None;
+        }
+        let mut release_at_ap = [f64::NAN; TRAIN];
+        release_at_ap.copy_from_slice(&v[7..]);
+        Some(RunSummary {
+            docked_before_first_ap: v[0],
+            release_per_ap: v[1],
+            bound_before: v[2],
+            bound_after: v[3],
+            half_recovery_time: v[4],
+            distance_before: v[5],
+            largest_cluster_before: v[6],
+            release_at_ap,
+        })
     }
 }
 
@@ -140,7 +210,7 @@ pub fn t_quantile_975(df: usize) -> f64 {
 }
 
 /// Mean and 95% confidence interval of the mean (Student's t) of the finite values in `xs`:
-/// (mean, low, high, n). With one value the interval is that value; with none, all NaN.
+/// (mean, low, high, n). One value has no interval (low and high NaN); none, all NaN.
 pub fn mean_interval(xs: &[f64]) -> (f64, f64, f64, usize) {
     let v: Vec<f64> = xs.iter().copied().filter(|x| x.is_finite()).collect();
     let n = v.len();
@@ -149,7 +219,7 @@ pub fn mean_interval(xs: &[f64]) -> (f64, f64, f64, usize) {
     }
     let mean = v.iter().sum::<f64>() / n as f64;
     if n == 1 {
-        return (mean, mean, mean, 1);
+        return (mean, f64::NAN, f64::NAN, 1);
     }
     let var = v.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n - 1) as f64;
     let half = t_quantile_975(n - 1) * (var / n as f64).sqrt();
@@ -188,6 +258,56 @@ pub struct SweepResult {
     pub key: String,
     pub values: Vec<f64>,
     pub runs: Vec<SweepRun>,
+    /// What the sweep warned of before it ran (see [`no_action_potential_warnings`]).
+    pub warnings: Vec<String>,
+    /// The swept quantity as the plot's axis names it ([`axis_label`]).
+    pub x_label: String,
+}
+
+/// The swept key in the words of biology, for the plot's axis: a generator's count is
+/// "<species> copies per terminal", the `[pnt]` and binding keys their meaning with units;
+/// any other key is named as written.
+pub fn axis_label(doc: &toml::Value, key: &str) -> String {
+    let parts: Vec<&str> = key.split('.').collect();
+    let time = doc
+        .get("pnt")
+        .and_then(|p| p.get("time_label"))
+        .and_then(|v| v.as_str())
+        .map(|l| l.to_owned());
+    match parts.as_slice() {
+        ["generate", i, "count"] => {
+            let species = i
+                .parse::<usize>()
+                .ok()
+                .and_then(|i| doc.get("generate")?.get(i)?.get("species")?.as_str());
+            match species {
+                Some(sp) => format!("{sp} copies per terminal"),
+                None => key.to_owned(),
+            }
+        }
+        ["pnt", "release_probability"] => "release probability of a docked vesicle".into(),
+        ["pnt", "affinity_recovery_rate"] => {
+            "rate of synapsin's affinity recovery (per unit of time)".into()
+        }
+        ["pnt", "fusion_delay"] => match time {
+            Some(t) => format!("fusion delay ({t})"),
+            None => "fusion delay".into(),
+        },
+        ["binding", _, "off_rate"] => "synapsin-vesicle tether off-rate (per unit of time)".into(),
+        ["binding", _, "probability"] => "synapsin-vesicle binding probability per contact".into(),
+        ["docking", _, "sites"] => "docking sites per vesicle".into(),
+        ["species", i, "valence"] => {
+            let species = i
+                .parse::<usize>()
+                .ok()
+                .and_then(|i| doc.get("species")?.get(i)?.get("name")?.as_str());
+            match species {
+                Some(sp) => format!("binding sites per {sp}"),
+                None => key.to_owned(),
+            }
+        }
+        _ => key.to_owned(),
+    }
 }
 
 fn key_error(file: &str, key: &str, reason: impl std::fmt::Display) -> String {
@@ -338,10 +458,21 @@ pub fn run_point(pnt: &Pnt, value: f64, seed: u64, until: Option<f64>) -> Result
         },
     )
     .map_err(|e| format!("{}: {e}", pnt.scene.file))?;
+    let fusions: Vec<f64> = res
+        .log
+        .iter()
+        .filter(|(_, kind, _)| kind == "fusion")
+        .map(|(t, _, _)| *t)
+        .collect();
+    let summary = RunSummary::of(&res.samples, &res.action_potentials).with_fusions(
+        &fusions,
+        &res.action_potentials,
+        pnt.spec.fusion_delay,
+    );
     Ok(SweepRun {
         value,
         seed,
-        summary: RunSummary::of(&res.samples, &res.action_potentials),
+        summary,
         trace_hash: res.stats.trace_hash,
     })
 }
@@ -378,6 +509,33 @@ pub fn sweep_points(spec: &SweepSpec) -> Result<(Vec<f64>, Vec<SweepPoint>), Str
     Ok((values, jobs))
 }
 
+/// A warning for each value whose runs fire no action potential before their end (`until`,
+/// else the scene's `pnt.until`): release and recovery are then not measured at all.
+pub fn no_action_potential_warnings(spec: &SweepSpec, points: &[SweepPoint]) -> Vec<String> {
+    let mut out = Vec::new();
+    for (vi, v) in spec.values.iter().enumerate() {
+        let Some((_, _, pnt)) = points.iter().find(|p| p.0 == vi) else {
+            continue;
+        };
+        let until = spec.until.unwrap_or(pnt.spec.until);
+        if pnt.action_potentials.iter().any(|&t| t < until) {
+            continue;
+        }
+        let first = match pnt.action_potentials.first() {
+            Some(t) => format!("the first is at t = {t}"),
+            None => "the scene has none".to_owned(),
+        };
+        out.push(format!(
+            "warning: {} with {} = {}: no action potential fires before until = {until} \
+             ({first}), so release and recovery are not measured",
+            spec.file,
+            spec.key,
+            v.trim()
+        ));
+    }
+    out
+}
+
 /// Runs every (value, seed) of the sweep on the cores and returns every run's summary.
 /// Every point's scene is built and checked before any run starts, so that a bad key or
 /// value fails at once.
@@ -386,6 +544,12 @@ pub fn run_sweep(
     progress: bool,
 ) -> Result<SweepResult, Box<dyn std::error::Error + Send + Sync>> {
     let (values, jobs) = sweep_points(spec)?;
+    let warnings = no_action_potential_warnings(spec, &jobs);
+    let doc: toml::Value = toml::from_str(&spec.text).map_err(|e| format!("{}: {e}", spec.file))?;
+    let x_label = axis_label(&doc, &spec.key);
+    for w in &warnings {
+        eprintln!("{w}");
+    }
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(spec.threads.unwrap_or(0))
         .build()?;
@@ -413,6 +577,8 @@ pub fn run_sweep(
         key: spec.key.clone(),
         values,
         runs: runs?,
+        warnings,
+        x_label,
     })
 }
 
@@ -480,28 +646,42 @@ impl SweepResult {
                 get(format!("{col}_hi95")),
             );
             let keep: Vec<usize> = (0..m.len()).filter(|&i| m[i].is_finite()).collect();
+            // Intervals only where there are (at least two seeds).
+            let has = keep.iter().all(|&i| lo[i].is_finite() && hi[i].is_finite());
             XySeries {
                 name: name.to_owned(),
                 points: keep.iter().map(|&i| (self.values[i], m[i])).collect(),
-                y_intervals: Some(keep.iter().map(|&i| (lo[i], hi[i])).collect()),
+                y_intervals: has.then(|| keep.iter().map(|&i| (lo[i], hi[i])).collect()),
             }
         };
-        let plotted: Vec<XySeries> = [
-            series(
-                "docked before the first action potential",
-                "docked_before_first_ap",
-            ),
-            series("released per action potential", "release_per_ap"),
-        ]
-        .into_iter()
-        .filter(|s| !s.points.is_empty())
-        .collect();
+        let mut plotted = vec![series(
+            "docked before the first action potential",
+            "docked_before_first_ap",
+        )];
+        // Depression along the train: release at the first, second and last of it.
+        let fired = (0..TRAIN)
+            .filter(|&k| {
+                self.runs
+                    .iter()
+                    .any(|r| r.summary.release_at_ap[k].is_finite())
+            })
+            .count();
+        for k in [1, 2, fired].into_iter().filter(|&k| k >= 1 && k <= fired) {
+            let name = format!("released at action potential {k}");
+            if !plotted.iter().any(|s| s.name == name) {
+                plotted.push(series(&name, &format!("release_ap{k}")));
+            }
+        }
+        let plotted: Vec<XySeries> = plotted
+            .into_iter()
+            .filter(|s| !s.points.is_empty())
+            .collect();
         if !plotted.is_empty() {
             files.extend(output::xy_plot(
                 &dir.join("sweep"),
-                &format!("Sweep of {} (means, 95% intervals over seeds)", self.key),
-                &self.key,
-                "vesicles",
+                "Docked and released vesicles (means over seeds, 95% intervals)",
+                &self.x_label,
+                "vesicles per terminal",
                 &plotted,
                 false,
                 false,
