@@ -1197,18 +1197,31 @@ fn proc_status_bytes(field: &str) -> Option<u64> {
     Some(kb * 1024)
 }
 
+/// What `sweep` is asked: the command line's arguments.
+pub struct SweepArgs<'a> {
+    pub scene: &'a Path,
+    pub key: &'a str,
+    pub values: &'a str,
+    pub seeds: u64,
+    pub until: Option<f64>,
+    pub out: &'a Path,
+    pub threads: Option<usize>,
+    pub quiet: bool,
+}
+
 /// `sweep`: runs a PNT scene file for each value of one key and several seeds, writes
 /// `sweep.csv`, `sweep_runs.csv` and `sweep.png`/`.svg` into `out`, and prints the table.
-pub fn sweep(
-    scene: &Path,
-    key: &str,
-    values: &str,
-    seeds: u64,
-    until: Option<f64>,
-    out: &Path,
-    threads: Option<usize>,
-    quiet: bool,
-) -> AppResult<()> {
+pub fn sweep(a: &SweepArgs<'_>) -> AppResult<()> {
+    let SweepArgs {
+        scene,
+        key,
+        values,
+        seeds,
+        until,
+        out,
+        threads,
+        quiet,
+    } = *a;
     if let Some(u) = until {
         if !(u.is_finite() && u >= 0.0) {
             return Err(format!("--until must be a non-negative number, got {u}").into());

@@ -45,8 +45,9 @@ enum Command {
     #[command(subcommand)]
     Bench(BenchCmd),
     /// Runs a PNT scene for each value of one key and several seeds; writes sweep.csv
-    /// (docked vesicles before the first action potential, release per action potential,
-    /// synapsin binding: means and 95% intervals) and a plot; for a Cell-DEVS scene,
+    /// (docked vesicles before the first action potential, release at each of the first ten
+    /// action potentials and per action potential, synapsin binding: means and 95% intervals
+    /// over at least two seeds) and a plot; for a Cell-DEVS scene,
     /// sweep.csv (release per action potential) and release.png (cumulative release).
     Sweep(SweepCli),
     /// Work-precision report: error against run time for a knob (restitution, overdamped,
@@ -479,16 +480,16 @@ fn run(command: Option<Command>) -> Result<ExitCode, Box<dyn std::error::Error>>
             app::emit(&format!("{line}\n"))?
         }
         Some(Command::Accuracy(a)) => app::accuracy(&a.suite, &a.out, a.quick, a.quiet)?,
-        Some(Command::Sweep(s)) => app::sweep(
-            &s.scene,
-            &s.param,
-            &s.values,
-            s.seeds,
-            s.until,
-            &s.out,
-            s.threads.map(|t| t as usize),
-            s.quiet,
-        )?,
+        Some(Command::Sweep(s)) => app::sweep(&app::SweepArgs {
+            scene: &s.scene,
+            key: &s.param,
+            values: &s.values,
+            seeds: s.seeds,
+            until: s.until,
+            out: &s.out,
+            threads: s.threads.map(|t| t as usize),
+            quiet: s.quiet,
+        })?,
     }
     Ok(ExitCode::SUCCESS)
 }
