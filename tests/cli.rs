@@ -288,9 +288,14 @@ fn snapshots_after_the_end_are_named_in_a_warning() {
 fn a_region_outside_the_membrane_is_named_as_such() {
     let dir = scratch("within");
     let pnt = pnt_scene(&dir, |t| {
+        let first = "count = 200\n";
+        assert!(
+            t.contains(first),
+            "the default scene generates 200 vesicles"
+        );
         t.replacen(
-            "within = { center = [0.0, 0.0, -230.0], radius = 260.0 }",
-            "within = { center = [5000.0, 0.0, 0.0], radius = 100.0 }",
+            first,
+            "count = 200\nwithin = { center = [5000.0, 0.0, 0.0], radius = 100.0 }\n",
             1,
         )
     });
