@@ -15,7 +15,7 @@ use crate::pnt::resume::{PntCheckpoint, PntPlan};
 use crate::pnt::{Pnt, DEFAULT_SCENE};
 use crate::scene::gas::{gas_scene, GasOptions};
 use crate::scene::{load_scene, parse_scene, Scene};
-use crate::tps::resume::{Goal, RunPlan, Session, TpsCheckpoint};
+use crate::tps::resume::{Goal, RunPlan, TpsCheckpoint, TpsJob};
 use crate::tps::run::{Provenance, RunStats, TpsRun};
 use crate::tps::sector::{AnyTpsRun, SectorOptions, SectorRun};
 
@@ -259,9 +259,9 @@ fn run_loaded(scene: Scene, text: &str, args: &RunArgs) -> AppResult<RunEnd> {
         let res = run_pnt(&pnt, &options)?;
         return finish_pnt(res, args.stats.as_deref(), args.quiet);
     }
-    let session = tps_session(&scene, text, args)?;
-    check_session(&session, &scene, args.force)?;
-    drive_session(session, &scene, args.stop.clone(), args.quiet)
+    let job = tps_job(&scene, text, args)?;
+    check_job(&job, &scene, args.force)?;
+    drive_job(job, &scene, args.stop.clone(), args.quiet)
 }
 
 /// The nerve terminal of `scene` (a scene with a `[pnt]` table, whose file holds `text`)
@@ -495,8 +495,8 @@ fn finish_pnt(res: PntResult, stats: Option<&Path>, quiet: bool) -> AppResult<Ru
 }
 
 /// A TPS run of `scene` (whose file holds `text`) as `args` ask for it, not yet started:
-/// [`Session::drive`] takes it to its end.
-pub fn tps_session(scene: &Scene, text: &str, args: &RunArgs) -> AppResult<Session> {
+/// [`TpsJob::drive`] takes it to its end.
+pub fn tps_job(scene: &Scene, text: &str, args: &RunArgs) -> AppResult<TpsJob> {
     if args.xyz_every.is_some() {
         return Err(usage(format!(
             "{}: --xyz-every: trajectories are written for nerve-terminal scenes (with a [pnt] table)",
@@ -537,7 +537,7 @@ pub fn tps_session(scene: &Scene, text: &str, args: &RunArgs) -> AppResult<Sessi
         stats: args.stats.clone(),
         trace: args.trace.clone(),
     };
-    Ok(Session {
+    Ok(TpsJob {
         run,
         plan,
         windowed: false,
@@ -589,9 +589,9 @@ fn checkpoint_dir(dir: Option<&Path>, out: &Path) -> PathBuf {
     dir.map_or_else(|| out.join("checkpoints"), Path::to_path_buf)
 }
 
-/// Checks a TPS session's destinations and output size before it runs.
-fn check_session(session: &Session, scene: &Scene, force: bool) -> AppResult<()> {
-    let plan = &session.plan;
+/// Checks a TPS job's destinations and output size before it runs.
+fn check_job(job: &TpsJob, scene: &Scene, force: bool) -> AppResult<()> {
+    let plan = &job.plan;
     check_destinations(
         Some(&plan.out),
         plan.every.and(plan.checkpoint_dir.as_deref()),
@@ -619,22 +619,22 @@ fn check_session(session: &Session, scene: &Scene, force: bool) -> AppResult<()>
 
 /// Takes a TPS run to its end (writing its checkpoints, and a final one if interrupted),
 /// then writes its outputs.
-fn drive_session(
-    mut session: Session,
+fn drive_job(
+    mut job: TpsJob,
     scene: &Scene,
     stop: Option<Arc<AtomicBool>>,
     quiet: bool,
 ) -> AppResult<RunEnd> {
-    session.run.set_stop(stop);
+    job.run.set_stop(stop);
     let bar = (!quiet).then(progress_bar);
-    let goal = session.plan.goal;
-    let warmup_target = session.plan.warmup_target;
+    let goal = job.plan.goal;
+    let warmup_target = job.plan.warmup_target;
     // Where the goal counts from: the statistics window's start, once the warm-up is over.
-    let mut start = session.windowed.then(|| {
-        let w = session.run.window_state();
+    let mut start = job.windowed.then(|| {
+        let w = job.run.window_state();
         (w.t.as_f64(), w.physics_events)
     });
-    let began = (std::time::Instant::now(), session.run.physics_events());
+    let began = (std::time::Instant::now(), job.run.physics_events());
     let progress = |t: Time, events: u64| {
         let Some(b) = &bar else { return };
         let t = t.as_f64();
@@ -652,7 +652,7 @@ fn drive_session(
             )),
         }
     };
-    session.drive(progress)?;
+    job.drive(progress)?;
     if let Some(b) = bar {
         b.finish_and_clear();
     }
@@ -661,14 +661,14 @@ fn drive_session(
             eprintln!("wrote {}", p.display());
         }
     };
-    for p in &session.written {
+    for p in &job.written {
         say(p);
     }
-    if session.run.interrupted() {
-        write_final_checkpoint(&mut session, quiet)?;
+    if job.run.interrupted() {
+        write_final_checkpoint(&mut job, quiet)?;
     }
-    let plan = &session.plan;
-    let stats = session.run.stats(tps_provenance(scene, plan));
+    let plan = &job.plan;
+    let stats = job.run.stats(tps_provenance(scene, plan));
     let text = serde_json::to_string_pretty(&stats)? + "\n";
     std::fs::create_dir_all(&plan.out).map_err(|e| format!("{}: {e}", plan.out.display()))?;
     let path = plan.out.join("stats.json");
@@ -680,7 +680,7 @@ fn drive_session(
     }
     if let Some(p) = &plan.trace {
         let mut bytes = Vec::new();
-        session.run.trace().write_bytes(&mut bytes)?;
+        job.run.trace().write_bytes(&mut bytes)?;
         output::write_atomic_bytes(p, &bytes)?;
         say(p);
     }
@@ -723,13 +723,13 @@ pub fn goal_fraction(goal: Goal, from: (f64, u64), t: f64, events: u64) -> f64 {
 
 /// Writes the final checkpoint of an interrupted TPS run, before its outputs, into the
 /// run's checkpoint folder.
-fn write_final_checkpoint(session: &mut Session, quiet: bool) -> AppResult<()> {
-    let dir = session
+fn write_final_checkpoint(job: &mut TpsJob, quiet: bool) -> AppResult<()> {
+    let dir = job
         .plan
         .checkpoint_dir
         .clone()
-        .unwrap_or_else(|| session.plan.out.join("checkpoints"));
-    let path = session.checkpoint(&dir)?;
+        .unwrap_or_else(|| job.plan.out.join("checkpoints"));
+    let path = job.checkpoint(&dir)?;
     if !quiet {
         eprintln!(
             "wrote {} (resume with `tps-devs resume` on it)",
@@ -782,7 +782,7 @@ pub fn load_tps_checkpoint(path: &Path) -> AppResult<(TpsCheckpoint, Scene)> {
 
 /// The run checkpoint `path` holds, continued as `args` ask (not yet driven), and its
 /// scene.
-pub fn resume_session(path: &Path, args: &ResumeArgs) -> AppResult<(Session, Scene)> {
+pub fn resume_job(path: &Path, args: &ResumeArgs) -> AppResult<(TpsJob, Scene)> {
     let (ck, scene) = load_tps_checkpoint(path)?;
     let mut plan = ck.plan;
     match (args.until, args.events) {
@@ -843,13 +843,13 @@ pub fn resume_session(path: &Path, args: &ResumeArgs) -> AppResult<(Session, Sce
             )));
         }
     }
-    let session = Session {
+    let job = TpsJob {
         run,
         plan,
         windowed,
         written: Vec::new(),
     };
-    Ok((session, scene))
+    Ok((job, scene))
 }
 
 /// `resume CHECKPOINT`: continues the run a checkpoint holds to its goal (or the one
@@ -858,9 +858,9 @@ pub fn resume_file(path: &Path, args: &ResumeArgs) -> AppResult<RunEnd> {
     if let (RunCheckpoint::Pnt(ck), scene) = load_checkpoint(path)? {
         return resume_pnt_file(path, *ck, scene, args);
     }
-    let (session, scene) = resume_session(path, args)?;
-    check_session(&session, &scene, args.force)?;
-    drive_session(session, &scene, args.stop.clone(), args.quiet)
+    let (job, scene) = resume_job(path, args)?;
+    check_job(&job, &scene, args.force)?;
+    drive_job(job, &scene, args.stop.clone(), args.quiet)
 }
 
 /// Continues a nerve-terminal run from its checkpoint `ck`, as `args` ask.

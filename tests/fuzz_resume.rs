@@ -176,8 +176,8 @@ fn damaged_tps_checkpoints_resume_or_are_refused_without_a_panic() {
     // state is used): the case reads, checks and builds the models from the damaged state.
     let file = dir.join("good.tpsck");
     std::fs::write(&file, &good).unwrap();
-    let (session, _) = tps_devs::app::resume_session(&file, &ResumeArgs::default()).unwrap();
-    let here = session.run.physics_events() - session.run.window_state().physics_events;
+    let (job, _) = tps_devs::app::resume_job(&file, &ResumeArgs::default()).unwrap();
+    let here = job.run.physics_events() - job.run.window_state().physics_events;
     let args = ResumeArgs {
         events: Some(here),
         checkpoint_every: Some(1e6),

@@ -8,12 +8,12 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
 use serde_json::Value;
-use tps_devs::app::{resume_session, tps_session, ResumeArgs, RunArgs};
+use tps_devs::app::{resume_job, tps_job, ResumeArgs, RunArgs};
 use tps_devs::checkpoint::list_checkpoints;
 use tps_devs::scene::gas::GasOptions;
 use tps_devs::scene::parse_scene;
 use tps_devs::scene::spec::Lattice;
-use tps_devs::tps::resume::Session;
+use tps_devs::tps::resume::TpsJob;
 use tps_devs::tps::run::Provenance;
 
 const BIN: &str = env!("CARGO_BIN_EXE_tps-devs");
@@ -72,9 +72,9 @@ fn physics(s: &Value) -> Vec<(&'static str, Value)> {
     PHYSICS.iter().map(|&k| (k, s[k].clone())).collect()
 }
 
-fn stats_of(session: &mut Session) -> Value {
-    let label = session.plan.engine_label.clone();
-    serde_json::to_value(session.run.stats(Provenance {
+fn stats_of(job: &mut TpsJob) -> Value {
+    let label = job.plan.engine_label.clone();
+    serde_json::to_value(job.run.stats(Provenance {
         scene_hash: String::new(),
         engine: label,
         engine_choice: None,
@@ -107,13 +107,13 @@ fn check_case(case: &Case, engine: &str, threads: Option<usize>) -> (usize, Valu
         quiet: true,
         ..RunArgs::default()
     };
-    let mut whole = tps_session(&scene, &case.text, &args).unwrap();
+    let mut whole = tps_job(&scene, &case.text, &args).unwrap();
     whole.drive(|_, _| {}).unwrap();
     let reference = stats_of(&mut whole);
     assert!(reference["events"].as_u64().unwrap() > 0, "{reference}");
 
     let ck_dir = dir.join("ck");
-    let mut with = tps_session(
+    let mut with = tps_job(
         &scene,
         &case.text,
         &RunArgs {
@@ -134,7 +134,7 @@ fn check_case(case: &Case, engine: &str, threads: Option<usize>) -> (usize, Valu
     assert_eq!(files.len(), with.written.len());
     assert!(files.len() >= 2, "{what}: only {} checkpoints", files.len());
     for (t, path) in &files {
-        let (mut resumed, _) = resume_session(
+        let (mut resumed, _) = resume_job(
             path,
             &ResumeArgs {
                 out: Some(dir.join("resumed")),

@@ -245,10 +245,10 @@ fn run_tps(
     args: &RunArgs,
     out: Option<&Path>,
 ) -> app::AppResult<Outcome> {
-    let mut session = app::tps_session(&scene, text, args)?;
-    session.run.set_stop(args.stop.clone());
+    let mut job = app::tps_job(&scene, text, args)?;
+    job.run.set_stop(args.stop.clone());
     let bar = (!args.quiet).then(indicatif_spinner);
-    session.drive(|t: Time, events: u64| {
+    job.drive(|t: Time, events: u64| {
         if let Some(b) = &bar {
             b.set_message(format!("t = {:.4}, {events} physics events", t.as_f64()));
             b.tick();
@@ -257,9 +257,7 @@ fn run_tps(
     if let Some(b) = bar {
         b.finish_and_clear();
     }
-    let stats = session
-        .run
-        .stats(app::tps_provenance(&scene, &session.plan));
+    let stats = job.run.stats(app::tps_provenance(&scene, &job.plan));
     let mut files = Vec::new();
     if let Some(dir) = out {
         std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;

@@ -63,8 +63,8 @@ pub struct TpsCheckpoint {
     pub sectors: Option<super::sector::SectorCarry>,
 }
 
-/// A run with its plan, driven to its end by [`Session::drive`].
-pub struct Session {
+/// A run with its plan, driven to its end by [`TpsJob::drive`].
+pub struct TpsJob {
     pub run: AnyTpsRun,
     pub plan: RunPlan,
     /// Whether the statistics window has begun (the warm-up is over).
@@ -73,7 +73,7 @@ pub struct Session {
     pub written: Vec<PathBuf>,
 }
 
-impl Session {
+impl TpsJob {
     /// The time of the next checkpoint, or infinity without a period.
     fn next_checkpoint(&self) -> Time {
         match self.plan.every {

@@ -1129,10 +1129,10 @@ const TARGET_FLOOR: f64 = 0.25;
 
 /// Whether kept models take in the particles a plan needs that they lack (else they are
 /// rebuilt), unless [`SectorOptions::take_in`] says. On: it spares pnt-large nearly all its
-/// rebuilds. (It was off in session 9 because the long PNT set differed at seed 27, 4
-/// threads: a stale tether break of a halo copy's discarded history, whose serial the
-/// committed history made again, broke the new tether; a break now fires only for the
-/// tether it was drawn for, see `Responder::internal`.) The machinery is tested on its own
+/// rebuilds. (It needs each tether break tied to its tether: otherwise, in the long PNT
+/// set at seed 27 and 4 threads, a stale break of a halo copy's discarded history, whose
+/// serial the committed history makes again, breaks the new tether; a break fires only
+/// for the tether it was drawn for, see `Responder::internal`.) The machinery is tested on its own
 /// too (`a_synchronised_model_runs_as_a_fresh_build`).
 pub const TAKE_IN_MISSING: bool = true;
 
@@ -2047,7 +2047,7 @@ impl SectorRun {
                 let clock = std::time::Instant::now();
                 let mut specs = specs;
                 // Re-running the forks to b costs the failed run's events before b; a rebuild
-                // at b, about half an event per particle built (session 9, `bench`'s
+                // at b, about half an event per particle built (`bench`'s
                 // seconds_build against its event rate: 0.35 in a gas of 97 556, 0.55 in
                 // pnt-large). The cheaper goes on, judged from counts, not
                 // clocks, so that a run's path does not depend on the machine's load.
@@ -2690,8 +2690,8 @@ fn displacement_allowance(world: &World, opts: &SectorOptions) -> Result<f64, St
 }
 
 /// The largest halo share (estimated as [`Slabs::halo_share`]) at which `--engine auto`
-/// takes the sector engine. Measured on 2 cores, quiet machine, gas at η = 0.40 (session
-/// 8, docs/parallel.md): estimated share 0.28 (N = 10 976) ran 0.95–1.02× the sequential
+/// takes the sector engine. Measured on 2 cores, quiet machine, gas at η = 0.40
+/// (docs/parallel.md): estimated share 0.28 (N = 10 976) ran 0.95–1.02× the sequential
 /// engine, 0.20 (32 000) 1.00–1.07×, 0.16 (55 296) 1.06–1.21×, 0.14 (97 556) 1.00–1.30×,
 /// 0.06 (10^6) 1.21–1.24×.
 pub const AUTO_MAX_HALO_SHARE: f64 = 0.17;
